@@ -1,0 +1,112 @@
+"""Functional classes of cells (SPEC 7, paper Table I), with the "revealed" rule.
+
+A rate whose state was observed fewer than ``min_observations`` times (``beta - 1`` below it)
+is still the prior, not a measurement: it counts as *high* (the prior is 1). Codes:
+
+====  =========================================  ===========  ============
+code  class                                      lambda_exit  lambda_entry
+====  =========================================  ===========  ============
+0     unknown (fewer than min_observations)
+1     static free                                high         -> 0
+2     static occupied                            -> 0         high
+3     dynamic                                    high         low
+4     semi-static                                low          low
+5     semi-static occupied (door-like)           low          high
+6     sensor noise                               high         high
+====  =========================================  ===========  ============
+
+"-> 0" and "low" are told apart by their own thresholds (``entry_static_free`` and
+``exit_static_occupied``); see docs/EVALUATION.md for how the defaults were calibrated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["CLASS_COLORS", "CLASS_NAMES", "CellClass", "ClassThresholds", "classify"]
+
+
+class CellClass(IntEnum):
+    """Integer codes of the functional classes."""
+
+    UNKNOWN = 0
+    STATIC_FREE = 1
+    STATIC_OCCUPIED = 2
+    DYNAMIC = 3
+    SEMI_STATIC = 4
+    SEMI_STATIC_OCCUPIED = 5
+    SENSOR_NOISE = 6
+
+
+CLASS_NAMES: dict[int, str] = {
+    0: "unknown",
+    1: "static free",
+    2: "static occupied",
+    3: "dynamic",
+    4: "semi-static",
+    5: "semi-static occupied (door)",
+    6: "sensor noise",
+}
+
+CLASS_COLORS: dict[int, str] = {
+    0: "#bdbdbd",
+    1: "#ffffff",
+    2: "#000000",
+    3: "#e41a1c",
+    4: "#377eb8",
+    5: "#984ea3",
+    6: "#ff7f00",
+}
+
+
+@dataclass(frozen=True)
+class ClassThresholds:
+    """Rate thresholds of the classes (dimensionless rates per scan) and the evidence gate."""
+
+    entry_static_free: float
+    entry_high: float
+    exit_low: float
+    exit_static_occupied: float
+    min_observations: int
+
+    @classmethod
+    def from_config(cls, config: object) -> ClassThresholds:
+        """Take the thresholds from a :class:`imac.MapConfig`."""
+        return cls(
+            entry_static_free=config.entry_static_free,  # type: ignore[attr-defined]
+            entry_high=config.entry_high,  # type: ignore[attr-defined]
+            exit_low=config.exit_low,  # type: ignore[attr-defined]
+            exit_static_occupied=config.exit_static_occupied,  # type: ignore[attr-defined]
+            min_observations=config.min_observations,  # type: ignore[attr-defined]
+        )
+
+
+def classify(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike, alpha_exit: npt.ArrayLike,
+             beta_exit: npt.ArrayLike, observations: npt.ArrayLike,
+             t: ClassThresholds) -> npt.NDArray[np.uint8]:
+    """Class codes (uint8) of cells from their counters and observation counts."""
+    ae, be = np.asarray(alpha_entry, np.float64), np.asarray(beta_entry, np.float64)
+    ax, bx = np.asarray(alpha_exit, np.float64), np.asarray(beta_exit, np.float64)
+    obs = np.asarray(observations)
+    gate = float(t.min_observations)
+    # an unrevealed state keeps the prior rate 1 ("high")
+    le = np.where(be - 1.0 >= gate, ae / be, 1.0)
+    lx = np.where(bx - 1.0 >= gate, ax / bx, 1.0)
+    entry_zero = le < t.entry_static_free
+    entry_high = le >= t.entry_high
+    exit_zero = lx < t.exit_static_occupied
+    exit_low = lx < t.exit_low
+
+    out = np.full(np.shape(le), CellClass.SEMI_STATIC, np.uint8)
+    high_exit = ~exit_low
+    out[high_exit & entry_high] = CellClass.SENSOR_NOISE
+    out[high_exit & ~entry_high] = CellClass.DYNAMIC
+    out[high_exit & entry_zero] = CellClass.STATIC_FREE
+    out[exit_low & entry_high] = CellClass.SEMI_STATIC_OCCUPIED
+    out[exit_zero & entry_high] = CellClass.STATIC_OCCUPIED
+    out[obs < max(gate, 1.0)] = CellClass.UNKNOWN
+    return out

@@ -1,0 +1,231 @@
+"""The map's configuration: one typed, validated, JSON-serialisable object.
+
+Every field is flat (so that the CLI can offer each one as a flag) and has a unit in its
+docstring. ``MapConfig.paper()`` gives the values of Saarinen et al. (IROS 2012).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Literal
+
+from .errors import ConfigError
+
+__all__ = ["MapConfig"]
+
+Forgetting = Literal["at_limit", "every_update"]
+CountDtype = Literal["float32", "float64"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class MapConfig:
+    """Configuration of an :class:`imac.IMacMap`.
+
+    Geometry and sensing:
+        resolution: cell edge length in metres.
+        max_range: readings at or beyond this range (m) are no-hits; their beams clear
+            free space out to it (or to the scan's own ``range_max`` if shorter).
+
+    Recency weighting (SPEC 4, paper Eq. 15-16):
+        recency: enable recency weighting.
+        n_limit: observation limit of the active state's pair.
+        eta: forgetting factor of the inactive pair (closer to 1 forgets slower).
+        forgetting: when the inactive pair forgets. ``"at_limit"`` (default, the SPEC's
+            reading): only on updates where the active pair hit ``n_limit``.
+            ``"every_update"``: on every update of the active pair (the other reading of the
+            paper's text, "limit the active state, forget the inactive one").
+
+    Effective events (SPEC 5):
+        effective_events: weight an event by ``1 - exp(-d^2 / sigma^2)`` where ``d`` is the
+            distance to the nearest cell of this scan observed in the state being left.
+        effective_sigma: sigma in metres.
+        effective_radius: search radius for ``d`` in cells (the paper: two resolutions).
+
+    Queries:
+        min_observations: evidence gate (the paper's 100): fewer observations means unknown
+            for ``occupancy`` and ``classes``, and a state seen fewer times is "not revealed".
+        static_threshold: ``static_occupancy`` at or above this is occupied (100) in
+            ``static_map``, below it free (0); never-observed cells are unknown (-1).
+        last_state_prior: the current-occupancy prior, ``(0.2, 0.8)`` after an occupied
+            observation for the default 0.8.
+        activity_power_of_two: ``activity_N`` uses ``2**N`` steps (the authors' code) instead
+            of ``N`` (the paper's text).
+
+    Classes (SPEC 7; calibrated on simulated ground truth, see docs/EVALUATION.md):
+        entry_static_free: lambda_entry below this is "-> 0" (never/rarely becomes occupied).
+        entry_high: lambda_entry at or above this is "high".
+        exit_low: lambda_exit below this is "low".
+        exit_static_occupied: lambda_exit below this is "-> 0".
+
+    Baseline log-odds grid (OctoMap's defaults, in nats):
+        log_odds_hit, log_odds_miss: increments for an occupied / free observation.
+        log_odds_min, log_odds_max: clamping bounds.
+
+    Storage and safety:
+        count_dtype: dtype of the four counters (float32: 16 bytes per cell, exact counts
+            up to 2**24 observations per state; float64 for longer logs without recency).
+        max_cells: refuse to grow the map beyond this many cells (memory guard).
+    """
+
+    resolution: float = 0.05
+    max_range: float = 15.0
+    recency: bool = True
+    n_limit: float = 10000.0
+    eta: float = 2000.0 / 2001.0
+    forgetting: Forgetting = "at_limit"
+    effective_events: bool = False
+    effective_sigma: float = 0.1
+    effective_radius: int = 2
+    min_observations: int = 100
+    static_threshold: float = 0.6
+    last_state_prior: float = 0.8
+    activity_power_of_two: bool = False
+    entry_static_free: float = 0.002
+    entry_high: float = 0.25
+    exit_low: float = 0.05
+    exit_static_occupied: float = 0.002
+    log_odds_hit: float = 0.85
+    log_odds_miss: float = -0.4
+    log_odds_min: float = -2.0
+    log_odds_max: float = 3.5
+    count_dtype: CountDtype = "float32"
+    max_cells: int = 300_000_000
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name.startswith("_"):
+                continue
+            value = getattr(self, f.name)
+            kind = _FIELD_TYPES[f.name]
+            if kind is bool:
+                if not isinstance(value, bool):
+                    raise ConfigError(f"config field {f.name!r} must be true or false, got {value!r}")
+            elif kind is int:
+                if isinstance(value, bool) or not isinstance(value, int):
+                    if isinstance(value, float) and value.is_integer():
+                        object.__setattr__(self, f.name, int(value))
+                    else:
+                        raise ConfigError(f"config field {f.name!r} must be an integer, got {value!r}")
+            elif kind is float:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise ConfigError(f"config field {f.name!r} must be a number, got {value!r}")
+                object.__setattr__(self, f.name, float(value))
+                if not math.isfinite(float(value)):
+                    raise ConfigError(f"config field {f.name!r} must be finite, got {value!r}")
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
+        def need(cond: bool, msg: str) -> None:
+            if not cond:
+                raise ConfigError(msg)
+
+        need(self.resolution > 0, f"resolution must be > 0 m, got {self.resolution}")
+        need(self.max_range > 0, f"max_range must be > 0 m, got {self.max_range}")
+        need(self.max_range / self.resolution <= 1e6, "max_range / resolution is over 1e6 cells")
+        need(self.n_limit >= 1, f"n_limit must be >= 1, got {self.n_limit}")
+        need(0 < self.eta <= 1, f"eta must be in (0, 1], got {self.eta}")
+        need(self.forgetting in ("at_limit", "every_update"),
+             f"forgetting must be 'at_limit' or 'every_update', got {self.forgetting!r}")
+        need(self.effective_sigma > 0, f"effective_sigma must be > 0 m, got {self.effective_sigma}")
+        need(0 <= self.effective_radius <= 10,
+             f"effective_radius must be 0..10 cells, got {self.effective_radius}")
+        need(self.min_observations >= 0, "min_observations must be >= 0")
+        need(0.5 <= self.static_threshold < 1, "static_threshold must be in [0.5, 1)")
+        need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
+        for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied"):
+            need(0 <= getattr(self, name) <= 1, f"{name} must be in [0, 1]")
+        need(self.entry_static_free <= self.entry_high,
+             "entry_static_free must not exceed entry_high")
+        need(self.exit_static_occupied <= self.exit_low,
+             "exit_static_occupied must not exceed exit_low")
+        need(self.log_odds_hit > 0 > self.log_odds_miss,
+             "log_odds_hit must be > 0 and log_odds_miss < 0")
+        need(self.log_odds_min < 0 < self.log_odds_max, "log_odds_min < 0 < log_odds_max")
+        need(max(abs(self.log_odds_min), abs(self.log_odds_max)) < 30, "log-odds bounds too large")
+        need(self.count_dtype in ("float32", "float64"),
+             f"count_dtype must be 'float32' or 'float64', got {self.count_dtype!r}")
+        need(self.max_cells >= 1, "max_cells must be >= 1")
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> MapConfig:
+        """The values of the paper: 15 m range, recency with N_limit 10000, eta 2000/2001."""
+        base: dict[str, Any] = {
+            "resolution": 0.05,
+            "max_range": 15.0,
+            "recency": True,
+            "n_limit": 10000.0,
+            "eta": 2000.0 / 2001.0,
+            "effective_events": False,
+            "effective_sigma": 0.1,
+            "effective_radius": 2,
+            "min_observations": 100,
+            "static_threshold": 0.6,
+        }
+        base.update(overrides)
+        return cls(**base)
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> MapConfig:
+        """A named preset: ``default`` or ``paper``."""
+        if name == "paper":
+            return cls.paper(**overrides)
+        if name == "default":
+            return cls(**overrides)
+        raise ConfigError(f"unknown preset {name!r} (known: default, paper)")
+
+    def replace(self, **changes: Any) -> MapConfig:
+        """A copy with some fields changed (validated)."""
+        _check_names(changes)
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain JSON-able values."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if not f.name.startswith("_")}
+
+    def to_json(self) -> str:
+        """JSON text of :meth:`to_dict`, keys sorted."""
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MapConfig:
+        """Build from a mapping; unknown keys are an error."""
+        if not isinstance(data, dict):
+            raise ConfigError("a config must be a mapping of field names to values")
+        _check_names(data)
+        return cls(**data)
+
+    @classmethod
+    def from_json(cls, text: str) -> MapConfig:
+        """Build from JSON text written by :meth:`to_json`."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"config is not valid JSON: {exc}") from None
+        return cls.from_dict(data)
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        """Names of the public fields, in declaration order."""
+        return [f.name for f in fields(cls) if not f.name.startswith("_")]
+
+
+_FIELD_TYPES: dict[str, type] = {
+    "resolution": float, "max_range": float, "recency": bool, "n_limit": float, "eta": float,
+    "forgetting": str, "effective_events": bool, "effective_sigma": float,
+    "effective_radius": int, "min_observations": int, "static_threshold": float,
+"last_state_prior": float, "activity_power_of_two": bool,
+    "entry_static_free": float, "entry_high": float, "exit_low": float,
+    "exit_static_occupied": float, "log_odds_hit": float, "log_odds_miss": float,
+    "log_odds_min": float, "log_odds_max": float, "count_dtype": str, "max_cells": int,
+}
+
+
+def _check_names(data: dict[str, Any]) -> None:
+    unknown = sorted(set(data) - set(_FIELD_TYPES))
+    if unknown:
+        raise ConfigError(
+            f"unknown config field(s): {', '.join(unknown)} (known: {', '.join(_FIELD_TYPES)})"
+        )

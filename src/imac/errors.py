@@ -1,0 +1,25 @@
+"""The project's error types: known failures that the CLI turns into one-line messages."""
+
+from __future__ import annotations
+
+__all__ = ["ConfigError", "ImacError", "InputError", "MapFileError", "MapSizeError"]
+
+
+class ImacError(Exception):
+    """Base class of every error the CLI reports as one line (exit code 1)."""
+
+
+class ConfigError(ImacError, ValueError):
+    """A configuration value is out of range or of the wrong type."""
+
+
+class InputError(ImacError):
+    """A log, bag or scan cannot be read; the message names the file (and line)."""
+
+
+class MapFileError(ImacError):
+    """A map file is missing, not a map, of an unknown version or inconsistent."""
+
+
+class MapSizeError(ImacError):
+    """A scan asked the map to grow beyond the configured cell budget."""

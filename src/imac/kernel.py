@@ -1,0 +1,315 @@
+"""The hot path: numba kernels that integrate scans into the cell state (SPEC 0, 3, 4, 5).
+
+Three steps, all serial and compiled once (``cache=True``):
+
+1. :func:`prepare_beams` applies the beam rules of SPEC 3 (drop / hit / no-hit, cut at the
+   limit) and computes every endpoint and the cell bounding box a batch of scans touches, so
+   the caller can grow the window before anything is written.
+2. :func:`trace_beam` is the one exact grid traversal (Amanatides and Woo, 2-D): it lists the
+   flat indices of the cells a segment passes through, sensor cell first, endpoint cell last.
+3. :func:`integrate_prepared` traverses every beam of a scan, de-duplicates the scan's
+   observations (one per cell, occupied wins) in a scratch byte array, then applies the update
+   rule, recency weighting and effective events to each observed cell, writing the update inline
+   (a helper taking the count arrays in the inner loop was measured 5-7x slower).
+
+Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
+plain-Python mirror in :mod:`imac.reference` follows the same operation order so that the two
+agree bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = [
+    "BEAM_DROP",
+    "BEAM_HIT",
+    "BEAM_NOHIT",
+    "integrate_prepared",
+    "prepare_beams",
+    "trace_beam",
+    "traverse_only",
+]
+
+BEAM_DROP = 0
+BEAM_HIT = 1
+BEAM_NOHIT = 2
+
+_JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+@nb.njit(**_JIT)
+def prepare_beams(poses, offsets, angles, ranges, range_min, limit, resolution, ex, ey, kind):
+    """Classify beams and compute endpoints; return the touched cell box and the largest scan.
+
+    Args:
+        poses: ``(K, 3)`` sensor poses (m, m, rad).
+        offsets: ``(K + 1,)`` int64; beams of scan ``k`` are ``offsets[k]:offsets[k+1]``.
+        angles, ranges: ``(B,)`` beam bearings (rad, sensor frame) and ranges (m).
+        range_min, limit: ``(K,)`` per-scan minimum range and no-hit limit (m).
+        resolution: cell size (m).
+        ex, ey, kind: ``(B,)`` outputs: endpoint (m) and BEAM_DROP / BEAM_HIT / BEAM_NOHIT.
+
+    Returns:
+        ``(imin, imax, jmin, jmax, max_steps)``: the inclusive lattice box of every sensor cell
+        and endpoint cell of kept beams, and the largest per-scan sum of traversal lengths
+        (an upper bound of the cells one scan observes). An empty batch gives ``imin > imax``.
+    """
+    imin = np.int64(2**62)
+    jmin = np.int64(2**62)
+    imax = -np.int64(2**62)
+    jmax = -np.int64(2**62)
+    max_steps = np.int64(0)
+    for k in range(poses.shape[0]):
+        x = poses[k, 0]
+        y = poses[k, 1]
+        th = poses[k, 2]
+        ci = np.int64(math.floor(x / resolution))
+        cj = np.int64(math.floor(y / resolution))
+        steps = np.int64(0)
+        used = False
+        for b in range(offsets[k], offsets[k + 1]):
+            r = ranges[b]
+            if not (r >= range_min[k]) or r < 0.0:
+                kind[b] = BEAM_DROP
+                ex[b] = x
+                ey[b] = y
+                continue
+            if r >= limit[k]:
+                r = limit[k]
+                kind[b] = BEAM_NOHIT
+            else:
+                kind[b] = BEAM_HIT
+            a = th + angles[b]
+            px = x + r * math.cos(a)
+            py = y + r * math.sin(a)
+            ex[b] = px
+            ey[b] = py
+            ei = np.int64(math.floor(px / resolution))
+            ej = np.int64(math.floor(py / resolution))
+            imin = min(imin, ei)
+            imax = max(imax, ei)
+            jmin = min(jmin, ej)
+            jmax = max(jmax, ej)
+            steps += abs(ei - ci) + abs(ej - cj) + 1
+            used = True
+        if used:
+            imin = min(imin, ci)
+            imax = max(imax, ci)
+            jmin = min(jmin, cj)
+            jmax = max(jmax, cj)
+        max_steps = max(max_steps, steps)
+    return imin, imax, jmin, jmax, max_steps
+
+
+@nb.njit(**_JIT)
+def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
+    """Append the flat indices of the cells the segment ``(x0, y0) -> (x1, y1)`` passes through.
+
+    Exact 2-D grid traversal in lattice coordinates ``u = x / resolution``: the sensor's cell
+    first, the endpoint's cell last, each step to a 4-neighbour. Where the segment passes
+    exactly through a cell corner the x step is taken first. The number of steps is fixed by the
+    two end cells, so the walk always ends in the endpoint's cell whatever the rounding.
+
+    Args:
+        x0, y0, x1, y1: segment ends in metres (the window must hold both end cells).
+        resolution: cell size (m); ``i0, j0``: the window's origin cell; ``width``: its columns.
+        out: int64 buffer; indices are written from position ``n``.
+
+    Returns:
+        The new fill position of ``out``.
+    """
+    u0 = x0 / resolution
+    v0 = y0 / resolution
+    u1 = x1 / resolution
+    v1 = y1 / resolution
+    ci = np.int64(math.floor(u0))
+    cj = np.int64(math.floor(v0))
+    ei = np.int64(math.floor(u1))
+    ej = np.int64(math.floor(v1))
+    rx = abs(ei - ci)
+    ry = abs(ej - cj)
+    dx = u1 - u0
+    dy = v1 - v0
+    if dx > 0.0:
+        sx = 1
+        tmx = ((ci + 1) - u0) / dx
+        tdx = 1.0 / dx
+    elif dx < 0.0:
+        sx = -1
+        tmx = (ci - u0) / dx
+        tdx = -1.0 / dx
+    else:
+        sx = 0
+        tmx = math.inf
+        tdx = math.inf
+    if dy > 0.0:
+        sy = 1
+        tmy = ((cj + 1) - v0) / dy
+        tdy = 1.0 / dy
+    elif dy < 0.0:
+        sy = -1
+        tmy = (cj - v0) / dy
+        tdy = -1.0 / dy
+    else:
+        sy = 0
+        tmy = math.inf
+        tdy = math.inf
+    idx = (cj - j0) * width + (ci - i0)
+    out[n] = idx
+    n += 1
+    for _ in range(rx + ry):
+        if rx > 0 and (ry == 0 or tmx <= tmy):
+            idx += sx
+            tmx += tdx
+            rx -= 1
+        else:
+            idx += sy * width
+            tmy += tdy
+            ry -= 1
+        out[n] = idx
+        n += 1
+    return n
+
+
+@nb.njit(**_JIT)
+def integrate_prepared(
+    alpha_entry, beta_entry, alpha_exit, beta_exit, last_state, observations, log_odds,
+    mark, touched, beam_cells,
+    i0, j0, width, height, resolution,
+    poses, offsets, ex, ey, kind,
+    recency, n_limit, eta, forget_every_update,
+    effective, sigma, radius,
+    lo_hit, lo_miss, lo_min, lo_max,
+):
+    """Integrate prepared scans into the flat cell-state arrays, in order.
+
+    Args:
+        alpha_entry, beta_entry, alpha_exit, beta_exit: flat float32/float64 counters.
+        last_state: flat int8, -1 unknown / 0 free / 1 occupied.
+        observations: flat uint32, observations per cell (recency does not shrink it).
+        log_odds: flat int16, the baseline clamped log-odds grid fed the same observations,
+            in fixed point (units of 1/1000 nat; see :data:`imac.state.LOG_ODDS_SCALE`).
+        mark: flat uint8 scratch, all zero on entry and on return (1 free, 2 occupied).
+        touched: int64 scratch of at least the largest per-scan step count.
+        beam_cells: int64 scratch of at least the longest beam's cell count.
+        i0, j0, width, height, resolution: the window.
+        poses, offsets, ex, ey, kind: as produced by :func:`prepare_beams`.
+        recency, n_limit, eta, forget_every_update: recency weighting (SPEC 4).
+        effective, sigma, radius: effective events (SPEC 5), sigma in m, radius in cells.
+        lo_hit, lo_miss, lo_min, lo_max: baseline log-odds increments and clamps (int, fixed
+            point like ``log_odds``).
+
+    Returns:
+        The number of cell observations applied.
+    """
+    total = np.int64(0)
+    sigma2 = sigma * sigma
+    r2max = radius * radius
+    res2 = resolution * resolution
+    for k in range(poses.shape[0]):
+        sxm = poses[k, 0]
+        sym = poses[k, 1]
+        n = np.int64(0)
+        for b in range(offsets[k], offsets[k + 1]):
+            kb = kind[b]
+            if kb == BEAM_DROP:
+                continue
+            m = trace_beam(sxm, sym, ex[b], ey[b], resolution, i0, j0, width, beam_cells, 0)
+            for t in range(m - 1):
+                c = beam_cells[t]
+                if mark[c] == 0:
+                    mark[c] = 1
+                    touched[n] = c
+                    n += 1
+            c = beam_cells[m - 1]
+            o = 2 if kb == BEAM_HIT else 1
+            if mark[c] == 0:
+                touched[n] = c
+                n += 1
+            if o > mark[c]:
+                mark[c] = o
+        total += n
+        for t in range(n):
+            c = touched[t]
+            o = mark[c] - 1
+            s = last_state[c]
+            observations[c] += 1
+            if o == 1:
+                lo = log_odds[c] + lo_hit
+            else:
+                lo = log_odds[c] + lo_miss
+            log_odds[c] = min(max(lo, lo_min), lo_max)
+            if s >= 0:
+                w = 1.0
+                if effective and o != s:
+                    # nearest cell of this scan observed in the state being left (mark s + 1)
+                    row = c // width
+                    col = c - row * width
+                    best = r2max + 1
+                    for di in range(-radius, radius + 1):
+                        rr = row + di
+                        if rr < 0 or rr >= height:
+                            continue
+                        for dj in range(-radius, radius + 1):
+                            cc = col + dj
+                            d2 = di * di + dj * dj
+                            if cc < 0 or cc >= width or d2 == 0 or d2 > r2max:
+                                continue
+                            if mark[rr * width + cc] == s + 1 and d2 < best:
+                                best = d2
+                    if best <= r2max:
+                        w = 1.0 - math.exp(-(best * res2) / sigma2)
+                if s == 0:
+                    bn = beta_entry[c] + 1.0
+                    an = alpha_entry[c] + w if o == 1 else alpha_entry[c] + 0.0
+                    forget = recency and forget_every_update
+                    if recency and bn > n_limit:
+                        an = an * n_limit / bn
+                        bn = n_limit
+                        forget = True
+                    alpha_entry[c] = an
+                    beta_entry[c] = bn
+                    if forget:
+                        alpha_exit[c] = 1.0 + (alpha_exit[c] - 1.0) * eta
+                        beta_exit[c] = 1.0 + (beta_exit[c] - 1.0) * eta
+                else:
+                    bn = beta_exit[c] + 1.0
+                    an = alpha_exit[c] + w if o == 0 else alpha_exit[c] + 0.0
+                    forget = recency and forget_every_update
+                    if recency and bn > n_limit:
+                        an = an * n_limit / bn
+                        bn = n_limit
+                        forget = True
+                    alpha_exit[c] = an
+                    beta_exit[c] = bn
+                    if forget:
+                        alpha_entry[c] = 1.0 + (alpha_entry[c] - 1.0) * eta
+                        beta_entry[c] = 1.0 + (beta_entry[c] - 1.0) * eta
+            last_state[c] = o
+        for t in range(n):
+            mark[touched[t]] = 0
+    return total
+
+
+@nb.njit(**_JIT)
+def traverse_only(touched_bytes, beam_cells, i0, j0, width, resolution, poses, offsets, ex, ey,
+                  kind):
+    """Benchmark ceiling: the same traversal, one byte written per traversed cell, nothing else.
+
+    Returns the number of cells traversed.
+    """
+    total = np.int64(0)
+    for k in range(poses.shape[0]):
+        for b in range(offsets[k], offsets[k + 1]):
+            if kind[b] == BEAM_DROP:
+                continue
+            m = trace_beam(poses[k, 0], poses[k, 1], ex[b], ey[b], resolution, i0, j0, width,
+                           beam_cells, 0)
+            for t in range(m):
+                touched_bytes[beam_cells[t]] = 1
+            total += m
+    return total

@@ -1,0 +1,432 @@
+"""``IMacMap``: the public face of the model: integrate scans, answer layer queries, save/load.
+
+Data flow: scans -> :func:`imac.kernel.prepare_beams` (beam rules, endpoints, bounding box) ->
+window growth (:mod:`imac.geometry`) -> :func:`imac.kernel.integrate_prepared` (traversal and
+counting into :class:`imac.state.CellState`) -> :mod:`imac.queries` / :mod:`imac.classes` on
+demand, through :meth:`IMacMap.layer`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from . import kernel, queries
+from .classes import CLASS_NAMES, ClassThresholds, classify
+from .config import MapConfig
+from .errors import MapSizeError
+from .geometry import GridWindow, grown_window, window_for_cells
+from .mapfile import load_map, save_map
+from .scan import Scan
+from .state import LOG_ODDS_SCALE, CellState
+
+__all__ = ["LAYER_NAMES", "CellChain", "IMacMap"]
+
+LAYER_NAMES = (
+    "lambda_entry",
+    "lambda_exit",
+    "stationary_occupied",
+    "static_occupancy",
+    "static_map",
+    "occupancy",
+    "classes",
+    "activity_<N>",
+    "observations",
+    "log_odds_occupancy",
+    "baseline_map",
+    "last_state",
+    "alpha_entry",
+    "beta_entry",
+    "alpha_exit",
+    "beta_exit",
+    "revealed_free",
+    "revealed_occupied",
+    "dynamics_cost",
+)
+"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
+
+_ACTIVITY = re.compile(r"^activity_(\d+)$")
+_BATCH_BEAMS = 1 << 18
+
+
+@dataclass(frozen=True)
+class CellChain:
+    """The Markov chain of one cell, with its queries (rates are per scan)."""
+
+    row: int
+    col: int
+    lambda_entry: float
+    lambda_exit: float
+    observations: int
+    observations_free: float
+    observations_occupied: float
+    last_state: int
+    class_code: int
+
+    @property
+    def class_name(self) -> str:
+        """Human name of the functional class."""
+        return CLASS_NAMES[self.class_code]
+
+    def transition_matrix(self) -> np.ndarray:
+        """The 2x2 transition matrix (row 0: from free)."""
+        return queries.transition_matrix(self.lambda_entry, self.lambda_exit)
+
+    def stationary(self) -> np.ndarray:
+        """Stationary distribution ``(P(free), P(occupied))``."""
+        return queries.stationary_distribution(self.lambda_entry, self.lambda_exit)
+
+    def predict(self, n: int, start: npt.ArrayLike | None = None) -> np.ndarray:
+        """Distribution after ``n`` scans from ``start`` (default: the last observed state)."""
+        if start is None:
+            start = [0.0, 1.0] if self.last_state == 1 else [1.0, 0.0]
+        return queries.predict(start, self.lambda_entry, self.lambda_exit, n)
+
+    def steps_to_converge(self, eps: float = 0.01) -> float:
+        """Scans until ``(1, 0) P^k`` lies within ``eps`` of stationary (inf: never)."""
+        return float(queries.steps_to_converge(self.lambda_entry, self.lambda_exit, eps))
+
+
+class IMacMap:
+    """An iMac occupancy grid map: every cell a two-state Markov chain learned by counting.
+
+    Example:
+        >>> from imac import IMacMap, MapConfig, Scan
+        >>> m = IMacMap(MapConfig(resolution=0.1))
+        >>> m.integrate(Scan(time=0.0, pose=(0.0, 0.0, 0.0), angles=[0.0], ranges=[1.0]))
+        >>> m.layer("observations").sum()
+        11
+    """
+
+    def __init__(self, config: MapConfig | None = None) -> None:
+        self.config = config if config is not None else MapConfig()
+        self._state = CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
+                                      self.config.count_dtype)
+        self._mark = np.zeros(0, np.uint8)
+        self._touched = np.zeros(0, np.int64)
+        self._beam_cells = np.zeros(0, np.int64)
+        self.n_scans = 0
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def state(self) -> CellState:
+        """The cell state (arrays are live; treat as read-only)."""
+        return self._state
+
+    @property
+    def window(self) -> GridWindow:
+        """The window of the lattice the map holds."""
+        return self._state.window
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Grid shape ``(rows, cols)``."""
+        return self._state.window.shape
+
+    @property
+    def resolution(self) -> float:
+        """Cell size in metres."""
+        return self.config.resolution
+
+    @property
+    def origin_cell(self) -> tuple[int, int]:
+        """Lattice cell ``(i0, j0)`` of array index ``[0, 0]``."""
+        return (self.window.i0, self.window.j0)
+
+    @property
+    def origin(self) -> tuple[float, float]:
+        """World position (m) of the lower-left corner of cell ``[0, 0]``."""
+        return self.window.origin
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(x_min, x_max, y_min, y_max)`` in metres."""
+        return self.window.extent
+
+    def row_col(self, x: float, y: float) -> tuple[int, int]:
+        """Array index ``(row, col)`` of the cell holding world point ``(x, y)`` (m)."""
+        r, c = self.window.row_col(x, y)
+        return int(r), int(c)
+
+    # --------------------------------------------------------------- integration
+    def integrate(self, scan: Scan) -> None:
+        """Integrate one scan: one Markov step for every cell it observes."""
+        self.integrate_many((scan,))
+
+    def integrate_many(self, scans: Iterable[Scan]) -> int:
+        """Integrate scans in order (batched for speed); return the number integrated."""
+        count = 0
+        for batch in _batches(scans, _BATCH_BEAMS):
+            poses = np.array([s.pose for s in batch], dtype=np.float64)
+            offsets = np.zeros(len(batch) + 1, np.int64)
+            np.cumsum([s.n_beams for s in batch], out=offsets[1:])
+            angles = np.concatenate([s.angles for s in batch])
+            ranges = np.concatenate([s.ranges for s in batch])
+            rmin = np.array([s.range_min for s in batch], dtype=np.float64)
+            rmax = np.array([s.range_max for s in batch], dtype=np.float64)
+            self.integrate_arrays(poses, offsets, angles, ranges, rmin, rmax)
+            count += len(batch)
+        return count
+
+    def integrate_arrays(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                         ranges: np.ndarray, range_min: np.ndarray,
+                         range_max: np.ndarray) -> None:
+        """Integrate a packed batch of scans (the fast path that readers may call directly).
+
+        Args:
+            poses: ``(K, 3)`` sensor poses (m, m, rad), finite.
+            offsets: ``(K + 1,)`` int64 beam offsets; scan ``k`` owns ``offsets[k]:offsets[k+1]``.
+            angles, ranges: ``(B,)`` float64 beam bearings (rad) and ranges (m).
+            range_min, range_max: ``(K,)`` per-scan sensor limits (m).
+        """
+        cfg = self.config
+        poses = np.ascontiguousarray(poses, np.float64)
+        offsets = np.ascontiguousarray(offsets, np.int64)
+        angles = np.ascontiguousarray(angles, np.float64)
+        ranges = np.ascontiguousarray(ranges, np.float64)
+        range_min = np.ascontiguousarray(range_min, np.float64)
+        limit = np.minimum(np.ascontiguousarray(range_max, np.float64), cfg.max_range)
+        k = poses.shape[0]
+        if k == 0:
+            return
+        if not np.all(np.isfinite(poses)):
+            bad = int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])
+            raise ValueError(f"scan {self.n_scans + bad}: pose is not finite")
+        nb = ranges.shape[0]
+        ex = np.empty(nb)
+        ey = np.empty(nb)
+        kind = np.empty(nb, np.int8)
+        imin, imax, jmin, jmax, max_steps = kernel.prepare_beams(
+            poses, offsets, angles, ranges, range_min, limit, cfg.resolution, ex, ey, kind)
+        if imin > imax:  # nothing kept
+            self.n_scans += k
+            return
+        self._ensure_window(imin, imax, jmin, jmax, poses, offsets, angles, ranges, range_min,
+                            limit)
+        w = self.window
+        need_touched = min(int(max_steps), w.n_cells)
+        if self._touched.size < need_touched:
+            self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
+        need_beam = 2 * math.ceil(float(limit.max()) / cfg.resolution) + 4
+        if self._beam_cells.size < need_beam:
+            self._beam_cells = np.empty(need_beam, np.int64)
+        st = self._state
+        kernel.integrate_prepared(
+            st.alpha_entry.reshape(-1), st.beta_entry.reshape(-1),
+            st.alpha_exit.reshape(-1), st.beta_exit.reshape(-1),
+            st.last_state.reshape(-1), st.observations.reshape(-1), st.log_odds.reshape(-1),
+            self._mark, self._touched, self._beam_cells,
+            w.i0, w.j0, w.width, w.height, cfg.resolution,
+            poses, offsets, ex, ey, kind,
+            cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
+            cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
+            *_log_odds_params(cfg),
+        )
+        self.n_scans += k
+
+    def _ensure_window(self, imin: int, imax: int, jmin: int, jmax: int, *batch: np.ndarray
+                       ) -> None:
+        w = self.window
+        if w.contains_cells(imin, imax, jmin, jmax):
+            return
+        new = grown_window(w, imin, imax, jmin, jmax)
+        budget = self.config.max_cells
+        if new.n_cells > budget:
+            # trim the slack first; refuse only if the exact box itself is too large
+            lo_i, hi_i = min(imin, w.i0) if w.width else imin, max(imax, w.i0 + w.width - 1)
+            lo_j, hi_j = min(jmin, w.j0) if w.width else jmin, max(jmax, w.j0 + w.height - 1)
+            new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
+            if new.n_cells > budget:
+                self._raise_budget(*batch)
+        self._state = self._state.moved_to(new)
+        self._mark = np.zeros(new.n_cells, np.uint8)
+
+    def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                      ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
+        w = self.window
+        box = (w.i0, w.i0 + w.width - 1, w.j0, w.j0 + w.height - 1) if w.width else None
+        res = self.config.resolution
+        for k in range(poses.shape[0]):
+            a, b = int(offsets[k]), int(offsets[k + 1])
+            n = b - a
+            ex, ey, kind = np.empty(n), np.empty(n), np.empty(n, np.int8)
+            i0, i1, j0, j1, _ = kernel.prepare_beams(
+                poses[k:k + 1], np.array([0, n], np.int64), angles[a:b], ranges[a:b],
+                range_min[k:k + 1], limit[k:k + 1], res, ex, ey, kind)
+            if i0 > i1:
+                continue
+            box = (i0, i1, j0, j1) if box is None else (
+                min(box[0], i0), max(box[1], i1), min(box[2], j0), max(box[3], j1))
+            cells = (box[1] - box[0] + 1) * (box[3] - box[2] + 1)
+            if cells > self.config.max_cells:
+                x, y, th = poses[k]
+                raise MapSizeError(
+                    f"scan {self.n_scans + k} (pose x={x:.6g} m, y={y:.6g} m, theta={th:.6g}) "
+                    f"would grow the map to {box[1] - box[0] + 1} x {box[3] - box[2] + 1} = "
+                    f"{cells:,} cells, over the budget max_cells={self.config.max_cells:,}"
+                )
+        raise MapSizeError(f"map would exceed max_cells={self.config.max_cells:,}")
+
+    def cropped(self, margin: int = 1) -> IMacMap:
+        """A copy holding only the bounding box of observed cells plus ``margin`` cells."""
+        out = IMacMap(self.config)
+        out.n_scans = self.n_scans
+        box = self._state.observed_box()
+        if box is None:
+            return out
+        imin, imax, jmin, jmax = box
+        win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
+                               self.resolution)
+        out._state = self._state.moved_to(win)
+        out._mark = np.zeros(win.n_cells, np.uint8)
+        return out
+
+    # ------------------------------------------------------------------- queries
+    def rates(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lambda_entry, lambda_exit)`` of every cell (float64, prior 1 where unobserved)."""
+        st = self._state
+        return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
+
+    def layer(self, name: str) -> np.ndarray:
+        """A grid-shaped layer by name (see :data:`LAYER_NAMES`); unknown float cells are NaN.
+
+        Rates and probabilities are per scan and dimensionless; ``static_map`` and
+        ``baseline_map`` are int8 0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes
+        of :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
+        0..100 (how dynamic a cell is, -1 unknown).
+        """
+        st = self._state
+        cfg = self.config
+        seen = st.observations > 0
+        gated = st.observations >= max(cfg.min_observations, 1)
+
+        def masked(a: np.ndarray, where: np.ndarray = seen) -> np.ndarray:
+            return np.where(where, a, np.nan)
+
+        if name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit"):
+            return getattr(st, name).astype(np.float64)
+        if name == "observations":
+            return st.observations.copy()
+        if name == "last_state":
+            return st.last_state.copy()
+        if name == "revealed_free":
+            return (st.beta_entry - 1.0) >= cfg.min_observations
+        if name == "revealed_occupied":
+            return (st.beta_exit - 1.0) >= cfg.min_observations
+        if name == "log_odds_occupancy":
+            return masked(queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE))
+        if name == "baseline_map":
+            p = queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE)
+            return _trinary(p, seen, 0.65, 0.196)
+        if name == "classes":
+            return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                            st.observations, ClassThresholds.from_config(cfg))
+        le, lx = self.rates()
+        if name == "lambda_entry":
+            return masked(le)
+        if name == "lambda_exit":
+            return masked(lx)
+        if name == "stationary_occupied":
+            return masked(queries.stationary_distribution(le, lx)[..., 1])
+        if name == "static_occupancy":
+            return masked(queries.static_occupancy(le, lx))
+        if name == "static_map":
+            p = queries.static_occupancy(le, lx)
+            out = np.where(p >= cfg.static_threshold, 100, 0).astype(np.int8)
+            out[~seen] = -1
+            return out
+        if name == "occupancy":
+            cur = queries.current_occupancy(st.last_state, le, lx, cfg.last_state_prior)
+            return masked(cur, gated)
+        if name == "dynamics_cost":
+            return self._dynamics_cost(le, lx, gated)
+        match = _ACTIVITY.match(name)
+        if match:
+            n = int(match.group(1))
+            steps = 2.0**n if cfg.activity_power_of_two else float(n)
+            return masked(queries.activity(le, lx, steps))
+        raise KeyError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
+
+    def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
+        """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
+
+        The expected state changes per scan at stationarity, ``2 le lx / (le + lx)``, on a log
+        scale from 1e-4 (0) to 1e-1 (100); static cells (either state unrevealed, i.e. a prior
+        rate) score 0. -1 where the evidence gate is not met.
+        """
+        st = self._state
+        revealed = ((st.beta_entry - 1.0) >= self.config.min_observations) & (
+            (st.beta_exit - 1.0) >= 1.0)
+        changes = 2.0 * le * lx / (le + lx)
+        score = np.clip((np.log10(changes) + 4.0) / 3.0, 0.0, 1.0) * 100.0
+        score = np.where(revealed, score, 0.0)
+        out = np.rint(score).astype(np.int8)
+        out[~gated] = -1
+        return out
+
+    def cell(self, x: float, y: float) -> CellChain:
+        """The chain of the cell holding world point ``(x, y)`` (m)."""
+        row, col = self.row_col(x, y)
+        h, w = self.shape
+        if not (0 <= row < h and 0 <= col < w):
+            raise IndexError(f"point ({x}, {y}) m lies outside the map extent {self.extent}")
+        st = self._state
+        ae, be = float(st.alpha_entry[row, col]), float(st.beta_entry[row, col])
+        ax, bx = float(st.alpha_exit[row, col]), float(st.beta_exit[row, col])
+        code = int(self.layer("classes")[row, col])
+        return CellChain(row, col, ae / be, ax / bx, int(st.observations[row, col]), be - 1.0,
+                         bx - 1.0, int(st.last_state[row, col]), code)
+
+    # ---------------------------------------------------------------------- files
+    def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> None:
+        """Write the map to a ``.npz`` file atomically (see :mod:`imac.mapfile`)."""
+        save_map(path, self._state, self.config, self.n_scans, compress=compress)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> IMacMap:
+        """Read a map written by :meth:`save` (validated; no pickle)."""
+        state, config, n_scans = load_map(path)
+        if state.alpha_entry.dtype.name != config.count_dtype:
+            config = config.replace(count_dtype=state.alpha_entry.dtype.name)
+        m = cls(config)
+        m._state = state
+        m._mark = np.zeros(state.window.n_cells, np.uint8)
+        m.n_scans = n_scans
+        return m
+
+    def __repr__(self) -> str:
+        h, w = self.shape
+        return (f"IMacMap({w}x{h} cells at {self.resolution} m, origin {self.origin}, "
+                f"{self.n_scans} scans)")
+
+
+def _log_odds_params(cfg: MapConfig) -> tuple[int, int, int, int]:
+    s = LOG_ODDS_SCALE
+    return (round(cfg.log_odds_hit * s), round(cfg.log_odds_miss * s),
+            round(cfg.log_odds_min * s), round(cfg.log_odds_max * s))
+
+
+def _trinary(p: np.ndarray, seen: np.ndarray, occ: float, free: float) -> np.ndarray:
+    out = np.full(p.shape, -1, np.int8)
+    out[seen & (p >= occ)] = 100
+    out[seen & (p <= free)] = 0
+    return out
+
+
+def _batches(scans: Iterable[Scan], max_beams: int) -> Iterator[list[Scan]]:
+    batch: list[Scan] = []
+    beams = 0
+    for s in scans:
+        batch.append(s)
+        beams += s.n_beams
+        if beams >= max_beams:
+            yield batch
+            batch, beams = [], 0
+    if batch:
+        yield batch

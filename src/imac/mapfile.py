@@ -1,0 +1,169 @@
+"""The map file: a versioned ``.npz`` readable with numpy alone (no pickle), written atomically.
+
+Keys (arrays are ``[row, col]``, row 0 at the bottom):
+
+==================  ===========================  ==========================================
+key                 dtype / shape                meaning
+==================  ===========================  ==========================================
+alpha_entry ...     float32|float64 ``[H, W]``    the four iMac counters (SPEC 1)
+last_state          int8 ``[H, W]``               -1 unknown, 0 free, 1 occupied
+observations        uint32 ``[H, W]``             observations per cell
+log_odds            int16 ``[H, W]``              baseline log-odds, ``nats * log_odds_scale``
+log_odds_scale      float64 scalar                fixed-point scale of ``log_odds``
+origin_cell         int64 ``[2]``                 lattice cell ``[i0, j0]`` of array ``[0, 0]``
+resolution          float64 scalar                cell size in metres
+n_scans             int64 scalar                  scans integrated
+format_version      int64 scalar                  this module's :data:`FORMAT_VERSION`
+config              str scalar                    the :class:`MapConfig` as JSON
+==================  ===========================  ==========================================
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import MapConfig
+from .errors import ConfigError, MapFileError
+from .geometry import GridWindow
+from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
+
+__all__ = ["FORMAT_VERSION", "atomic_write", "load_map", "save_map"]
+
+FORMAT_VERSION = 1
+
+_DTYPES: dict[str, tuple[str, ...]] = {
+    "alpha_entry": ("float32", "float64"),
+    "beta_entry": ("float32", "float64"),
+    "alpha_exit": ("float32", "float64"),
+    "beta_exit": ("float32", "float64"),
+    "last_state": ("int8",),
+    "observations": ("uint32",),
+    "log_odds": ("int16",),
+}
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
+    """Open a temporary file beside ``path``; on success fsync it and rename it over ``path``.
+
+    A crash at any moment leaves either the old file or the complete new one, never a part.
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+        with contextlib.suppress(OSError):
+            dfd = os.open(folder, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
+             *, compress: bool = True) -> None:
+    """Write a map file atomically (see the module docstring for its keys)."""
+    w = state.window
+    payload: dict[str, np.ndarray] = dict(state.arrays())
+    payload.update(
+        log_odds_scale=np.float64(LOG_ODDS_SCALE),
+        origin_cell=np.array([w.i0, w.j0], dtype=np.int64),
+        resolution=np.float64(w.resolution),
+        n_scans=np.int64(n_scans),
+        format_version=np.int64(FORMAT_VERSION),
+        config=np.array(config.to_json()),
+    )
+    writer = np.savez_compressed if compress else np.savez
+    with atomic_write(path) as fh:
+        writer(fh, **payload)
+
+
+def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
+    """Read and validate a map file; return ``(state, config, n_scans)``.
+
+    Raises:
+        MapFileError: the file is missing, not a map, of another version, or inconsistent.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise MapFileError(f"{p}: no such map file")
+    try:
+        with np.load(p, allow_pickle=False) as npz:
+            data = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
+    if "format_version" not in data:
+        raise MapFileError(f"{p}: not an imac map file (no format_version)")
+    version = _scalar(p, data, "format_version", np.integer)
+    if version != FORMAT_VERSION:
+        newer = " (written by a newer imac)" if version > FORMAT_VERSION else ""
+        raise MapFileError(
+            f"{p}: map format version {version}{newer} is not supported "
+            f"(this imac reads version {FORMAT_VERSION})"
+        )
+    missing = [k for k in (*_DTYPES, "origin_cell", "resolution", "config") if k not in data]
+    if missing:
+        raise MapFileError(f"{p}: map file lacks {', '.join(missing)}")
+    shape = data["alpha_entry"].shape
+    if len(shape) != 2:
+        raise MapFileError(f"{p}: alpha_entry must be 2-D, got shape {shape}")
+    for name, allowed in _DTYPES.items():
+        arr = data[name]
+        if arr.dtype.name not in allowed:
+            raise MapFileError(f"{p}: {name} has dtype {arr.dtype}, expected {' or '.join(allowed)}")
+        if arr.shape != shape:
+            raise MapFileError(f"{p}: {name} has shape {arr.shape}, expected {shape}")
+    if len({data[n].dtype for n in COUNTER_NAMES}) != 1:
+        raise MapFileError(f"{p}: the four counters must share one dtype")
+    origin = data["origin_cell"]
+    if origin.shape != (2,) or not np.issubdtype(origin.dtype, np.integer):
+        raise MapFileError(f"{p}: origin_cell must be two integers")
+    resolution = float(_scalar(p, data, "resolution", np.floating))
+    try:
+        config = MapConfig.from_json(str(data["config"]))
+    except ConfigError as exc:
+        raise MapFileError(f"{p}: bad config in map file: {exc}") from None
+    if not np.isclose(config.resolution, resolution, rtol=0, atol=1e-12):
+        raise MapFileError(f"{p}: resolution {resolution} disagrees with its config")
+    if "log_odds_scale" in data and float(data["log_odds_scale"]) != LOG_ODDS_SCALE:
+        raise MapFileError(f"{p}: log_odds_scale {float(data['log_odds_scale'])} unsupported")
+    _check_values(p, data)
+    n_scans = int(_scalar(p, data, "n_scans", np.integer)) if "n_scans" in data else 0
+    window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
+    state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
+    return state, config, n_scans
+
+
+def _scalar(p: Path, data: dict[str, np.ndarray], key: str, kind: type) -> Any:
+    arr = data[key]
+    if arr.shape != () or not np.issubdtype(arr.dtype, kind):
+        raise MapFileError(f"{p}: {key} must be a scalar of kind {kind.__name__}")
+    return arr.item()
+
+
+def _check_values(p: Path, data: dict[str, np.ndarray]) -> None:
+    for name in COUNTER_NAMES:
+        arr = data[name]
+        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise MapFileError(f"{p}: {name} holds non-finite or non-positive counts")
+    last = data["last_state"]
+    if np.any((last < -1) | (last > 1)):
+        raise MapFileError(f"{p}: last_state holds values outside -1, 0, 1")
+    if np.any((data["observations"] == 0) & (last != -1)):
+        raise MapFileError(f"{p}: cells with a last state but no observation")
