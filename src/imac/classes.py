@@ -16,7 +16,8 @@ code  class                                      lambda_exit  lambda_entry
 ====  =========================================  ===========  ============
 
 "-> 0" and "low" are told apart by their own thresholds (``entry_static_free`` and
-``exit_static_occupied``); see docs/EVALUATION.md for how the defaults were calibrated.
+``exit_static_occupied``), or by the state having been observed, revealed, with fewer than
+``min_events`` changes out of it; see docs/EVALUATION.md for how the defaults were calibrated.
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ class ClassThresholds:
     exit_low: float
     exit_static_occupied: float
     min_observations: int
+    min_events: float = 1.0
 
     @classmethod
     def from_config(cls, config: object) -> ClassThresholds:
@@ -82,6 +84,7 @@ class ClassThresholds:
             exit_low=config.exit_low,  # type: ignore[attr-defined]
             exit_static_occupied=config.exit_static_occupied,  # type: ignore[attr-defined]
             min_observations=config.min_observations,  # type: ignore[attr-defined]
+            min_events=config.min_events,  # type: ignore[attr-defined]
         )
 
 
@@ -94,11 +97,15 @@ def classify(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike, alpha_exit: 
     obs = np.asarray(observations)
     gate = float(t.min_observations)
     # an unrevealed state keeps the prior rate 1 ("high")
-    le = np.where(be - 1.0 >= gate, ae / be, 1.0)
-    lx = np.where(bx - 1.0 >= gate, ax / bx, 1.0)
-    entry_zero = le < t.entry_static_free
+    free_seen = be - 1.0 >= gate
+    occ_seen = bx - 1.0 >= gate
+    le = np.where(free_seen, ae / be, 1.0)
+    lx = np.where(occ_seen, ax / bx, 1.0)
+    # "-> 0": a small rate, or fewer than min_events (weighted) events in a revealed state, so
+    # that a state seen only a few hundred times without any change is not taken for "low"
+    entry_zero = free_seen & ((le < t.entry_static_free) | (ae - 1.0 < t.min_events))
     entry_high = le >= t.entry_high
-    exit_zero = lx < t.exit_static_occupied
+    exit_zero = occ_seen & ((lx < t.exit_static_occupied) | (ax - 1.0 < t.min_events))
     exit_low = lx < t.exit_low
 
     out = np.full(np.shape(le), CellClass.SEMI_STATIC, np.uint8)

@@ -59,6 +59,8 @@ class MapConfig:
         entry_high: lambda_entry at or above this is "high".
         exit_low: lambda_exit below this is "low".
         exit_static_occupied: lambda_exit below this is "-> 0".
+        min_events: a revealed state with fewer (weighted) changes out of it than this is
+            "-> 0" whatever its rate.
 
     Baseline log-odds grid (OctoMap's defaults, in nats):
         log_odds_hit, log_odds_miss: increments for an occupied / free observation.
@@ -87,6 +89,7 @@ class MapConfig:
     entry_high: float = 0.25
     exit_low: float = 0.05
     exit_static_occupied: float = 0.002
+    min_events: float = 1.0
     log_odds_hit: float = 0.85
     log_odds_miss: float = -0.4
     log_odds_min: float = -2.0
@@ -148,6 +151,7 @@ class MapConfig:
         need(self.count_dtype in ("float32", "float64"),
              f"count_dtype must be 'float32' or 'float64', got {self.count_dtype!r}")
         need(self.max_cells >= 1, "max_cells must be >= 1")
+        need(self.min_events >= 0, "min_events must be >= 0")
 
     @classmethod
     def paper(cls, **overrides: Any) -> MapConfig:
@@ -218,7 +222,7 @@ _FIELD_TYPES: dict[str, type] = {
     "effective_radius": int, "min_observations": int, "static_threshold": float,
 "last_state_prior": float, "activity_power_of_two": bool,
     "entry_static_free": float, "entry_high": float, "exit_low": float,
-    "exit_static_occupied": float, "log_odds_hit": float, "log_odds_miss": float,
+    "exit_static_occupied": float, "min_events": float, "log_odds_hit": float, "log_odds_miss": float,
     "log_odds_min": float, "log_odds_max": float, "count_dtype": str, "max_cells": int,
 }
 

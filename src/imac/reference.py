@@ -1,0 +1,153 @@
+"""A plain-Python reference of the integration (SPEC 0, 3, 4, 5), slow and obvious.
+
+It mirrors :mod:`imac.kernel` operation for operation (float64 arithmetic, results stored in
+the state's dtype) so that tests can demand bit-for-bit agreement, and the benchmark can show
+what the compiled kernel buys. It works on a dict-of-cells and never grows a window: the cell
+of world point ``(x, y)`` is simply ``(floor(x / res), floor(y / res))``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import MapConfig
+from .scan import Scan
+from .state import LOG_ODDS_SCALE
+
+__all__ = ["ReferenceCell", "ReferenceMap", "reference_beam_cells"]
+
+
+def reference_beam_cells(x0: float, y0: float, x1: float, y1: float,
+                         res: float) -> list[tuple[int, int]]:
+    """Lattice cells ``(i, j)`` of the segment, sensor cell first (Amanatides and Woo)."""
+    u0, v0, u1, v1 = x0 / res, y0 / res, x1 / res, y1 / res
+    ci, cj = math.floor(u0), math.floor(v0)
+    ei, ej = math.floor(u1), math.floor(v1)
+    rx, ry = abs(ei - ci), abs(ej - cj)
+    dx, dy = u1 - u0, v1 - v0
+    if dx > 0.0:
+        sx, tmx, tdx = 1, ((ci + 1) - u0) / dx, 1.0 / dx
+    elif dx < 0.0:
+        sx, tmx, tdx = -1, (ci - u0) / dx, -1.0 / dx
+    else:
+        sx, tmx, tdx = 0, math.inf, math.inf
+    if dy > 0.0:
+        sy, tmy, tdy = 1, ((cj + 1) - v0) / dy, 1.0 / dy
+    elif dy < 0.0:
+        sy, tmy, tdy = -1, (cj - v0) / dy, -1.0 / dy
+    else:
+        sy, tmy, tdy = 0, math.inf, math.inf
+    cells = [(ci, cj)]
+    for _ in range(rx + ry):
+        if rx > 0 and (ry == 0 or tmx <= tmy):
+            ci += sx
+            tmx += tdx
+            rx -= 1
+        else:
+            cj += sy
+            tmy += tdy
+            ry -= 1
+        cells.append((ci, cj))
+    return cells
+
+
+@dataclass
+class ReferenceCell:
+    """One cell's state (SPEC 1) plus the project's observation count and baseline."""
+
+    alpha_entry: float = 1.0
+    beta_entry: float = 1.0
+    alpha_exit: float = 1.0
+    beta_exit: float = 1.0
+    last: int = -1
+    observations: int = 0
+    log_odds: int = 0
+
+
+@dataclass
+class ReferenceMap:
+    """The reference integrator: ``cells[(i, j)]`` for every observed lattice cell."""
+
+    config: MapConfig
+    cells: dict[tuple[int, int], ReferenceCell] = field(default_factory=dict)
+
+    def _store(self, value: float) -> float:
+        return float(np.dtype(self.config.count_dtype).type(value))
+
+    def observations_of(self, scan: Scan) -> dict[tuple[int, int], int]:
+        """This scan's observation of each cell: 0 free, 1 occupied (occupied wins)."""
+        cfg = self.config
+        res = cfg.resolution
+        x, y, th = scan.pose
+        limit = min(cfg.max_range, scan.range_max)
+        obs: dict[tuple[int, int], int] = {}
+        for a, r in zip(scan.angles.tolist(), scan.ranges.tolist(), strict=True):
+            if not (r >= scan.range_min) or r < 0.0:
+                continue
+            hit = r < limit
+            if not hit:
+                r = limit
+            ex = x + r * math.cos(th + a)
+            ey = y + r * math.sin(th + a)
+            cells = reference_beam_cells(x, y, ex, ey, res)
+            for c in cells[:-1]:
+                obs.setdefault(c, 0)
+            end = cells[-1]
+            obs[end] = max(obs.get(end, 0), 1 if hit else 0)
+        return obs
+
+    def integrate(self, scan: Scan) -> None:
+        """Apply one scan (one Markov step for every cell it observes)."""
+        cfg = self.config
+        obs = self.observations_of(scan)
+        lo = [round(v * LOG_ODDS_SCALE) for v in (cfg.log_odds_hit, cfg.log_odds_miss,
+                                                 cfg.log_odds_min, cfg.log_odds_max)]
+        radius = cfg.effective_radius
+        for key, o in obs.items():
+            cell = self.cells.setdefault(key, ReferenceCell())
+            s = cell.last
+            cell.observations += 1
+            cell.log_odds = min(max(cell.log_odds + (lo[0] if o == 1 else lo[1]), lo[2]), lo[3])
+            if s >= 0:
+                w = 1.0
+                if cfg.effective_events and o != s:
+                    best = None
+                    for di in range(-radius, radius + 1):
+                        for dj in range(-radius, radius + 1):
+                            d2 = di * di + dj * dj
+                            if d2 == 0 or d2 > radius * radius:
+                                continue
+                            if obs.get((key[0] + dj, key[1] + di)) == s and (
+                                    best is None or d2 < best):
+                                best = d2
+                    if best is not None:
+                        res2 = cfg.resolution * cfg.resolution
+                        sig2 = cfg.effective_sigma * cfg.effective_sigma
+                        w = 1.0 - math.exp(-(best * res2) / sig2)
+                active = ("alpha_entry", "beta_entry") if s == 0 else ("alpha_exit", "beta_exit")
+                other = ("alpha_exit", "beta_exit") if s == 0 else ("alpha_entry", "beta_entry")
+                a = getattr(cell, active[0])
+                b = getattr(cell, active[1]) + 1.0
+                if o != s:
+                    a = a + w
+                forget = cfg.recency and cfg.forgetting == "every_update"
+                if cfg.recency and b > cfg.n_limit:
+                    a = a * cfg.n_limit / b
+                    b = cfg.n_limit
+                    forget = True
+                setattr(cell, active[0], self._store(a))
+                setattr(cell, active[1], self._store(b))
+                if forget:
+                    for name in other:
+                        setattr(cell, name, self._store(1.0 + (getattr(cell, name) - 1.0)
+                                                        * cfg.eta))
+            cell.last = o
+
+    def integrate_many(self, scans: Iterable[Scan]) -> None:
+        """Apply scans in order."""
+        for s in scans:
+            self.integrate(s)

@@ -1,0 +1,57 @@
+"""Functional classes (Table I) with the revealed rule."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from imac import CellClass, IMacMap, MapConfig
+from imac.classes import ClassThresholds, classify
+
+T = ClassThresholds(entry_static_free=0.002, entry_high=0.25, exit_low=0.05,
+                    exit_static_occupied=0.002, min_observations=100)
+
+
+def one(ae: float, be: float, ax: float, bx: float, obs: int | None = None) -> int:
+    n = int(be + bx - 2) if obs is None else obs
+    return int(classify([ae], [be], [ax], [bx], [n], T)[0])
+
+
+def test_table_one() -> None:
+    assert one(1, 5001, 1, 1) == CellClass.STATIC_FREE            # never occupied
+    assert one(1, 1, 2, 5001) == CellClass.STATIC_OCCUPIED        # never free, rarely exits
+    assert one(60, 5001, 60, 150) == CellClass.DYNAMIC            # occupied briefly, often
+    assert one(4, 3001, 4, 3001) == CellClass.SEMI_STATIC         # long stays in both states
+    assert one(80, 200, 20, 3001) == CellClass.SEMI_STATIC_OCCUPIED  # door: closed, opens rarely
+    assert one(150, 300, 150, 300) == CellClass.SENSOR_NOISE      # flickers
+    assert one(1, 50, 1, 1) == CellClass.UNKNOWN                  # fewer than 100 observations
+
+
+def test_unrevealed_rate_counts_as_prior_high() -> None:
+    # 30 occupied observations (not revealed) with 10 exits: lambda_exit is treated as high
+    assert one(11, 2001, 11, 31) == CellClass.DYNAMIC
+    # free state not revealed: entry is the prior (high), exit ~0 -> static occupied
+    assert one(2, 11, 2, 2001) == CellClass.STATIC_OCCUPIED
+
+
+def test_classes_layer_on_a_room(room_map: IMacMap) -> None:
+    classes = room_map.layer("classes")
+    r, c = room_map.row_col(0.0, 1.5)
+    assert classes[r, c] == CellClass.STATIC_FREE
+    r, c = room_map.row_col(-2.95, 0.0)  # the wall x = -3 m lies in cell [-3.0, -2.9)
+    # grazing beams make a wall cell exit now and then: never free-like, never dynamic
+    assert classes[r, c] in (CellClass.STATIC_OCCUPIED, CellClass.SEMI_STATIC_OCCUPIED,
+                             CellClass.SENSOR_NOISE)
+    assert room_map.layer("static_map")[r, c] == 100
+    assert np.all(classes[room_map.layer("observations") < 100] == 0)
+
+
+def test_door_becomes_door_like() -> None:
+    from conftest import static_room_scans
+
+    m = IMacMap(MapConfig(resolution=0.1, max_range=8.0, recency=False))
+    m.integrate_many(static_room_scans(1200, door=True, seed=1))
+    r, c = m.row_col(3.05, 0.0)
+    chain = m.cell(3.05, 0.0)
+    assert chain.lambda_exit < 0.05 and chain.lambda_entry > 0.01
+    assert m.layer("classes")[r, c] in (CellClass.SEMI_STATIC_OCCUPIED, CellClass.SEMI_STATIC)
+    MapConfig()  # thresholds come from the config

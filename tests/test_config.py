@@ -1,0 +1,43 @@
+"""The configuration object: validation, presets, JSON round trip."""
+
+from __future__ import annotations
+
+import pytest
+
+from imac import ConfigError, MapConfig
+
+
+def test_defaults_and_paper() -> None:
+    p = MapConfig.paper()
+    assert (p.resolution, p.max_range, p.n_limit, p.eta) == (0.05, 15.0, 10000.0, 2000 / 2001)
+    assert p.recency and not p.effective_events and p.static_threshold == 0.6
+    assert MapConfig.preset("paper") == p
+    c = MapConfig(resolution=0.05, max_range=15.0, recency=False, n_limit=10000.0,
+                  eta=2000 / 2001, effective_events=False)
+    assert not c.recency
+
+
+def test_json_round_trip() -> None:
+    c = MapConfig(resolution=0.1, effective_events=True, forgetting="every_update")
+    assert MapConfig.from_json(c.to_json()) == c
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"resolution": 0.0}, {"resolution": -1}, {"max_range": float("nan")},
+        {"eta": 1.5}, {"n_limit": 0.5}, {"recency": "yes"}, {"min_observations": 2.5},
+        {"forgetting": "sometimes"}, {"count_dtype": "int8"}, {"static_threshold": 0.3},
+        {"entry_static_free": 0.5, "entry_high": 0.1}, {"max_cells": 0},
+    ],
+)
+def test_invalid_values_are_refused(bad: dict) -> None:
+    with pytest.raises(ConfigError):
+        MapConfig(**bad)
+
+
+def test_unknown_fields_are_refused() -> None:
+    with pytest.raises(ConfigError, match="unknown config field"):
+        MapConfig.from_dict({"resolutoin": 0.1})
+    with pytest.raises(ConfigError, match="unknown preset"):
+        MapConfig.preset("fast")

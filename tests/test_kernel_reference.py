@@ -1,0 +1,169 @@
+"""The compiled kernel against the plain-Python reference, bit for bit, on random scenes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import random_scans
+
+from imac import IMacMap, MapConfig, Scan
+from imac.geometry import cell_of
+from imac.kernel import trace_beam
+from imac.reference import ReferenceMap, reference_beam_cells
+
+CONFIGS = {
+    "basic": dict(recency=False),
+    "recency_at_limit": dict(recency=True, n_limit=6.0, eta=0.9),
+    "recency_every_update": dict(recency=True, n_limit=6.0, eta=0.9, forgetting="every_update"),
+    "effective": dict(recency=False, effective_events=True),
+    "effective_recency": dict(recency=True, n_limit=5.0, eta=0.8, effective_events=True,
+                              effective_sigma=0.07),
+    "float64": dict(recency=True, n_limit=4.0, eta=0.95, count_dtype="float64"),
+}
+
+
+def assert_same(m: IMacMap, ref: ReferenceMap) -> None:
+    st = m.state
+    w = st.window
+    seen = np.zeros(w.shape, bool)
+    for (i, j), cell in ref.cells.items():
+        r, c = j - w.j0, i - w.i0
+        assert 0 <= r < w.height and 0 <= c < w.width, "observed cell outside the window"
+        seen[r, c] = True
+        got = (st.alpha_entry[r, c], st.beta_entry[r, c], st.alpha_exit[r, c],
+               st.beta_exit[r, c])
+        want = (cell.alpha_entry, cell.beta_entry, cell.alpha_exit, cell.beta_exit)
+        assert [float(g) for g in got] == list(want), (i, j)
+        assert st.last_state[r, c] == cell.last
+        assert st.observations[r, c] == cell.observations
+        assert st.log_odds[r, c] == cell.log_odds
+    assert not np.any(st.observations[~seen]), "kernel observed cells the reference did not"
+    assert np.all(st.last_state[~seen] == -1)
+    for name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit"):
+        assert np.all(getattr(st, name)[~seen] == 1.0)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_kernel_matches_reference(name: str, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    res = float(rng.choice([0.05, 0.1, 0.25]))
+    cfg = MapConfig(resolution=res, max_range=4.0, **CONFIGS[name])
+    scans = random_scans(rng, 25, 40, res=res)
+    # revisit one place often so that counts reach n_limit and events happen
+    scans += [Scan(time=100.0 + k, pose=(0.5, 0.5, 0.0), angles=np.linspace(-3, 3, 30),
+                   ranges=np.where(np.arange(30) % (2 + k % 3) == 0, 1.0, 1.7))
+              for k in range(40)]
+    m = IMacMap(cfg)
+    ref = ReferenceMap(cfg)
+    # integrate in uneven batches: batching must not change anything
+    cut = [0, 1, 7, 30, len(scans)]
+    for a, b in zip(cut[:-1], cut[1:], strict=True):
+        m.integrate_many(scans[a:b])
+    ref.integrate_many(scans)
+    assert m.n_scans == len(scans)
+    assert_same(m, ref)
+
+
+def test_traversal_matches_reference_on_awkward_segments() -> None:
+    rng = np.random.default_rng(5)
+    res = 0.1
+    buf = np.empty(4096, np.int64)
+    segments = [
+        (0.0, 0.0, 1.0, 0.0),    # along a grid line
+        (0.0, 0.0, 0.0, -1.0),
+        (0.0, 0.0, 0.5, 0.5),    # through cell corners
+        (0.05, 0.05, -0.55, 0.65),
+        (0.3, 0.3, 0.3, 0.3),    # zero length
+        (0.31, 0.22, 0.34, 0.28),  # inside one cell
+        (-0.1, -0.1, 0.7, -0.1),
+    ]
+    segments += [tuple(rng.uniform(-2, 2, 4)) for _ in range(300)]
+    for x0, y0, x1, y1 in segments:
+        want = reference_beam_cells(x0, y0, x1, y1, res)
+        i0, j0 = -100, -100
+        n = trace_beam(x0, y0, x1, y1, res, i0, j0, 200, buf, 0)
+        got = [(int(v % 200) + i0, int(v // 200) + j0) for v in buf[:n]]
+        assert got == want
+        # 4-connected, from the sensor's cell to the endpoint's cell
+        ci, cj = cell_of(x0, y0, res)
+        ei, ej = cell_of(x1, y1, res)
+        assert got[0] == (ci, cj) and got[-1] == (ei, ej)
+        assert all(abs(a[0] - b[0]) + abs(a[1] - b[1]) == 1 for a, b in zip(got, got[1:]))
+        assert len(got) == abs(ei - ci) + abs(ej - cj) + 1
+
+
+def test_traversal_visits_cells_the_segment_crosses() -> None:
+    # every cell listed must intersect the segment (checked by dense sampling of the segment)
+    rng = np.random.default_rng(9)
+    res = 0.1
+    for _ in range(200):
+        x0, y0, x1, y1 = rng.uniform(-1, 1, 4)
+        cells = set(reference_beam_cells(x0, y0, x1, y1, res))
+        t = np.linspace(0, 1, 20001)
+        i, j = cell_of(x0 + t * (x1 - x0), y0 + t * (y1 - y0), res)
+        sampled = set(zip(i.tolist(), j.tolist(), strict=True))
+        assert sampled <= cells
+        assert len(cells - sampled) <= 1  # only a corner-touching cell may be missed by sampling
+
+
+def test_beam_rules() -> None:
+    cfg = MapConfig(resolution=0.1, max_range=2.0, recency=False)
+    m = IMacMap(cfg)
+    m.integrate(Scan(time=0.0, pose=(0.05, 0.05, 0.0),
+                     angles=[0.0, math.pi / 2, math.pi, -math.pi / 2, 0.3],
+                     ranges=[1.0, np.inf, 5.0, np.nan, -1.0], range_min=0.0))
+    obs = m.layer("observations")
+    last = m.layer("last_state")
+    r0, c0 = m.row_col(0.05, 0.05)
+    # hit: 10 free cells then the occupied endpoint cell
+    assert list(last[r0, c0:c0 + 11]) == [0] * 10 + [1]
+    assert last[r0, c0 + 11] == -1
+    # +inf: free out to max_range, the last cell included, no occupied cell
+    assert list(last[r0:r0 + 21, c0]) == [0] * 21
+    assert last[r0 + 21, c0] == -1
+    # beyond max_range: likewise, towards -x
+    assert list(last[r0, c0 - 20:c0 + 1]) == [0] * 21
+    # NaN and negative: dropped
+    assert last[r0 - 1, c0] == -1
+    assert obs.sum() == 11 + 20 + 20  # the sensor cell is shared by all three beams
+    assert np.all(obs <= 1)
+
+
+def test_occupied_wins_within_a_scan_and_one_observation_per_scan() -> None:
+    cfg = MapConfig(resolution=0.1, max_range=5.0, recency=False)
+    m = IMacMap(cfg)
+    # beam 0 ends in cell x=[1.0,1.1); beam 1 passes through it
+    m.integrate(Scan(time=0.0, pose=(0.05, 0.05, 0.0), angles=[0.0, 0.0], ranges=[1.0, 2.0]))
+    r, c = m.row_col(1.05, 0.05)
+    assert m.layer("last_state")[r, c] == 1
+    assert m.layer("observations")[r, c] == 1
+
+
+def test_range_min_and_zero_length() -> None:
+    cfg = MapConfig(resolution=0.1, max_range=5.0)
+    m = IMacMap(cfg)
+    m.integrate(Scan(time=0.0, pose=(0.05, 0.05, 0.0), angles=[0.0, 1.0], ranges=[0.03, 0.0],
+                     range_min=0.02))
+    r, c = m.row_col(0.05, 0.05)
+    assert m.layer("last_state")[r, c] == 1  # the endpoint lies in the sensor's own cell
+    assert m.layer("observations").sum() == 1
+
+
+def test_growth_never_moves_a_cell() -> None:
+    rng = np.random.default_rng(3)
+    scans = random_scans(rng, 40, 20, res=0.1)
+    m1 = IMacMap(MapConfig(resolution=0.1, max_range=4.0))
+    m1.integrate_many(scans)
+    m2 = IMacMap(MapConfig(resolution=0.1, max_range=4.0))
+    for s in scans:
+        m2.integrate(s)
+    # compare on the lattice, whatever the windows
+    for m in (m1, m2):
+        m.crop = m.cropped(margin=0)
+    a, b = m1.crop, m2.crop
+    assert a.origin_cell == b.origin_cell and a.shape == b.shape
+    for name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit", "observations"):
+        np.testing.assert_array_equal(a.layer(name), b.layer(name))
