@@ -1,0 +1,152 @@
+"""ROS 2 bag (MCAP) export: one latched ``nav_msgs/msg/OccupancyGrid`` topic per layer.
+
+Each topic carries one message and is offered with a TRANSIENT_LOCAL, RELIABLE, KEEP_LAST(1)
+QoS (what ``map_server`` uses for ``/map``), so ``ros2 bag play`` re-latches it for late
+subscribers. The bag is written into a temporary folder beside the target and renamed into
+place, so a crash never leaves a half-written bag under the target name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .ros_map import to_percent
+
+if TYPE_CHECKING:
+    from ..map import IMacMap
+
+__all__ = [
+    "LATCHED_QOS",
+    "OCCUPANCY_GRID",
+    "occupancy_grid_message",
+    "write_map_bag",
+    "write_occupancy_bag",
+]
+
+OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+
+
+def _latched_qos() -> Any:
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    zero = QosTime(0, 0)  # the RMW default: infinite
+    return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+LATCHED_QOS = _latched_qos()
+"""The offered QoS of every topic: KEEP_LAST 1, RELIABLE, TRANSIENT_LOCAL (latched)."""
+
+
+def _typestore() -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def occupancy_grid_message(grid: npt.ArrayLike, *, resolution: float, origin: Sequence[float],
+                           frame_id: str = "map", stamp_ns: int = 0,
+                           typestore: Any = None) -> Any:
+    """An ``OccupancyGrid`` message of a grid (row 0 bottom); resolution m, origin m, stamp ns."""
+    ts = typestore if typestore is not None else _typestore()
+    t = ts.types
+    data = to_percent(grid)
+    h, w = data.shape
+    stamp = t["builtin_interfaces/msg/Time"](sec=int(stamp_ns // 1_000_000_000),
+                                             nanosec=int(stamp_ns % 1_000_000_000))
+    pose = t["geometry_msgs/msg/Pose"](
+        position=t["geometry_msgs/msg/Point"](x=float(origin[0]), y=float(origin[1]), z=0.0),
+        orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+    )
+    info = t["nav_msgs/msg/MapMetaData"](map_load_time=stamp, resolution=float(resolution),
+                                         width=int(w), height=int(h), origin=pose)
+    header = t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
+    return t[OCCUPANCY_GRID](header=header, info=info,
+                             data=np.ascontiguousarray(data.reshape(-1), np.int8))
+
+
+def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.ArrayLike], *,
+                        resolution: float, origin: Sequence[float], frame_id: str = "map",
+                        stamp_ns: int | None = None, overwrite: bool = False) -> Path:
+    """Write a ROS 2 MCAP bag folder with one latched OccupancyGrid per ``topic -> grid`` (m, ns).
+
+    Float grids are probabilities converted to ``round(p*100)`` (NaN -> -1); integer grids must
+    hold -1..100. ``stamp_ns`` (default: now) is the header stamp, ``map_load_time`` and the
+    bag time of every message. Returns the bag folder.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    if not layers:
+        raise ValueError("no layers to write")
+    if not (resolution > 0 and np.isfinite(resolution)):
+        raise ValueError(f"resolution must be a positive number of metres, got {resolution!r}")
+    target = Path(path)
+    if target.exists() and not overwrite:
+        raise FileExistsError(f"{target}: already exists (pass overwrite=True to replace it)")
+    stamp = time.time_ns() if stamp_ns is None else int(stamp_ns)
+    ts = _typestore()
+    messages = [(topic, occupancy_grid_message(g, resolution=resolution, origin=origin,
+                                               frame_id=frame_id, stamp_ns=stamp, typestore=ts))
+                for topic, g in layers.items()]
+    folder = target.parent if str(target.parent) else Path(".")
+    tmpdir = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder))
+    try:
+        staged = tmpdir / target.name
+        with Writer(staged, version=Writer.VERSION_LATEST,
+                    storage_plugin=StoragePlugin.MCAP) as writer:
+            for topic, msg in messages:
+                conn = writer.add_connection(topic, OCCUPANCY_GRID, typestore=ts,
+                                             offered_qos_profiles=[LATCHED_QOS])
+                writer.write(conn, stamp, ts.serialize_cdr(msg, OCCUPANCY_GRID))
+        _fsync_tree(staged)
+        if target.exists():  # overwrite: move the old bag aside (deleted with tmpdir)
+            os.replace(target, tmpdir / (target.name + ".old"))
+        os.replace(staged, target)
+        _fsync_dir(folder)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    return target
+
+
+def write_map_bag(m: IMacMap, path: str | os.PathLike[str],
+                  layer_names: Iterable[str] = ("static_map", "occupancy", "dynamics_cost"), *,
+                  topic_prefix: str = "/imac/", frame_id: str = "map",
+                  stamp_ns: int | None = None, overwrite: bool = False) -> Path:
+    """Write layers of an :class:`~imac.IMacMap` as latched topics ``topic_prefix + name``."""
+    layers = {topic_prefix + name: m.layer(name) for name in layer_names}
+    return write_occupancy_bag(path, layers, resolution=m.resolution, origin=m.origin,
+                               frame_id=frame_id, stamp_ns=stamp_ns, overwrite=overwrite)
+
+
+def _fsync_tree(folder: Path) -> None:
+    for p in folder.rglob("*"):
+        if p.is_file():
+            with contextlib.suppress(OSError), open(p, "rb") as fh:
+                os.fsync(fh.fileno())
+    _fsync_dir(folder)
+
+
+def _fsync_dir(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
