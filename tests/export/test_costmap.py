@@ -16,8 +16,11 @@ def test_speed_mask_round_trip(small_map, tmp_path):
     assert (mask_yaml.name, info_yaml.name) == ("speed.yaml", "speed_filter_info.yaml")
     assert yaml.safe_load(mask_yaml.read_text())["mode"] == "raw"
     grid, res, origin = read_ros_map(mask_yaml)
-    np.testing.assert_array_equal(grid, cost)
+    assert (cost < 0).any()
+    np.testing.assert_array_equal(grid, np.where(cost < 0, 0, cost))  # unknown -> no limit
     assert (res, origin) == (small_map.resolution, small_map.origin)
+    exact, _ = write_costmap_mask(small_map, tmp_path / "speed_u", unknown_value=None)
+    np.testing.assert_array_equal(read_ros_map(exact)[0], cost)
     info = yaml.safe_load(info_yaml.read_text())
     server = info["costmap_filter_info_server"]["ros__parameters"]
     assert server["type"] == 1

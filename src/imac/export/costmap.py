@@ -9,10 +9,12 @@ exactly (pixel = value, unknown = 255 -> -1 on load). nav2 serves it with a seco
   no information and leaves the costmap alone.
 * speed (``type: 1``, percent): the ``SpeedFilter`` reads the raw mask value ``v`` and sets a
   speed limit of ``base + multiplier * v`` percent of the maximum speed; ``v = 0`` means no
-  limit and ``v = -1`` keeps the previous limit. The mask holds ``dynamics_cost`` (0 static ..
-  100 very dynamic); with ``min_speed_percent = s`` the info server gets ``base: 100.0,
-  multiplier: -(100 - s) / 100`` so the limit runs from 100 % (static) down to ``s`` %
-  (``s = 0``: ``multiplier: -1.0``, the robot may be stopped in the most dynamic cells).
+  limit and ``v = -1`` is "invalid for this kind of filter" (nav2 logs an error and keeps the
+  previous limit), so unknown cells are written as 0 (no limit) by default. The mask holds
+  ``dynamics_cost`` (0 static .. 100 very dynamic); with ``min_speed_percent = s`` the info
+  server gets ``base: 100.0, multiplier: -(100 - s) / 100`` so the limit runs from 100 %
+  (static) down to ``s`` % (``s = 0``: ``multiplier: -1.0``, the robot may be stopped in the
+  most dynamic cells).
 
 ``PREFIX_filter_info.yaml`` holds the matching nav2 parameters, ready to paste.
 """
@@ -85,14 +87,16 @@ def filter_info(kind: Literal["speed", "keepout"], mask_yaml: str, *,
 
 def write_costmap_mask(m: IMacMap, prefix: str | os.PathLike[str], *,
                        kind: Literal["speed", "keepout"] = "speed", threshold: int = 50,
-                       min_speed_percent: float = 20.0, unknown_value: int | None = None,
+                       min_speed_percent: float = 20.0,
+                       unknown_value: int | Literal["auto"] | None = "auto",
                        mask_topic: str | None = None, frame_id: str = "map"
                        ) -> tuple[Path, Path]:
     """Write a nav2 mask ``PREFIX.yaml`` + ``.pgm`` (raw 0..100) and ``PREFIX_filter_info.yaml``.
 
     ``threshold`` (0..100 of ``dynamics_cost``) picks keepout cells; ``min_speed_percent`` sets
-    the speed filter's ``multiplier``; ``unknown_value`` (0..100) replaces unknown cells, which
-    otherwise stay unknown (255 in the image). Returns ``(mask YAML, filter-info YAML)``.
+    the speed filter's ``multiplier``; ``unknown_value`` (0..100) replaces unknown cells, or
+    ``None`` keeps them unknown (255 in the image); ``"auto"``: 0 (no limit) for speed masks,
+    which nav2 cannot read unknown, ``None`` for keepout. Returns ``(mask YAML, info YAML)``.
     """
     cost = m.layer("dynamics_cost")
     if kind == "keepout":
@@ -101,8 +105,10 @@ def write_costmap_mask(m: IMacMap, prefix: str | os.PathLike[str], *,
         mask = speed_mask(cost)
     else:
         raise ValueError(f"unknown mask kind {kind!r} (speed or keepout)")
+    if unknown_value == "auto":
+        unknown_value = 0 if kind == "speed" else None
     if unknown_value is not None:
-        if not 0 <= unknown_value <= 100:
+        if not 0 <= int(unknown_value) <= 100:
             raise ValueError("unknown_value must lie in 0..100")
         mask = np.where(mask < 0, unknown_value, mask).astype(np.int8)
     info = filter_info(kind, "", mask_topic=mask_topic, min_speed_percent=min_speed_percent,
@@ -120,7 +126,7 @@ def write_costmap_mask(m: IMacMap, prefix: str | os.PathLike[str], *,
     )
     if kind == "speed":
         header += ("# Speed limit = base + multiplier * mask value (% of max speed); mask value\n"
-                   "# 0 = no limit, -1 (unknown) keeps the previous limit.\n")
+                   "# 0 = no limit (unknown cells are written as 0: nav2 rejects -1 here).\n")
     else:
         header += "# Mask value 100 -> cost 254 (lethal); -1 (unknown) leaves the costmap alone.\n"
     with atomic_write(info_path, "w") as fh:
