@@ -1,0 +1,51 @@
+"""Data readers: CARMEN logs and ROS bags as streams of :class:`imac.Scan` or packed batches.
+
+Example:
+    >>> from imac import IMacMap
+    >>> from imac.io import open_scans, iter_batches
+    >>> src = open_scans("fr079_corrected.log.gz")            # doctest: +SKIP
+    >>> m = IMacMap()
+    >>> for batch in iter_batches(src):                        # doctest: +SKIP
+    ...     m.integrate_arrays(*batch.arrays())
+    >>> src.stats.scans, src.stats.nohit_range                 # doctest: +SKIP
+    (4791, 81.91)
+
+:func:`open_scans` picks the reader from the path (``.log``/``.clf``/``.gz`` -> CARMEN,
+``.bag`` -> ROS1, ROS2 bag folder / ``.mcap`` / ``.db3`` -> ROS2) or from ``format=``;
+:func:`open_many` chains several files in order.
+"""
+
+from __future__ import annotations
+
+from .carmen import CarmenReader, detect_nohit_range
+from .rosbag import RosbagReader
+from .sources import (
+    DEFAULT_BATCH_BEAMS,
+    Batch,
+    ChainedSource,
+    ReaderStats,
+    ReaderWarning,
+    ScanSource,
+    detect_format,
+    iter_batches,
+    open_many,
+    open_scans,
+    pack_scans,
+)
+
+__all__ = [
+    "DEFAULT_BATCH_BEAMS",
+    "Batch",
+    "CarmenReader",
+    "ChainedSource",
+    "ReaderStats",
+    "ReaderWarning",
+    "RosbagReader",
+    "ScanSource",
+    "detect_format",
+    "detect_nohit_range",
+    "iter_batches",
+    "open_many",
+    "open_scans",
+    "pack_scans",
+]
