@@ -13,12 +13,13 @@ this order of preference:
    ``laser_offset`` if that is given, i.e. ``pose`` is then the robot's).
 2. ``odom_topic=``: a ``nav_msgs/Odometry`` topic (interpolated to the scan stamp), composed
    with the static ``child_frame_id -> laser`` transform from ``/tf_static`` or with
-   ``laser_offset``. Used automatically when the bag has no TF and exactly one Odometry
-   topic.
-3. TF: the chain from ``fixed_frame`` (default ``map`` if the bag's TF has it, else
-   ``odom``) to the scan frame. ``/tf_static`` is gathered over the whole bag first;
-   dynamic ``/tf`` edges are interpolated to the scan stamp (linear in translation, slerp in
-   rotation); the 2-D pose is ``(x, y, yaw)`` of the composed 3-D transform.
+   ``laser_offset``. Used automatically when the bag has no dynamic ``/tf`` and exactly
+   one Odometry topic.
+3. TF (used when the bag has a dynamic ``/tf``): the chain from ``fixed_frame`` (default
+   ``map`` if the bag's TF has it, else ``odom``) to the scan frame. ``/tf_static`` is
+   gathered over the whole bag first; dynamic ``/tf`` edges are interpolated to the scan
+   stamp (linear in translation, slerp in rotation); the 2-D pose is ``(x, y, yaw)`` of the
+   composed 3-D transform.
 
 Scans without a pose (stamp outside the TF/odometry time range, beyond ``tf_tolerance``) are
 skipped and counted in ``stats.skipped["no pose"]``.
@@ -361,10 +362,12 @@ class RosbagReader:
             self.mode = "fixed"
         elif odom_topic is not None:
             self.mode = "odom"
-        elif self.tf_topics:
+        elif any(not t.endswith("tf_static") for t in self.tf_topics):
             self.mode = "tf"
         elif len(odoms) == 1:
             self.mode, odom_topic = "odom", odoms[0]
+        elif self.tf_topics:
+            self.mode = "tf"  # a static chain only
         else:
             raise InputError(
                 f"{self.path}: no /tf and no (single) odometry topic, so the sensor pose is "
