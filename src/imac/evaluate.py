@@ -1,0 +1,235 @@
+"""Evaluate an :class:`imac.IMacMap` against per-cell ground truth (:class:`imac.sim.Truth`).
+
+Map and truth share the world-anchored lattice (SPEC 0), so they are aligned by origin cell,
+never by shape: every map layer is placed on the truth's window (cells of the truth the map
+does not hold count as never observed; map cells outside the truth window are ignored).
+
+Metrics (see docs/EVALUATION.md):
+
+- static map (``static_map == 100``) vs truth static occupied, on observable cells:
+  precision / recall / F1, strict and with a one-cell (8-neighbourhood) tolerance;
+- ghost rates: the fraction of observable, observed (>= 1 observation) truth-dynamic /
+  semi-static / door cells that the static map marks occupied, for iMac and for the baseline
+  log-odds grid (``baseline_map``);
+- class confusion (truth 1..5 vs the map's ``classes``) on observable cells with at least
+  ``min_observations`` (100) observations, per-class F1 and their mean (macro-F1);
+- current-occupancy accuracy at the end (``occupancy >= 0.5`` vs ``occupied_end``) on gated
+  (``occupancy`` defined) observable cells.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .classes import CLASS_NAMES, ClassThresholds, classify
+
+__all__ = ["EvaluationResult", "align_to_truth", "evaluate", "evaluate_layers"]
+
+TRUTH_CLASSES = (1, 2, 3, 4, 5)
+
+
+@dataclass
+class EvaluationResult:
+    """Scores of a map against truth (fractions in [0, 1]; NaN where undefined)."""
+
+    static_precision: float
+    static_recall: float
+    static_f1: float
+    static_precision_tol: float
+    static_recall_tol: float
+    static_f1_tol: float
+    ghost_rates: dict[str, float]
+    ghost_rates_baseline: dict[str, float]
+    ghost_cells: dict[str, int]
+    confusion: list[list[int]]
+    class_f1: dict[str, float]
+    macro_f1: float
+    occupancy_accuracy: float
+    n_observable: int
+    n_class_cells: int
+    n_occupancy_cells: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able values (NaN becomes None)."""
+        return _clean(asdict(self))
+
+    def to_json(self) -> str:
+        """JSON text of :meth:`to_dict`."""
+        return json.dumps(self.to_dict(), indent=1, sort_keys=True)
+
+    def format_table(self) -> str:
+        """A plain-text table for the terminal."""
+        lines = ["metric                          value"]
+        lines.append("-" * 40)
+
+        def row(name: str, v: float) -> None:
+            lines.append(f"{name:<30}  {_pct(v)}")
+
+        row("static precision", self.static_precision)
+        row("static recall", self.static_recall)
+        row("static F1", self.static_f1)
+        row("static precision (1-cell tol)", self.static_precision_tol)
+        row("static recall (1-cell tol)", self.static_recall_tol)
+        row("static F1 (1-cell tol)", self.static_f1_tol)
+        for k in ("dynamic", "semi_static", "door"):
+            lines.append(f"{'ghost rate ' + k:<30}  {_pct(self.ghost_rates[k])}  "
+                         f"(baseline {_pct(self.ghost_rates_baseline[k])}, "
+                         f"{self.ghost_cells[k]} cells)")
+        for k, v in self.class_f1.items():
+            row(f"F1 {k}", v)
+        row("macro-F1 (classes 1-5)", self.macro_f1)
+        row("occupancy accuracy (end)", self.occupancy_accuracy)
+        lines.append(f"{'observable cells':<30}  {self.n_observable}")
+        lines.append(f"{'cells in class scores':<30}  {self.n_class_cells}")
+        lines.append("confusion (rows truth 1..5, cols predicted 0..6):")
+        for c, r in zip(TRUTH_CLASSES, self.confusion, strict=True):
+            lines.append(f"  {c} " + " ".join(f"{v:>8d}" for v in r))
+        return "\n".join(lines)
+
+
+def _pct(v: float) -> str:
+    return "   n/a" if v is None or not np.isfinite(v) else f"{100.0 * v:6.2f}%"
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def align_to_truth(layer: np.ndarray, map_origin_cell: tuple[int, int], truth: Any,
+                   fill: Any) -> np.ndarray:
+    """Place a map layer (indexed ``[j - j0, i - i0]``) on the truth's window; ``fill`` elsewhere."""
+    th, tw = truth.shape
+    out = np.full((th, tw), fill, dtype=layer.dtype)
+    mi0, mj0 = map_origin_cell
+    ti0, tj0 = truth.origin_cell
+    mh, mw = layer.shape
+    i_lo, i_hi = max(mi0, ti0), min(mi0 + mw, ti0 + tw)
+    j_lo, j_hi = max(mj0, tj0), min(mj0 + mh, tj0 + th)
+    if i_lo < i_hi and j_lo < j_hi:
+        out[j_lo - tj0:j_hi - tj0, i_lo - ti0:i_hi - ti0] = \
+            layer[j_lo - mj0:j_hi - mj0, i_lo - mi0:i_hi - mi0]
+    return out
+
+
+def _dilate(mask: np.ndarray) -> np.ndarray:
+    p = np.pad(mask, 1)
+    out = np.zeros_like(mask)
+    h, w = mask.shape
+    for dr in (0, 1, 2):
+        for dc in (0, 1, 2):
+            out |= p[dr:dr + h, dc:dc + w]
+    return out
+
+
+def _ratio(a: int, b: int) -> float:
+    return a / b if b else float("nan")
+
+
+def _f1(p: float, r: float) -> float:
+    if not (np.isfinite(p) and np.isfinite(r)) or p + r == 0:
+        return float("nan") if not (np.isfinite(p) and np.isfinite(r)) else 0.0
+    return 2 * p * r / (p + r)
+
+
+def class_scores(truth_cls: np.ndarray, pred: np.ndarray
+                 ) -> tuple[list[list[int]], dict[str, float], float]:
+    """Confusion (truth 1..5 x predicted 0..6), per-class F1 and macro-F1 of 1-D arrays."""
+    conf = np.zeros((5, 7), np.int64)
+    np.add.at(conf, (truth_cls.astype(np.int64) - 1, pred.astype(np.int64)), 1)
+    f1s: dict[str, float] = {}
+    for n, c in enumerate(TRUTH_CLASSES):
+        tp = int(conf[n, c])
+        fp = int(conf[:, c].sum()) - tp
+        fn = int(conf[n].sum()) - tp
+        f1s[CLASS_NAMES[c]] = _ratio(2 * tp, 2 * tp + fp + fn)
+    vals = [v for v in f1s.values() if np.isfinite(v)]
+    return conf.tolist(), f1s, float(np.mean(vals)) if vals else float("nan")
+
+
+def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray,
+                    classes: np.ndarray, occupancy: np.ndarray, observations: np.ndarray,
+                    min_observations: int = 100) -> EvaluationResult:
+    """:func:`evaluate` on layers already aligned to the truth's window."""
+    obs_ok = truth.observable.astype(bool)
+    tcls = truth.classes
+    true_occ = tcls == 2
+    pred = (static_map == 100)
+    pred_obs = pred & obs_ok
+    true_obs = true_occ & obs_ok
+    tp = int((pred_obs & true_occ).sum())
+    p = _ratio(tp, int(pred_obs.sum()))
+    r = _ratio(int((true_obs & pred).sum()), int(true_obs.sum()))
+    p_tol = _ratio(int((pred_obs & _dilate(true_occ)).sum()), int(pred_obs.sum()))
+    r_tol = _ratio(int((true_obs & _dilate(pred)).sum()), int(true_obs.sum()))
+    seen = obs_ok & (observations >= 1)
+    ghosts: dict[str, float] = {}
+    ghosts_b: dict[str, float] = {}
+    n_ghost: dict[str, int] = {}
+    for key, code in (("dynamic", 3), ("semi_static", 4), ("door", 5)):
+        sel = seen & (tcls == code)
+        n = int(sel.sum())
+        n_ghost[key] = n
+        ghosts[key] = _ratio(int((sel & pred).sum()), n)
+        ghosts_b[key] = _ratio(int((sel & (baseline_map == 100)).sum()), n)
+    gated = obs_ok & (observations >= min_observations) & (tcls >= 1) & (tcls <= 5)
+    conf, f1s, macro = class_scores(tcls[gated], classes[gated])
+    occ_ok = obs_ok & np.isfinite(occupancy)
+    acc = _ratio(int(((occupancy[occ_ok] >= 0.5) == truth.occupied_end[occ_ok]).sum()),
+                 int(occ_ok.sum()))
+    return EvaluationResult(
+        static_precision=p, static_recall=r, static_f1=_f1(p, r),
+        static_precision_tol=p_tol, static_recall_tol=r_tol, static_f1_tol=_f1(p_tol, r_tol),
+        ghost_rates=ghosts, ghost_rates_baseline=ghosts_b, ghost_cells=n_ghost,
+        confusion=conf, class_f1=f1s, macro_f1=macro, occupancy_accuracy=acc,
+        n_observable=int(obs_ok.sum()), n_class_cells=int(gated.sum()),
+        n_occupancy_cells=int(occ_ok.sum()))
+
+
+def evaluate(imac_map: Any, truth: Any, thresholds: ClassThresholds | None = None
+             ) -> EvaluationResult:
+    """Score ``imac_map`` (an :class:`imac.IMacMap`) against ``truth`` (a
+    :class:`imac.sim.Truth` or the path of its ``.npz``).
+
+    The map's resolution must equal the truth's. ``thresholds`` overrides the class
+    thresholds of the map's config (classes are recomputed from the counters).
+    """
+    if isinstance(truth, (str, os.PathLike)):
+        from .sim.truth import Truth
+
+        truth = Truth.load(truth)
+    if abs(float(imac_map.resolution) - float(truth.resolution)) > 1e-12:
+        raise ValueError(f"map resolution {imac_map.resolution} m differs from the truth's "
+                         f"{truth.resolution} m")
+    oc = imac_map.origin_cell
+    cfg = imac_map.config
+    if thresholds is None:
+        cls = imac_map.layer("classes")
+    else:
+        st = imac_map.state
+        cls = classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                       st.observations, thresholds)
+    res = evaluate_layers(
+        truth,
+        align_to_truth(imac_map.layer("static_map"), oc, truth, np.int8(-1)),
+        align_to_truth(imac_map.layer("baseline_map"), oc, truth, np.int8(-1)),
+        align_to_truth(cls, oc, truth, np.uint8(0)),
+        align_to_truth(imac_map.layer("occupancy"), oc, truth, np.nan),
+        align_to_truth(imac_map.layer("observations"), oc, truth, 0),
+        min_observations=cfg.min_observations,
+    )
+    res.extra["map_config"] = cfg.to_dict()
+    return res

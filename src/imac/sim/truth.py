@@ -1,0 +1,336 @@
+"""Ground truth per grid cell, from the world's geometry over time (never from the laser).
+
+The truth lives on the map's lattice (SPEC 0): cell ``(i, j)`` covers
+``[i*res, (i+1)*res) x [j*res, (j+1)*res)``, arrays ``[row, col] = [j - j0, i - i0]``.
+
+A shape *occupies* a cell when the cell contains a point of the closed shape: for a rectangle
+``[x0, x1] x [y0, y1]`` the cells ``floor(x0/res) .. floor(x1/res)`` (by rows likewise), so the
+cell holding the endpoint of a noise-free beam that hits the shape is always an occupied cell;
+for a disc, the cells whose closed square comes within the radius of the centre.
+
+Arrays (all ``(H, W)``):
+
+- ``class``: the core's codes (:class:`imac.classes.CellClass`), by precedence
+  static occupied (2) > door (5) > semi-static (4) > dynamic (3) > static free (1):
+  wall / rack cells are 2; door cells are 5; cells of a pallet / cage slot are 4; cells an
+  agent (person, vehicle) covered at some scan are 3; every other cell is 1. A door or slot
+  cell whose state never changed over the scans takes the class of its constant state
+  (occupied throughout: 2; free throughout: the next cause down). Truth never assigns
+  6 (sensor noise) or 0 (unknown).
+- ``occupied_fraction``: the fraction of scan times at which the cell was occupied (summed
+  over causes and clipped at 1; the presets keep causes apart, so overlaps are rare).
+- ``occupied_end``: occupied at the time of the last scan.
+- ``observable``: a true (noise-free, from the true laser pose) ray passed through or ended
+  in the cell at some traced scan; ``observations_possible``: the number of scans in which one
+  did. Rays are traced for every ``stride``-th scan and the count is multiplied by ``stride``
+  (an estimate when ``stride > 1``; ``stride`` is stored).
+
+The inputs are the world, the scan times, the true laser poses and the beam geometry: the
+measured ranges and the logged (noisy) poses are never used.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numba as nb
+import numpy as np
+
+from ..classes import CellClass
+from ..geometry import GridWindow, window_for_cells
+from .laser import cast_scans
+from .world import World
+
+if TYPE_CHECKING:
+    from .presets import SimResult
+
+__all__ = ["Truth", "compute_truth", "truth_for_window"]
+
+_JIT = {"cache": True, "nogil": True}
+_EPS = 1e-9
+
+
+@dataclass(eq=False)
+class Truth:
+    """Per-cell ground truth on a window of the lattice (see the module docstring)."""
+
+    origin_cell: tuple[int, int]
+    resolution: float
+    classes: np.ndarray
+    occupied_fraction: np.ndarray
+    occupied_end: np.ndarray
+    observable: np.ndarray
+    observations_possible: np.ndarray
+    stride: int = 1
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(rows, cols)``."""
+        return self.classes.shape  # type: ignore[return-value]
+
+    @property
+    def window(self) -> GridWindow:
+        """The lattice window of the arrays."""
+        h, w = self.shape
+        return GridWindow(int(self.origin_cell[0]), int(self.origin_cell[1]), w, h,
+                          self.resolution)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write a compressed ``.npz`` (no pickle) with the arrays and the lattice."""
+        np.savez_compressed(
+            path, origin_cell=np.array(self.origin_cell, np.int64),
+            resolution=np.float64(self.resolution), stride=np.int64(self.stride),
+            **{"class": self.classes}, occupied_fraction=self.occupied_fraction,
+            occupied_end=self.occupied_end, observable=self.observable,
+            observations_possible=self.observations_possible)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Truth:
+        """Read a file written by :meth:`save`."""
+        with np.load(path, allow_pickle=False) as z:
+            oc = z["origin_cell"]
+            return cls((int(oc[0]), int(oc[1])), float(z["resolution"]), z["class"].astype(np.uint8),
+                       z["occupied_fraction"], z["occupied_end"].astype(bool),
+                       z["observable"].astype(bool), z["observations_possible"],
+                       int(z["stride"]) if "stride" in z else 1)
+
+
+# ------------------------------------------------------------------------- kernels
+@nb.njit(**_JIT)
+def _stamp_rect(x0, y0, x1, y1, res, i0, j0, w, h, k, stamp, count, ever):
+    ia = max(int(math.floor(x0 / res + _EPS)) - i0, 0)
+    ib = min(int(math.floor(x1 / res + _EPS)) - i0, w - 1)
+    ja = max(int(math.floor(y0 / res + _EPS)) - j0, 0)
+    jb = min(int(math.floor(y1 / res + _EPS)) - j0, h - 1)
+    for r in range(ja, jb + 1):
+        for c in range(ia, ib + 1):
+            if stamp[r, c] != k:
+                stamp[r, c] = k
+                count[r, c] += 1
+                ever[r, c] = 1
+
+
+@nb.njit(**_JIT)
+def _stamp_disc(cx, cy, rad, res, i0, j0, w, h, k, stamp, count, ever):
+    ia = max(int(math.floor((cx - rad) / res + _EPS)) - i0, 0)
+    ib = min(int(math.floor((cx + rad) / res + _EPS)) - i0, w - 1)
+    ja = max(int(math.floor((cy - rad) / res + _EPS)) - j0, 0)
+    jb = min(int(math.floor((cy + rad) / res + _EPS)) - j0, h - 1)
+    for r in range(ja, jb + 1):
+        ylo = (r + j0) * res
+        dy = max(ylo - cy, 0.0, cy - (ylo + res))
+        for c in range(ia, ib + 1):
+            xlo = (c + i0) * res
+            dx = max(xlo - cx, 0.0, cx - (xlo + res))
+            if dx * dx + dy * dy <= rad * rad and stamp[r, c] != k:
+                stamp[r, c] = k
+                count[r, c] += 1
+                ever[r, c] = 1
+
+
+@nb.njit(**_JIT)
+def _agents_kernel(discs, rects, res, i0, j0, w, h, k_base, stamp, count, ever):
+    for k in range(discs.shape[0]):
+        kk = k_base + k
+        for q in range(discs.shape[1]):
+            _stamp_disc(discs[k, q, 0], discs[k, q, 1], discs[k, q, 2], res, i0, j0, w, h, kk,
+                        stamp, count, ever)
+        for q in range(rects.shape[1]):
+            _stamp_rect(rects[k, q, 0], rects[k, q, 1], rects[k, q, 2], rects[k, q, 3], res, i0,
+                        j0, w, h, kk, stamp, count, ever)
+
+
+@nb.njit(**_JIT)
+def _visit(i, j, i0, j0, w, h, k, stamp, count):
+    c = i - i0
+    r = j - j0
+    if 0 <= c < w and 0 <= r < h and stamp[r, c] != k:
+        stamp[r, c] = k
+        count[r, c] += 1
+
+
+@nb.njit(**_JIT)
+def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_base, stamp,
+                 count):
+    """Amanatides-Woo traversal of every true ray; one count per cell and scan."""
+    for k in range(poses.shape[0]):
+        kk = k_base + k
+        px = poses[k, 0]
+        py = poses[k, 1]
+        ct = math.cos(poses[k, 2])
+        st = math.sin(poses[k, 2])
+        for b in range(cos_a.shape[0]):
+            dxu = ct * cos_a[b] - st * sin_a[b]
+            dyu = st * cos_a[b] + ct * sin_a[b]
+            rr = ranges[k, b]
+            if not rr < max_range:
+                rr = max_range
+            ex = px + dxu * rr
+            ey = py + dyu * rr
+            i = int(math.floor(px / res))
+            j = int(math.floor(py / res))
+            ie = int(math.floor(ex / res))
+            je = int(math.floor(ey / res))
+            dx = ex - px
+            dy = ey - py
+            sx = 1 if dx > 0 else -1
+            sy = 1 if dy > 0 else -1
+            if dx != 0.0:
+                tdx = res / abs(dx)
+                bx = (i + 1) * res if dx > 0 else i * res
+                tmx = (bx - px) / dx
+            else:
+                tdx = np.inf
+                tmx = np.inf
+            if dy != 0.0:
+                tdy = res / abs(dy)
+                by = (j + 1) * res if dy > 0 else j * res
+                tmy = (by - py) / dy
+            else:
+                tdy = np.inf
+                tmy = np.inf
+            _visit(i, j, i0, j0, w, h, kk, stamp, count)
+            n = abs(ie - i) + abs(je - j)
+            for _ in range(n):
+                if tmx <= tmy:
+                    if i == ie:
+                        j += sy
+                        tmy += tdy
+                    else:
+                        i += sx
+                        tmx += tdx
+                elif j == je:
+                    i += sx
+                    tmx += tdx
+                else:
+                    j += sy
+                    tmy += tdy
+                _visit(i, j, i0, j0, w, h, kk, stamp, count)
+
+
+# ------------------------------------------------------------------------- truth
+def _rect_cells(box: np.ndarray, win: GridWindow) -> tuple[slice, slice] | None:
+    res = win.resolution
+    ia = max(math.floor(box[0] / res + _EPS) - win.i0, 0)
+    ib = min(math.floor(box[2] / res + _EPS) - win.i0, win.width - 1)
+    ja = max(math.floor(box[1] / res + _EPS) - win.j0, 0)
+    jb = min(math.floor(box[3] / res + _EPS) - win.j0, win.height - 1)
+    if ia > ib or ja > jb:
+        return None
+    return slice(ja, jb + 1), slice(ia, ib + 1)
+
+
+def default_window(world: World, resolution: float, margin: float = 2.0) -> GridWindow:
+    """The window covering the world's bounds plus ``margin`` metres."""
+    lo = math.floor(-margin / resolution)
+    return window_for_cells(lo, math.floor((world.width + margin) / resolution), lo,
+                            math.floor((world.height + margin) / resolution), resolution)
+
+
+def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
+                  angles: np.ndarray, max_range: float, window: GridWindow,
+                  stride: int = 1, chunk: int = 8192) -> Truth:
+    """Truth on ``window`` from the geometry at the scan ``times`` (s).
+
+    Args:
+        world: the geometry and schedules.
+        times: ``(K,)`` scan times (s).
+        true_laser_poses: ``(K, 3)`` noise-free laser poses (m, m, rad), for observability.
+        angles: ``(n,)`` beam bearings (rad, laser frame); max_range: the laser's range (m).
+        window: the lattice window (resolution included) of the output.
+        stride: trace rays for every ``stride``-th scan only (observability).
+    """
+    times = np.asarray(times, np.float64)
+    k_all = times.size
+    res = window.resolution
+    h, w = window.shape
+    stride = max(int(stride), 1)
+    count = np.zeros((h, w), np.int64)
+    # static
+    static = np.zeros((h, w), bool)
+    for box in world.static_boxes():
+        sl = _rect_cells(box, window)
+        if sl is not None:
+            static[sl] = True
+    # timed rectangles (piecewise constant): exact counts of present scans
+    door = np.zeros((h, w), bool)
+    semi = np.zeros((h, w), bool)
+    const_occ = np.zeros((h, w), bool)
+    end = static.copy()
+    for tr in world.timed:
+        sl = _rect_cells(np.asarray(tr.box), window)
+        if sl is None:
+            continue
+        pres = tr.present(times)
+        n_on = int(pres.sum())
+        count[sl] += n_on
+        if pres[-1]:
+            end[sl] = True
+        if 0 < n_on < k_all:
+            (door if tr.is_door else semi)[sl] = True
+        elif n_on == k_all:
+            const_occ[sl] = True
+    # agents: every scan
+    stamp = np.full((h, w), -1, np.int64)
+    dyn = np.zeros((h, w), np.uint8)
+    for s in range(0, k_all, chunk):
+        e = min(s + chunk, k_all)
+        discs, rects = world.agent_shapes(times[s:e])
+        _agents_kernel(discs, rects, res, window.i0, window.j0, w, h, s, stamp, count, dyn)
+    d_end, r_end = world.agent_shapes(times[-1:])
+    end_dyn = np.zeros((h, w), np.uint8)
+    _agents_kernel(d_end, r_end, res, window.i0, window.j0, w, h, 0, np.full((h, w), -1, np.int64),
+                   np.zeros((h, w), np.int64), end_dyn)
+    end |= end_dyn.astype(bool)
+    frac = np.minimum(count / max(k_all, 1), 1.0).astype(np.float32)
+    frac[static] = 1.0
+    cls = np.full((h, w), CellClass.STATIC_FREE, np.uint8)
+    cls[dyn.astype(bool)] = CellClass.DYNAMIC
+    cls[semi] = CellClass.SEMI_STATIC
+    cls[door] = CellClass.SEMI_STATIC_OCCUPIED
+    cls[static | (const_occ & ~semi & ~door)] = CellClass.STATIC_OCCUPIED
+    # observability from true rays
+    idx = np.arange(0, k_all, stride)
+    obs = np.zeros((h, w), np.int64)
+    ostamp = np.full((h, w), -1, np.int64)
+    a = np.asarray(angles, np.float64)
+    poses = np.asarray(true_laser_poses, np.float64)
+    for s in range(0, idx.size, chunk):
+        sel = idx[s:s + chunk]
+        rng_true = cast_scans(world, poses[sel], times[sel], a, max_range)
+        _rays_kernel(poses[sel], np.cos(a), np.sin(a), rng_true, float(max_range), res,
+                     window.i0, window.j0, w, h, s, ostamp, obs)
+    return Truth((window.i0, window.j0), res, cls, frac, end, obs > 0, obs * stride, stride)
+
+
+def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int], tuple[int, int]]
+                     | None = None, resolution: float | None = None,
+                     stride: int | None = None, max_traced: int = 10_000) -> Truth:
+    """Truth of a simulated run on a lattice window.
+
+    Args:
+        sim: the run; only its world, times, true laser poses and beam geometry are read.
+        window: a :class:`imac.geometry.GridWindow` (e.g. ``imac_map.window``), or
+            ``((i0, j0), (rows, cols))`` with ``resolution``; default: the world's bounds
+            plus 2 m at ``resolution``.
+        resolution: cell size (m) when ``window`` is not a ``GridWindow``.
+        stride: trace every ``stride``-th scan for observability (default: so that at most
+            ``max_traced`` scans are traced).
+    """
+    if isinstance(window, GridWindow):
+        win = window
+    else:
+        if resolution is None:
+            raise ValueError("resolution is required unless window is a GridWindow")
+        if window is None:
+            win = default_window(sim.world, resolution)
+        else:
+            (i0, j0), (rows, cols) = window
+            win = GridWindow(int(i0), int(j0), int(cols), int(rows), float(resolution))
+    if stride is None:
+        stride = max(1, math.ceil(sim.n_scans / max_traced))
+    return compute_truth(sim.world, sim.times, sim.true_poses, sim.angles, sim.laser.max_range,
+                         win, stride)
