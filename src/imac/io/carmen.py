@@ -3,7 +3,8 @@
 Messages read (one per line, tokens separated by white space, ``#`` comments):
 
 ``FLASER`` / ``RLASER`` ``n r1..rn x y theta odom_x odom_y odom_theta ts host lts``
-    The first pose is the laser's pose (where the beams start). The old format carries no
+    ``n + 11`` tokens, or ``n + 9`` (older logs without ``host lts``). The first pose is the
+    laser's pose (where the beams start). The old format carries no
     angles: beam ``i`` lies at ``start + i * fov / n`` (default ``-pi/2 + i*pi/n``, which fits
     the Freiburg/Intel corrected logs best), or at ``linspace(start, start + fov, n)`` with
     ``linspace=True``. ``laser_offset`` (default 0) is composed onto this pose, for logs
@@ -14,6 +15,7 @@ Messages read (one per line, tokens separated by white space, ``#`` comments):
 ``ROBOTLASER1`` ``laser_type start_angle fov angular_res max_range accuracy remission_mode
 n r1..rn m v1..vm laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv
 forward_safety side_safety turn_axis ts host lts``
+    ``n + m + 24`` tokens (or ``n + m + 22`` without ``host lts``).
     Beam ``i`` lies at ``start_angle + i * angular_res`` (CARMEN's own convention; for a
     180-degree SICK with 181 beams ``angular_res = fov / (n - 1)``). When ``angular_res`` is
     not positive and finite, ``fov / (n - 1)`` is used. The laser pose is where beams start
@@ -329,7 +331,7 @@ class CarmenReader:
             if not (1 <= nf <= MAX_BEAMS) or nf != int(nf):
                 return None
             n = int(nf)
-            if nnum < n + 8 or not (n + 9 <= ntok <= n + 11):
+            if nnum < n + 8 or ntok not in (n + 9, n + 11):
                 return None
             x, y, th = float(out[n + 1]), float(out[n + 2]), float(out[n + 3])
             dx, dy, dth = self._offset[kind]
@@ -350,7 +352,7 @@ class CarmenReader:
             return None
         m = int(mf)
         p = 9 + n + m
-        if nnum < p + 12 or not (n + m + 22 <= ntok <= n + m + 24):
+        if nnum < p + 12 or ntok not in (n + m + 22, n + m + 24):
             return None
         start, fov, res, max_range = (float(v) for v in out[1:5])
         return _Record(lineno, float(out[p + 11]),
@@ -395,7 +397,7 @@ class CarmenReader:
 
     def _old_style(self, kind: str, tok: list[str], lineno: int) -> _Record:
         n = _beam_count(tok[1] if len(tok) > 1 else "")
-        if not (n + 9 <= len(tok) <= n + 11):
+        if len(tok) not in (n + 9, n + 11):
             raise _Malformed("token count", f"{len(tok)} tokens for {n} beams "
                              f"(expected {n + 11})")
         try:
@@ -420,7 +422,7 @@ class CarmenReader:
         if len(tok) < n + 10:
             raise _Malformed("token count", f"{len(tok)} tokens for {n} beams")
         m = _beam_count(tok[9 + n], allow_zero=True)
-        if not (n + m + 22 <= len(tok) <= n + m + 24):
+        if len(tok) not in (n + m + 22, n + m + 24):
             raise _Malformed("token count", f"{len(tok)} tokens for {n} beams and {m} "
                              f"remissions (expected {n + m + 24})")
         try:
