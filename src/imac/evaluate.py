@@ -12,7 +12,9 @@ Metrics (see docs/EVALUATION.md):
   semi-static / door cells that the static map marks occupied, for iMac and for the baseline
   log-odds grid (``baseline_map``);
 - class confusion (truth 1..5 vs the map's ``classes``) on observable cells with at least
-  ``min_observations`` (100) observations, per-class F1 and their mean (macro-F1);
+  ``min_observations`` (100) observations, per-class F1 and their mean (macro-F1); also
+  ``macro_f1_visible``: the same without dynamic / semi-static / door cells whose occupied
+  state no true ray ever hit (such cells look static free to any sensor);
 - current-occupancy accuracy at the end (``occupancy >= 0.5`` vs ``occupied_end``) on gated
   (``occupancy`` defined) observable cells.
 """
@@ -53,6 +55,8 @@ class EvaluationResult:
     n_observable: int
     n_class_cells: int
     n_occupancy_cells: int
+    class_f1_visible: dict[str, float] = field(default_factory=dict)
+    macro_f1_visible: float = float("nan")
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -84,6 +88,7 @@ class EvaluationResult:
         for k, v in self.class_f1.items():
             row(f"F1 {k}", v)
         row("macro-F1 (classes 1-5)", self.macro_f1)
+        row("macro-F1 (occupied state seen)", self.macro_f1_visible)
         row("occupancy accuracy (end)", self.occupancy_accuracy)
         lines.append(f"{'observable cells':<30}  {self.n_observable}")
         lines.append(f"{'cells in class scores':<30}  {self.n_class_cells}")
@@ -111,7 +116,7 @@ def _clean(x: Any) -> Any:
 
 def align_to_truth(layer: np.ndarray, map_origin_cell: tuple[int, int], truth: Any,
                    fill: Any) -> np.ndarray:
-    """Place a map layer (indexed ``[j - j0, i - i0]``) on the truth's window; ``fill`` elsewhere."""
+    """Place a map layer (``[j - j0, i - i0]``) on the truth's window; ``fill`` elsewhere."""
     th, tw = truth.shape
     out = np.full((th, tw), fill, dtype=layer.dtype)
     mi0, mj0 = map_origin_cell
@@ -160,7 +165,7 @@ def class_scores(truth_cls: np.ndarray, pred: np.ndarray
     return conf.tolist(), f1s, float(np.mean(vals)) if vals else float("nan")
 
 
-def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray,
+def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray, *,
                     classes: np.ndarray, occupancy: np.ndarray, observations: np.ndarray,
                     min_observations: int = 100) -> EvaluationResult:
     """:func:`evaluate` on layers already aligned to the truth's window."""
@@ -187,6 +192,13 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
         ghosts_b[key] = _ratio(int((sel & (baseline_map == 100)).sum()), n)
     gated = obs_ok & (observations >= min_observations) & (tcls >= 1) & (tcls <= 5)
     conf, f1s, macro = class_scores(tcls[gated], classes[gated])
+    hp = getattr(truth, "hits_possible", None)
+    if hp is not None:
+        # cells whose occupied state no true ray ever saw look static free to any sensor
+        vis = gated & ~((tcls >= 3) & (hp <= 0))
+        _, f1v, macro_v = class_scores(tcls[vis], classes[vis])
+    else:
+        f1v, macro_v = f1s, macro
     occ_ok = obs_ok & np.isfinite(occupancy)
     acc = _ratio(int(((occupancy[occ_ok] >= 0.5) == truth.occupied_end[occ_ok]).sum()),
                  int(occ_ok.sum()))
@@ -196,7 +208,7 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
         ghost_rates=ghosts, ghost_rates_baseline=ghosts_b, ghost_cells=n_ghost,
         confusion=conf, class_f1=f1s, macro_f1=macro, occupancy_accuracy=acc,
         n_observable=int(obs_ok.sum()), n_class_cells=int(gated.sum()),
-        n_occupancy_cells=int(occ_ok.sum()))
+        n_occupancy_cells=int(occ_ok.sum()), class_f1_visible=f1v, macro_f1_visible=macro_v)
 
 
 def evaluate(imac_map: Any, truth: Any, thresholds: ClassThresholds | None = None
@@ -224,11 +236,11 @@ def evaluate(imac_map: Any, truth: Any, thresholds: ClassThresholds | None = Non
                        st.observations, thresholds)
     res = evaluate_layers(
         truth,
-        align_to_truth(imac_map.layer("static_map"), oc, truth, np.int8(-1)),
-        align_to_truth(imac_map.layer("baseline_map"), oc, truth, np.int8(-1)),
-        align_to_truth(cls, oc, truth, np.uint8(0)),
-        align_to_truth(imac_map.layer("occupancy"), oc, truth, np.nan),
-        align_to_truth(imac_map.layer("observations"), oc, truth, 0),
+        static_map=align_to_truth(imac_map.layer("static_map"), oc, truth, np.int8(-1)),
+        baseline_map=align_to_truth(imac_map.layer("baseline_map"), oc, truth, np.int8(-1)),
+        classes=align_to_truth(cls, oc, truth, np.uint8(0)),
+        occupancy=align_to_truth(imac_map.layer("occupancy"), oc, truth, np.nan),
+        observations=align_to_truth(imac_map.layer("observations"), oc, truth, 0),
         min_observations=cfg.min_observations,
     )
     res.extra["map_config"] = cfg.to_dict()

@@ -31,10 +31,10 @@ HOST = "imac-sim"
 def _open(path: str | os.PathLike[str]) -> IO[str]:
     if str(path).endswith(".gz"):
         return gzip.open(path, "wt", encoding="ascii", compresslevel=6)
-    return open(path, "w", encoding="ascii")  # noqa: SIM115
+    return open(path, "w", encoding="ascii")
 
 
-def write_carmen(path: str | os.PathLike[str], sim: SimResult, start: int = 0,
+def write_carmen(path: str | os.PathLike[str], sim: SimResult, *, start: int = 0,
                  stop: int | None = None, laser_type: int = 0, accuracy: float = 0.01) -> int:
     """Write scans ``start:stop`` of ``sim`` to ``path``; return the number of messages.
 

@@ -8,6 +8,8 @@ inside a shape (a person walking through the robot) ignores that shape. Compiled
 numba with ``cache=True``.
 """
 
+# ruff: noqa: PLR0917, RUF046
+# (numba kernels take positional arrays; int() casts kept for numba)
 from __future__ import annotations
 
 import math
@@ -153,8 +155,7 @@ def _cast_rect(out, px, py, base, inc, n, cos_t, sin_t, x0, y0, x1, y1, rmax):
             c = cos_t[k]
             s = sin_t[k]
             t = _hit_rect(px, py, c, s, x0, y0, x1, y1)
-            if t < out[k]:
-                out[k] = t
+            out[k] = min(out[k], t)
 
 
 @nb.njit(**_JIT)

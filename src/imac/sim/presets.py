@@ -101,9 +101,10 @@ PRESETS: dict[str, SimConfig] = {
         slot_pitch=1.6, laser=LaserSpec(n_beams=271, max_range=12.0),
     ),
     "demo": SimConfig(
-        name="demo", width=36.0, height=24.0, n_rack_rows=4, n_scans=20_000, n_people=4,
-        n_vehicles=1, slot_on_mean=500.0, slot_off_mean=250.0, slot_min_on=100.0,
+        name="demo", width=36.0, height=24.0, n_rack_rows=4, n_scans=15_000, n_people=4,
+        n_vehicles=1, slot_on_mean=400.0, slot_off_mean=200.0, slot_min_on=100.0,
         slot_min_off=30.0, n_doors=2, door_closed_mean=90.0,
+        laser=LaserSpec(n_beams=271),
     ),
     "warehouse": SimConfig(name="warehouse"),
     "warehouse_b": SimConfig(
@@ -204,7 +205,7 @@ def _transpose_box(b: tuple[float, float, float, float]) -> tuple[float, float, 
 
 
 def _walk(nodes: np.ndarray, edges: list[tuple[int, int]], length: float,
-          rng: np.random.Generator, start: int, cover: bool) -> np.ndarray:
+          rng: np.random.Generator, *, start: int, cover: bool) -> np.ndarray:
     """Node sequence of a walk on the aisle graph of at least ``length`` metres.
 
     ``cover``: take the least-travelled edge at every node (a patrol that keeps covering the
@@ -248,7 +249,7 @@ def build_world(cfg: SimConfig, seed: int) -> tuple[World, Trajectory]:
         speed = (cfg.person_speed * rng.uniform(0.8, 1.2) if person
                  else cfg.vehicle_speed * rng.uniform(0.85, 1.15))
         seq = _walk(lay.nodes, lay.edges, speed * dur + 50.0, rng,
-                    int(rng.integers(len(lay.nodes))), cover=False)
+                    start=int(rng.integers(len(lay.nodes))), cover=False)
         path = lay.nodes[seq].copy()
         if person:  # walk in a lane beside the aisle centre line
             lane = rng.choice([-0.6, 0.6])
@@ -264,14 +265,14 @@ def build_world(cfg: SimConfig, seed: int) -> tuple[World, Trajectory]:
     p_on = cfg.slot_on_mean / (cfg.slot_on_mean + cfg.slot_off_mean)
     for box, kind in lay.slots:
         on = bool(rng.random() < p_on)
-        tog = alternating_toggles(rng, dur, cfg.slot_on_mean, cfg.slot_off_mean, on,
-                                  cfg.slot_min_on, cfg.slot_min_off)
+        tog = alternating_toggles(rng, dur, cfg.slot_on_mean, cfg.slot_off_mean, start_on=on,
+                                  min_on=cfg.slot_min_on, min_off=cfg.slot_min_off)
         timed.append(TimedRect(box, kind, tog, on))
     for box in lay.doors:
-        tog = alternating_toggles(rng, dur, cfg.door_closed_mean, cfg.door_open_mean, True,
-                                  0.0, cfg.door_open_min)
+        tog = alternating_toggles(rng, dur, cfg.door_closed_mean, cfg.door_open_mean,
+                                  start_on=True, min_off=cfg.door_open_min)
         timed.append(TimedRect(box, "door", tog, True))
-    seq = _walk(lay.nodes, lay.edges, cfg.robot_speed * dur + 20.0, rng, 0, cover=True)
+    seq = _walk(lay.nodes, lay.edges, cfg.robot_speed * dur + 20.0, rng, start=0, cover=True)
     robot = Trajectory.from_path(lay.nodes[seq], cfg.robot_speed)
     statics = lay.statics
     w, h = cfg.width, cfg.height
@@ -288,9 +289,10 @@ def build_world(cfg: SimConfig, seed: int) -> tuple[World, Trajectory]:
         statics = [Rect(r.x0 + sx, r.y0 + sy, r.x1 + sx, r.y1 + sy, r.kind) for r in statics]
         timed = [TimedRect((r.box[0] + sx, r.box[1] + sy, r.box[2] + sx, r.box[3] + sy), r.kind,
                            r.toggles, r.present_at_start) for r in timed]
-        agents = [Agent(a.kind, a.size, Trajectory(a.trajectory.t, a.trajectory.xy + (sx, sy)))
+        shift = np.array([sx, sy])
+        agents = [Agent(a.kind, a.size, Trajectory(a.trajectory.t, a.trajectory.xy + shift))
                   for a in agents]
-        robot = Trajectory(robot.t, robot.xy + (sx, sy))
+        robot = Trajectory(robot.t, robot.xy + np.array([sx, sy]))
     world = World(w, h, tuple(statics), tuple(agents), tuple(timed), name=cfg.name,
                   meta={"seed": seed})
     return world, robot

@@ -3,10 +3,12 @@
 The truth lives on the map's lattice (SPEC 0): cell ``(i, j)`` covers
 ``[i*res, (i+1)*res) x [j*res, (j+1)*res)``, arrays ``[row, col] = [j - j0, i - i0]``.
 
-A shape *occupies* a cell when the cell contains a point of the closed shape: for a rectangle
-``[x0, x1] x [y0, y1]`` the cells ``floor(x0/res) .. floor(x1/res)`` (by rows likewise), so the
-cell holding the endpoint of a noise-free beam that hits the shape is always an occupied cell;
-for a disc, the cells whose closed square comes within the radius of the centre.
+A shape *occupies* a cell when the cell's centre lies in the closed shape (for a rectangle
+``[x0, x1]`` the cells ``ceil(x0/res - 1/2) .. floor(x1/res - 1/2)``, by rows likewise; for a
+disc the cells whose centre is within the radius). A cell holding a face is thus occupied when
+most of it is inside the shape; a face cell that is mostly free is free in the truth (the
+map sees such a cell flip between states: grazing beams cross its free part), and the 1-cell
+tolerance of :mod:`imac.evaluate` absorbs the half-cell ambiguity of faces.
 
 Arrays (all ``(H, W)``):
 
@@ -22,13 +24,17 @@ Arrays (all ``(H, W)``):
 - ``occupied_end``: occupied at the time of the last scan.
 - ``observable``: a true (noise-free, from the true laser pose) ray passed through or ended
   in the cell at some traced scan; ``observations_possible``: the number of scans in which one
-  did. Rays are traced for every ``stride``-th scan and the count is multiplied by ``stride``
+  did; ``hits_possible``: the number of scans in which a true ray ended in the cell on a
+  hit (the cell was seen occupied). Rays are traced for every ``stride``-th scan and the
+  counts are multiplied by ``stride``
   (an estimate when ``stride > 1``; ``stride`` is stored).
 
 The inputs are the world, the scan times, the true laser poses and the beam geometry: the
 measured ranges and the logged (noisy) poses are never used.
 """
 
+# ruff: noqa: PLR0917, RUF046
+# (numba kernels take positional arrays; int() casts kept for numba)
 from __future__ import annotations
 
 import math
@@ -65,6 +71,7 @@ class Truth:
     observable: np.ndarray
     observations_possible: np.ndarray
     stride: int = 1
+    hits_possible: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -85,26 +92,30 @@ class Truth:
             resolution=np.float64(self.resolution), stride=np.int64(self.stride),
             **{"class": self.classes}, occupied_fraction=self.occupied_fraction,
             occupied_end=self.occupied_end, observable=self.observable,
-            observations_possible=self.observations_possible)
+            observations_possible=self.observations_possible,
+            hits_possible=(self.hits_possible if self.hits_possible is not None
+                           else np.zeros(self.shape, np.int64)))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Truth:
         """Read a file written by :meth:`save`."""
         with np.load(path, allow_pickle=False) as z:
             oc = z["origin_cell"]
-            return cls((int(oc[0]), int(oc[1])), float(z["resolution"]), z["class"].astype(np.uint8),
+            return cls((int(oc[0]), int(oc[1])), float(z["resolution"]),
+                       z["class"].astype(np.uint8),
                        z["occupied_fraction"], z["occupied_end"].astype(bool),
                        z["observable"].astype(bool), z["observations_possible"],
-                       int(z["stride"]) if "stride" in z else 1)
+                       int(z["stride"]) if "stride" in z else 1,
+                       z.get("hits_possible", None))
 
 
 # ------------------------------------------------------------------------- kernels
 @nb.njit(**_JIT)
 def _stamp_rect(x0, y0, x1, y1, res, i0, j0, w, h, k, stamp, count, ever):
-    ia = max(int(math.floor(x0 / res + _EPS)) - i0, 0)
-    ib = min(int(math.floor(x1 / res + _EPS)) - i0, w - 1)
-    ja = max(int(math.floor(y0 / res + _EPS)) - j0, 0)
-    jb = min(int(math.floor(y1 / res + _EPS)) - j0, h - 1)
+    ia = max(int(math.ceil(x0 / res - 0.5 - _EPS)) - i0, 0)
+    ib = min(int(math.floor(x1 / res - 0.5 + _EPS)) - i0, w - 1)
+    ja = max(int(math.ceil(y0 / res - 0.5 - _EPS)) - j0, 0)
+    jb = min(int(math.floor(y1 / res - 0.5 + _EPS)) - j0, h - 1)
     for r in range(ja, jb + 1):
         for c in range(ia, ib + 1):
             if stamp[r, c] != k:
@@ -120,11 +131,9 @@ def _stamp_disc(cx, cy, rad, res, i0, j0, w, h, k, stamp, count, ever):
     ja = max(int(math.floor((cy - rad) / res + _EPS)) - j0, 0)
     jb = min(int(math.floor((cy + rad) / res + _EPS)) - j0, h - 1)
     for r in range(ja, jb + 1):
-        ylo = (r + j0) * res
-        dy = max(ylo - cy, 0.0, cy - (ylo + res))
+        dy = (r + j0 + 0.5) * res - cy
         for c in range(ia, ib + 1):
-            xlo = (c + i0) * res
-            dx = max(xlo - cx, 0.0, cx - (xlo + res))
+            dx = (c + i0 + 0.5) * res - cx
             if dx * dx + dy * dy <= rad * rad and stamp[r, c] != k:
                 stamp[r, c] = k
                 count[r, c] += 1
@@ -153,8 +162,17 @@ def _visit(i, j, i0, j0, w, h, k, stamp, count):
 
 
 @nb.njit(**_JIT)
+def _visit_hit(i, j, i0, j0, w, h, k, stamp, count):
+    c = i - i0
+    r = j - j0
+    if 0 <= c < w and 0 <= r < h and stamp[r, c] != k:
+        stamp[r, c] = k
+        count[r, c] += 1
+
+
+@nb.njit(**_JIT)
 def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_base, stamp,
-                 count):
+                 count, hstamp, hits):
     """Amanatides-Woo traversal of every true ray; one count per cell and scan."""
     for k in range(poses.shape[0]):
         kk = k_base + k
@@ -166,7 +184,8 @@ def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_ba
             dxu = ct * cos_a[b] - st * sin_a[b]
             dyu = st * cos_a[b] + ct * sin_a[b]
             rr = ranges[k, b]
-            if not rr < max_range:
+            hit = rr < max_range
+            if not hit:
                 rr = max_range
             ex = px + dxu * rr
             ey = py + dyu * rr
@@ -209,15 +228,17 @@ def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_ba
                     j += sy
                     tmy += tdy
                 _visit(i, j, i0, j0, w, h, kk, stamp, count)
+            if hit:
+                _visit_hit(i, j, i0, j0, w, h, kk, hstamp, hits)
 
 
 # ------------------------------------------------------------------------- truth
 def _rect_cells(box: np.ndarray, win: GridWindow) -> tuple[slice, slice] | None:
     res = win.resolution
-    ia = max(math.floor(box[0] / res + _EPS) - win.i0, 0)
-    ib = min(math.floor(box[2] / res + _EPS) - win.i0, win.width - 1)
-    ja = max(math.floor(box[1] / res + _EPS) - win.j0, 0)
-    jb = min(math.floor(box[3] / res + _EPS) - win.j0, win.height - 1)
+    ia = max(math.ceil(box[0] / res - 0.5 - _EPS) - win.i0, 0)
+    ib = min(math.floor(box[2] / res - 0.5 + _EPS) - win.i0, win.width - 1)
+    ja = max(math.ceil(box[1] / res - 0.5 - _EPS) - win.j0, 0)
+    jb = min(math.floor(box[3] / res - 0.5 + _EPS) - win.j0, win.height - 1)
     if ia > ib or ja > jb:
         return None
     return slice(ja, jb + 1), slice(ia, ib + 1)
@@ -296,14 +317,17 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
     idx = np.arange(0, k_all, stride)
     obs = np.zeros((h, w), np.int64)
     ostamp = np.full((h, w), -1, np.int64)
+    hits = np.zeros((h, w), np.int64)
+    hstamp = np.full((h, w), -1, np.int64)
     a = np.asarray(angles, np.float64)
     poses = np.asarray(true_laser_poses, np.float64)
     for s in range(0, idx.size, chunk):
         sel = idx[s:s + chunk]
         rng_true = cast_scans(world, poses[sel], times[sel], a, max_range)
         _rays_kernel(poses[sel], np.cos(a), np.sin(a), rng_true, float(max_range), res,
-                     window.i0, window.j0, w, h, s, ostamp, obs)
-    return Truth((window.i0, window.j0), res, cls, frac, end, obs > 0, obs * stride, stride)
+                     window.i0, window.j0, w, h, s, ostamp, obs, hstamp, hits)
+    return Truth((window.i0, window.j0), res, cls, frac, end, obs > 0, obs * stride, stride,
+                 hits * stride)
 
 
 def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int], tuple[int, int]]

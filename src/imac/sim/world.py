@@ -105,8 +105,8 @@ class Trajectory:
     def position(self, times: npt.ArrayLike) -> np.ndarray:
         """Positions ``(K, 2)`` (m) at ``times`` (s)."""
         tt = np.asarray(times, np.float64)
-        return np.stack([np.interp(tt, self.t, self.xy[:, 0]), np.interp(tt, self.t, self.xy[:, 1])],
-                        axis=-1)
+        x = np.interp(tt, self.t, self.xy[:, 0])
+        return np.stack([x, np.interp(tt, self.t, self.xy[:, 1])], axis=-1)
 
     def _segment_headings(self) -> np.ndarray:
         d = np.diff(self.xy, axis=0)
@@ -197,7 +197,7 @@ class TimedRect:
 
 
 def alternating_toggles(rng: np.random.Generator, duration: float, mean_on: float,
-                        mean_off: float, start_on: bool, min_on: float = 0.0,
+                        mean_off: float, *, start_on: bool, min_on: float = 0.0,
                         min_off: float = 0.0) -> np.ndarray:
     """Toggle times (s) of an alternating renewal process over ``[0, duration]``.
 

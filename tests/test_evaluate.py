@@ -1,0 +1,105 @@
+"""Tests of imac.evaluate: a perfect synthetic case, offset windows, and the tiny preset."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from imac import IMacMap, MapConfig
+from imac.evaluate import align_to_truth, evaluate, evaluate_layers
+from imac.sim import simulate, truth_for_window
+from imac.sim.truth import Truth
+
+
+def _synthetic_truth(origin: tuple[int, int] = (0, 0)) -> Truth:
+    cls = np.ones((20, 30), np.uint8)
+    cls[5, 3:25] = 2
+    cls[10:12, 10:12] = 3
+    cls[14:16, 20:22] = 4
+    cls[18, 5:8] = 5
+    obs = np.ones(cls.shape, bool)
+    return Truth(origin, 0.1, cls, (cls == 2).astype(np.float32), cls == 2, obs,
+                 np.full(cls.shape, 500, np.int64))
+
+
+def test_perfect_case() -> None:
+    t = _synthetic_truth()
+    static = np.where(t.classes == 2, 100, 0).astype(np.int8)
+    res = evaluate_layers(t, static_map=static, baseline_map=static, classes=t.classes.copy(),
+                          occupancy=np.where(t.occupied_end, 0.9, 0.1),
+                          observations=np.full(t.shape, 500))
+    assert res.static_f1 == 1.0 and res.static_f1_tol == 1.0
+    assert res.macro_f1 == 1.0
+    assert res.occupancy_accuracy == 1.0
+    assert res.ghost_rates == {"dynamic": 0.0, "semi_static": 0.0, "door": 0.0}
+    json.dumps(res.to_dict())
+    assert "macro-F1" in res.format_table()
+
+
+def test_tolerance_one_cell_shift() -> None:
+    t = _synthetic_truth()
+    static = np.zeros(t.shape, np.int8)
+    static[6, 3:25] = 100  # shifted one row
+    res = evaluate_layers(t, static_map=static, baseline_map=static, classes=t.classes,
+                          occupancy=np.full(t.shape, np.nan), observations=np.full(t.shape, 500))
+    assert res.static_f1 == 0.0
+    assert res.static_f1_tol == 1.0
+
+
+def test_align_offset_windows() -> None:
+    t = _synthetic_truth(origin=(100, 200))
+    layer = np.arange(12, dtype=np.int64).reshape(3, 4)  # map origin (102, 199)
+    out = align_to_truth(layer, (102, 199), t, -1)
+    assert out.shape == t.shape
+    assert out[0, 2] == layer[1, 0] and out[1, 5] == layer[2, 3]
+    assert out[2, 2] == -1 and out[0, 6] == -1
+
+
+class _FakeMap:
+    """An object with the IMacMap surface evaluate() uses, on a window offset from the truth."""
+
+    def __init__(self, truth: Truth, di: int, dj: int) -> None:
+        self.resolution = truth.resolution
+        self.origin_cell = (truth.origin_cell[0] + di, truth.origin_cell[1] + dj)
+        self.config = MapConfig(resolution=truth.resolution)
+        h, w = truth.shape
+        big = np.full((h + 10, w + 10), 0, np.int64)
+        self._static = big.astype(np.int8)
+        self._cls = big.astype(np.uint8)
+        # place the truth at offset (-di, -dj) inside the map
+        r0, c0 = -dj, -di
+        self._static[r0:r0 + h, c0:c0 + w] = np.where(truth.classes == 2, 100, 0)
+        self._cls[r0:r0 + h, c0:c0 + w] = truth.classes
+        self._obs = np.full(big.shape, 500)
+
+    def layer(self, name: str) -> np.ndarray:
+        return {"static_map": self._static, "baseline_map": self._static, "classes": self._cls,
+                "occupancy": np.full(self._obs.shape, np.nan), "observations": self._obs}[name]
+
+
+def test_evaluate_aligns_by_origin_cell() -> None:
+    t = _synthetic_truth(origin=(50, 60))
+    res = evaluate(_FakeMap(t, -3, -4), t)
+    assert res.static_f1 == 1.0 and res.macro_f1 == 1.0
+
+
+def test_resolution_mismatch() -> None:
+    t = _synthetic_truth()
+    m = IMacMap(MapConfig(resolution=0.05))
+    with pytest.raises(ValueError, match="resolution"):
+        evaluate(m, t)
+
+
+def test_tiny_end_to_end() -> None:
+    sim = simulate("tiny", 0)
+    m = IMacMap(MapConfig(resolution=0.1, max_range=15.0))
+    sim.integrate_into(m)
+    truth = truth_for_window(sim, m.window)
+    res = evaluate(m, truth)
+    assert res.static_f1_tol >= 0.85
+    n = res.ghost_cells["dynamic"]
+    assert n > 1000
+    assert res.ghost_rates["dynamic"] <= res.ghost_rates_baseline["dynamic"]
+    assert res.ghost_rates["semi_static"] < res.ghost_rates_baseline["semi_static"]
