@@ -93,7 +93,7 @@ def test_forgetting_at_limit_only_after_limit() -> None:
     cfg = MapConfig(resolution=0.1, max_range=2.0, recency=True, n_limit=100.0, eta=0.5)
     m = IMacMap(cfg)
     m.integrate_many(single_cell_scans(seq))
-    ae, be, ax, bx = cell_counts(m)
+    _, _, ax, bx = cell_counts(m)
     assert (ax, bx) == (2.0, 4.0)  # untouched: the free pair never reached the limit
     m2 = IMacMap(cfg.replace(forgetting="every_update"))
     m2.integrate_many(single_cell_scans(seq))

@@ -105,13 +105,15 @@ class MapConfig:
             kind = _FIELD_TYPES[f.name]
             if kind is bool:
                 if not isinstance(value, bool):
-                    raise ConfigError(f"config field {f.name!r} must be true or false, got {value!r}")
+                    raise ConfigError(f"config field {f.name!r} must be true or false, "
+                                      f"got {value!r}")
             elif kind is int:
                 if isinstance(value, bool) or not isinstance(value, int):
                     if isinstance(value, float) and value.is_integer():
                         object.__setattr__(self, f.name, int(value))
                     else:
-                        raise ConfigError(f"config field {f.name!r} must be an integer, got {value!r}")
+                        raise ConfigError(f"config field {f.name!r} must be an integer, "
+                                          f"got {value!r}")
             elif kind is float:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ConfigError(f"config field {f.name!r} must be a number, got {value!r}")
@@ -222,7 +224,8 @@ _FIELD_TYPES: dict[str, type] = {
     "effective_radius": int, "min_observations": int, "static_threshold": float,
 "last_state_prior": float, "activity_power_of_two": bool,
     "entry_static_free": float, "entry_high": float, "exit_low": float,
-    "exit_static_occupied": float, "min_events": float, "log_odds_hit": float, "log_odds_miss": float,
+    "exit_static_occupied": float, "min_events": float, "log_odds_hit": float,
+    "log_odds_miss": float,
     "log_odds_min": float, "log_odds_max": float, "count_dtype": str, "max_cells": int,
 }
 

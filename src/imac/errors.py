@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "ImacError", "InputError", "MapFileError", "MapSizeError"]
+__all__ = [
+    "ConfigError",
+    "ImacError",
+    "InputError",
+    "MapFileError",
+    "MapSizeError",
+    "UnknownLayerError",
+]
 
 
 class ImacError(Exception):
@@ -23,3 +30,10 @@ class MapFileError(ImacError):
 
 class MapSizeError(ImacError):
     """A scan asked the map to grow beyond the configured cell budget."""
+
+
+class UnknownLayerError(ImacError, KeyError):
+    """A layer name that :meth:`imac.IMacMap.layer` does not know."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else "unknown layer"

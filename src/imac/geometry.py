@@ -110,4 +110,4 @@ def window_for_cells(imin: int, imax: int, jmin: int, jmax: int, resolution: flo
 
 def ceil_cells(distance_m: float, resolution: float) -> int:
     """Number of whole cells needed to cover a distance (m)."""
-    return int(math.ceil(distance_m / resolution))
+    return math.ceil(distance_m / resolution)

@@ -20,7 +20,7 @@ import numpy.typing as npt
 from . import kernel, queries
 from .classes import CLASS_NAMES, ClassThresholds, classify
 from .config import MapConfig
-from .errors import MapSizeError
+from .errors import MapSizeError, UnknownLayerError
 from .geometry import GridWindow, grown_window, window_for_cells
 from .mapfile import load_map, save_map
 from .scan import Scan
@@ -351,7 +351,7 @@ class IMacMap:
             n = int(match.group(1))
             steps = 2.0**n if cfg.activity_power_of_two else float(n)
             return masked(queries.activity(le, lx, steps))
-        raise KeyError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
+        raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
 
     def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
         """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.

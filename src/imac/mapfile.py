@@ -126,7 +126,8 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     for name, allowed in _DTYPES.items():
         arr = data[name]
         if arr.dtype.name not in allowed:
-            raise MapFileError(f"{p}: {name} has dtype {arr.dtype}, expected {' or '.join(allowed)}")
+            want = " or ".join(allowed)
+            raise MapFileError(f"{p}: {name} has dtype {arr.dtype}, expected {want}")
         if arr.shape != shape:
             raise MapFileError(f"{p}: {name} has shape {arr.shape}, expected {shape}")
     if len({data[n].dtype for n in COUNTER_NAMES}) != 1:

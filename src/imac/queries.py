@@ -34,7 +34,7 @@ def _f(a: npt.ArrayLike) -> Array:
 
 def rates(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike, alpha_exit: npt.ArrayLike,
           beta_exit: npt.ArrayLike) -> tuple[Array, Array]:
-    """``(lambda_entry, lambda_exit) = (alpha_entry / beta_entry, alpha_exit / beta_exit)`` (Eq. 4)."""
+    """``(lambda_entry, lambda_exit)``: ``alpha / beta`` of each state (Eq. 4)."""
     return _f(alpha_entry) / _f(beta_entry), _f(alpha_exit) / _f(beta_exit)
 
 

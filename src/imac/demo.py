@@ -1,0 +1,130 @@
+"""``imac demo``: the main job end to end on built-in (simulated) data, with a report.
+
+Simulate the ``demo`` warehouse (people, vehicles, pallets that come and go, doors), write it
+as a CARMEN log, build the iMac map from that log through the same reader a real log takes
+(with snapshots for Fig. 4, and once more without recency for Fig. 7), evaluate both maps and
+the baseline occupancy grid against the truth, export ROS maps and nav2 costmap masks, draw
+every figure and write ``report.md`` that shows them with the evaluation table.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .config import MapConfig
+from .mapfile import atomic_write
+
+__all__ = ["run_demo"]
+
+
+def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
+             echo: Callable[[str], None] = print) -> Path:
+    """Run the demo into ``output``; return the path of the report."""
+    from .cli import build_map, export_layers, simulate_to
+    from .evaluate import evaluate
+    from .plotting import write_figures
+    from .sim import get_preset
+
+    t0 = time.perf_counter()
+    output.mkdir(parents=True, exist_ok=True)
+    preset = get_preset("demo")
+    n = scans or preset.n_scans
+    echo(f"[1/6] simulating the demo warehouse: {n:,} scans (seed {seed})")
+    logp, truthp = simulate_to("demo", output / "sim", seed=seed, scans=n, resolution=0.05)
+    marks = sorted({max(1, n // 10), max(2, n * 4 // 10)})
+    echo(f"[2/6] building the map from {logp.name} (snapshots at {marks})")
+    config = MapConfig(resolution=0.05, max_range=15.0)
+    maps_dir = output / "maps"
+    m = build_map([logp], maps_dir / "demo.npz", config, reader_options={},
+                  snapshots=marks, echo=echo)
+    norec = build_map([logp], maps_dir / "demo_no_recency.npz", config.replace(recency=False),
+                      reader_options={}, echo=echo)
+    echo("[3/6] evaluating against the ground truth")
+    result = evaluate(m, truthp)
+    result_norec = evaluate(norec, truthp)
+    with atomic_write(output / "evaluation.json", "w") as fh:
+        json.dump({"recency": result.to_dict(), "no_recency": result_norec.to_dict()}, fh,
+                  indent=2)
+    echo(result.format_table())
+    echo("[4/6] exporting ROS maps, nav2 costmap masks and a ROS 2 bag")
+    ros = output / "ros"
+    exported = []
+    for layer in ("static_map", "occupancy", "baseline_map"):
+        exported += export_layers(m, [layer], "ros", ros / layer)
+    exported += export_layers(m, ["dynamics_cost"], "ros", ros / "dynamics_cost", mode="raw")
+    exported += export_layers(m, [], "costmap", ros / "speed_mask", kind="speed")
+    exported += export_layers(m, [], "costmap", ros / "keepout_mask", kind="keepout")
+    exported += export_layers(m, ["static_map", "occupancy", "dynamics_cost", "classes"],
+                              "bag", ros / "layers_bag")
+    echo("[5/6] drawing the figures")
+    from .map import IMacMap
+
+    snaps = [IMacMap.load(maps_dir / f"demo_scan{k}.npz") for k in marks] + [m]
+    figs = write_figures(m, output / "figures", snapshots=snaps,
+                         snapshot_labels=[f"after {s.n_scans:,} scans" for s in snaps],
+                         without_recency=norec)
+    echo("[6/6] writing the report")
+    report = output / "report.md"
+    text = _report(m, norec, result, result_norec, figs, exported, output,
+                   time.perf_counter() - t0, n, seed)
+    with atomic_write(report, "w") as fh:
+        fh.write(text)
+    echo(f"done in {time.perf_counter() - t0:.0f} s")
+    return report
+
+
+def _report(m, norec, result, result_norec, figs, exported, output: Path, seconds: float,
+            n: int, seed: int) -> str:  # type: ignore[no-untyped-def]
+    from .cli import map_summary
+
+    s = map_summary(m)
+    rel = lambda p: Path(p).relative_to(output).as_posix()  # noqa: E731
+    lines = [
+        "# imac demo report",
+        "",
+        f"A simulated warehouse ({n:,} scans, seed {seed}) with people and vehicles (dynamic),",
+        "pallets and roller cages that stay for long periods and then move (semi-static) and",
+        "doors that are mostly closed (door-like), mapped with iMac from the CARMEN log the",
+        "simulator wrote, and scored against the simulator's per-cell ground truth.",
+        f"Everything here took {seconds:.0f} s.",
+        "",
+        f"Map: {s['width']} x {s['height']} cells at {s['resolution']} m, "
+        f"{s['observed_cells']:,} observed, {s['gated_cells']:,} with at least "
+        f"{s['min_observations']} observations.",
+        "",
+        "## Evaluation (recency weighting on, the default)",
+        "",
+        "```",
+        result.format_table(),
+        "```",
+        "",
+        "## Evaluation without recency weighting",
+        "",
+        "```",
+        result_norec.format_table(),
+        "```",
+        "",
+        "## Figures",
+        "",
+    ]
+    captions = {
+        "fig4_rates": "Fig. 4: lambda_entry (log) and lambda_exit at three points of the run; "
+                      "grey: state observed fewer than 100 times.",
+        "fig5_histogram": "Fig. 5: histogram of (lambda_entry, lambda_exit) with the Table I "
+                          "regions.",
+        "fig6_occupancy": "Fig. 6: current occupancy / standard occupancy grid / static map.",
+        "fig7_recency": "Fig. 7: static map with and without recency weighting.",
+        "fig8_activity": "Fig. 8: timescale activity for N = 8, 16, 32.",
+        "classes": "Functional classes (Table I).",
+    }
+    for key, path in figs.items():
+        lines += [f"**{captions.get(key, key)}**", "", f"![{key}]({rel(path)})", ""]
+    lines += ["## Exports", ""]
+    lines += [f"- `{rel(p)}`" for p in exported]
+    lines += ["", "Load `ros/static_map.yaml` with nav2's map_server; `ros/keepout_mask.yaml` "
+              "and `ros/speed_mask.yaml` are costmap-filter masks (see their "
+              "`*_filter_info.yaml`).", ""]
+    return "\n".join(lines)
