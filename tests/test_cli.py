@@ -1,0 +1,137 @@
+"""The command line: build, info, export, simulate, evaluate; exit codes and one-line errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imac import IMacMap
+from imac.cli import main
+
+
+@pytest.fixture(scope="module")
+def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sim")
+    assert main(["simulate", "tiny", "-o", str(out), "--scans", "600", "--resolution",
+                 "0.1"]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def built(sim_dir: Path) -> Path:
+    out = sim_dir / "tiny.npz"
+    code = main(["build", str(sim_dir / "tiny.log.gz"), "-o", str(out), "--resolution", "0.1",
+                 "--snapshots", "200,400", "--min-observations", "50", "-q"])
+    assert code == 0
+    return out
+
+
+def test_build_writes_map_config_and_snapshots(built: Path) -> None:
+    m = IMacMap.load(built)
+    assert m.n_scans == 600 and m.resolution == 0.1 and m.config.min_observations == 50
+    assert (m.layer("observations") > 0).sum() > 1000
+    cfg = json.loads(built.with_suffix(".config.json").read_text())
+    assert cfg["resolution"] == 0.1
+    for k in (200, 400):
+        snap = IMacMap.load(built.with_name(f"tiny_scan{k}.npz"))
+        assert snap.n_scans == k
+
+
+def test_build_equals_library_path(built: Path, sim_dir: Path) -> None:
+    from imac import MapConfig
+    from imac.io import iter_batches, open_scans
+
+    m = IMacMap(MapConfig(resolution=0.1, min_observations=50))
+    for b in iter_batches(open_scans(sim_dir / "tiny.log.gz")):
+        m.integrate_arrays(*b.arrays())
+    got = IMacMap.load(built)
+    ref = m.cropped()
+    assert got.origin_cell == ref.origin_cell
+    for name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit", "observations"):
+        np.testing.assert_array_equal(got.layer(name), ref.layer(name))
+
+
+def test_info_and_json(built: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(built), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["scans"] == 600 and sum(data["classes"].values()) == data["cells"]
+    assert main(["info", str(built)]) == 0
+    assert "static free" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("fmt", "extra", "suffixes"), [
+    ("ros", [], [".yaml", ".pgm"]),
+    ("npy", ["--layer", "lambda_exit"], [".npy", ".yaml"]),
+    ("png", ["--layer", "classes"], [".png"]),
+    ("costmap", ["--kind", "keepout"], [".yaml"]),
+])
+def test_export_formats(built: Path, tmp_path: Path, fmt: str, extra: list[str],
+                        suffixes: list[str]) -> None:
+    prefix = tmp_path / "out"
+    assert main(["export", str(built), "--format", fmt, "-o", str(prefix), *extra]) == 0
+    for s in suffixes:
+        assert any(p.suffix == s for p in tmp_path.iterdir()), s
+
+
+def test_ros_export_round_trips(built: Path, tmp_path: Path) -> None:
+    from imac.export import read_ros_map
+
+    assert main(["export", str(built), "--layer", "static_map", "--format", "ros", "-o",
+                 str(tmp_path / "s")]) == 0
+    grid, res, origin = read_ros_map(tmp_path / "s.yaml")
+    m = IMacMap.load(built)
+    np.testing.assert_array_equal(grid, m.layer("static_map"))
+    assert res == pytest.approx(m.resolution) and origin[:2] == pytest.approx(m.origin)
+
+
+def test_evaluate(built: Path, sim_dir: Path, tmp_path: Path,
+                  capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "e.json"
+    assert main(["evaluate", str(built), str(sim_dir / "tiny_truth.npz"), "--json",
+                 str(out)]) == 0
+    assert json.loads(out.read_text())
+    assert capsys.readouterr().out.strip()
+
+
+def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("imac: error: ")
+    assert "Traceback" not in err[0]
+    return err[0]
+
+
+def test_known_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                   built: Path) -> None:
+    assert main(["build", str(tmp_path / "missing.log"), "-o", str(tmp_path / "m.npz")]) == 1
+    assert "missing.log" in one_line_error(capsys)
+    assert not (tmp_path / "m.npz").exists()
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"\x00\x01 not a map")
+    assert main(["info", str(junk)]) == 1
+    assert "junk.npz" in one_line_error(capsys)
+    assert main(["export", str(built), "--layer", "nope", "-o", str(tmp_path / "x")]) == 1
+    assert "unknown layer" in one_line_error(capsys)
+    empty = tmp_path / "empty.log"
+    empty.write_text("# nothing here\n")
+    assert main(["build", str(empty), "-o", str(tmp_path / "e.npz")]) == 1
+    assert "empty.log" in one_line_error(capsys)
+    assert not (tmp_path / "e.npz").exists()
+    assert main(["build", str(empty), "-o", str(tmp_path / "e.npz"), "--resolution", "-1"]) == 1
+    assert "resolution" in one_line_error(capsys)
+
+
+def test_usage_errors_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info"]) == 2
+    assert main(["build"]) == 2
+    assert main(["frobnicate"]) == 2
+    capsys.readouterr()
+
+
+def test_help_has_examples(capsys: pytest.CaptureFixture[str]) -> None:
+    for cmd in ("build", "info", "export", "figures", "simulate", "evaluate", "demo"):
+        assert main([cmd, "--help"]) == 0
+        assert "Example" in capsys.readouterr().out, cmd
