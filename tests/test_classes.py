@@ -46,7 +46,7 @@ def test_classes_layer_on_a_room(room_map: IMacMap) -> None:
 
 
 def test_door_becomes_door_like() -> None:
-    from conftest import static_room_scans
+    from _scenes import static_room_scans
 
     m = IMacMap(MapConfig(resolution=0.1, max_range=8.0, recency=False))
     m.integrate_many(static_room_scans(1200, door=True, seed=1))

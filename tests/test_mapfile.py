@@ -51,7 +51,7 @@ def test_round_trip_is_exact(room_map: IMacMap, tmp_path: Path, compress: bool) 
 
 
 def test_loaded_map_keeps_integrating(tmp_path: Path) -> None:
-    from conftest import static_room_scans
+    from _scenes import static_room_scans
 
     scans = static_room_scans(60)
     whole = IMacMap(MapConfig(resolution=0.1, max_range=8.0))
