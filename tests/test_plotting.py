@@ -85,7 +85,8 @@ def test_fig4_rates_structure(door_maps) -> None:
     for ax, m in zip(axes, [half, full, half, full], strict=True):
         _check_map_axes(ax, m)
     labels = _colorbar_labels(fig)
-    assert "lambda_entry [1/scan]" in labels and "lambda_exit [1/scan]" in labels
+    assert any(lab.startswith("lambda_entry [1/scan]") for lab in labels)
+    assert any(lab.startswith("lambda_exit [1/scan]") for lab in labels)
     # rates on a log scale up to 1; the data image is the top one
     from matplotlib.colors import LogNorm
 

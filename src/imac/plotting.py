@@ -80,6 +80,7 @@ FIGURE_NAMES = ("fig4_rates", "fig5_histogram", "fig6_occupancy", "fig7_recency"
 _RATE_FLOOR = 1e-6
 _ACTIVITY_BAD = "#9a9a9a"
 _PANEL_W = 5.0  # inches per map panel (before its colour bar)
+_PANEL_H_MAX = 7.0
 _Box = tuple[float, float, float, float]
 
 
@@ -129,11 +130,21 @@ def _view(maps: Sequence[IMacMap], crop: bool) -> _Box | None:
     return _union([m.extent if m.shape[0] and m.shape[1] else None for m in maps])
 
 
-def _panel_height(view: _Box | None) -> float:
-    if view is None or view[1] <= view[0]:
-        return _PANEL_W
+def _panel_size(view: _Box | None) -> tuple[float, float]:
+    """``(width, height)`` in inches of one map panel that fits the view's aspect."""
+    if view is None or view[1] <= view[0] or view[3] <= view[2]:
+        return _PANEL_W, _PANEL_W
     aspect = (view[3] - view[2]) / (view[1] - view[0])
-    return float(np.clip(_PANEL_W * aspect, 2.6, 1.6 * _PANEL_W))
+    w, h = _PANEL_W, _PANEL_W * aspect
+    if h > _PANEL_H_MAX:  # tall: narrower panels instead of white space
+        w, h = max(_PANEL_H_MAX / aspect, 2.8), _PANEL_H_MAX
+    return w, max(h, 2.6)
+
+
+def _map_figure(view: _Box | None, rows: int, cols: int, extra_w: float,
+                extra_h: float = 1.5) -> Figure:
+    w, h = _panel_size(view)
+    return Figure(figsize=(w * cols + extra_w, h * rows + extra_h), layout="constrained")
 
 
 def _map_axes(ax: Axes, title: str, view: _Box | None) -> None:
@@ -149,7 +160,11 @@ def _map_axes(ax: Axes, title: str, view: _Box | None) -> None:
 def _imshow(ax: Axes, grid: np.ndarray, m: IMacMap, cmap: Colormap, norm: Normalize,
             zorder: float = 1.0) -> AxesImage:
     data = np.ma.masked_invalid(np.asarray(grid, dtype=np.float64))
-    return ax.imshow(data, origin="lower", extent=m.extent, cmap=cmap, norm=norm,
+    extent = m.extent
+    if data.size == 0:  # an empty map: one masked cell so that the axes stay valid
+        data = np.ma.masked_all((1, 1))
+        extent = (extent[0], extent[0] + m.resolution, extent[2], extent[2] + m.resolution)
+    return ax.imshow(data, origin="lower", extent=extent, cmap=cmap, norm=norm,
                      interpolation="nearest", zorder=zorder)
 
 
@@ -195,9 +210,9 @@ def _unknown_handle(label: str = "never observed") -> Patch:
     return Patch(facecolor=UNKNOWN_COLOR, edgecolor="0.4", label=label)
 
 
-def _legend_below(ax: Axes, handles: list[Patch]) -> None:
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13),
-              ncol=len(handles), fontsize="small", frameon=False, handlelength=1.2)
+def _figure_legend(fig: Figure, handles: list[Patch]) -> None:
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles),
+               fontsize="small", frameon=False, handlelength=1.2)
 
 
 # ----------------------------------------------------------------------------- figures
@@ -224,15 +239,14 @@ def fig4_rates(maps: Sequence[IMacMap], labels: Sequence[str] | None = None, *,
     if len(labels) != len(maps):
         raise ValueError(f"{len(maps)} maps but {len(labels)} labels")
     view = _view(maps, crop)
-    rows = (("lambda_entry", "revealed_free", "free"),
-            ("lambda_exit", "revealed_occupied", "occupied"))
+    rows = (("lambda_entry", "revealed_free", "free -> occupied"),
+            ("lambda_exit", "revealed_occupied", "occupied -> free"))
     n = len(maps)
-    fig = Figure(figsize=(_PANEL_W * n + 1.6, 2 * _panel_height(view) + 1.6),
-                 layout="constrained")
+    fig = _map_figure(view, 2, n, 1.6, 2.0)
     axes = fig.subplots(2, n, squeeze=False, sharex=True, sharey=True)
     status_cmap = ListedColormap([UNKNOWN_COLOR, UNREVEALED_COLOR]).with_extremes(bad="none")
     gate = maps[0].config.min_observations
-    for r, (layer, revealed, state) in enumerate(rows):
+    for r, (layer, revealed, change) in enumerate(rows):
         grids = []
         for m in maps:
             rate = m.layer(layer)
@@ -248,12 +262,12 @@ def fig4_rates(maps: Sequence[IMacMap], labels: Sequence[str] | None = None, *,
             im = _imshow(ax, g, m, cmap, norm)
             _map_axes(ax, f"{layer} ({label})", view)
             _empty_note(ax, m)
-        fig.colorbar(im, ax=list(axes[r, :]), label=f"{layer} [1/scan]", shrink=0.9)
-        _legend_below(axes[r, 0], [
-            _unknown_handle(),
-            Patch(facecolor=UNREVEALED_COLOR, edgecolor="0.4",
-                  label=f"{state} seen < {gate} times (prior)"),
-        ])
+        fig.colorbar(im, ax=list(axes[r, :]), label=f"{layer} [1/scan] ({change})", shrink=0.9)
+    _figure_legend(fig, [
+        _unknown_handle(),
+        Patch(facecolor=UNREVEALED_COLOR, edgecolor="0.4",
+              label=f"state seen < {gate} times (rate is the prior)"),
+    ])
     fig.suptitle("Fig. 4: transition rates per scan, log scale")
     return fig
 
@@ -306,7 +320,9 @@ def fig5_histogram(m: IMacMap, *, bins: int = 60) -> Figure:
     ax.set_ylim(lo, 1.0)
     ax.set_xlabel("lambda_entry [1/scan] (free -> occupied)")
     ax.set_ylabel("lambda_exit [1/scan] (occupied -> free)")
-    ax.set_title(f"Fig. 5: rates of {int(use.sum()):,} cells with >= {gate} observations")
+    ax.set_title(f"Fig. 5: rates of {int(use.sum()):,} cells with >= {gate} observations\n"
+                 "(a state never revealed keeps the prior rate 1: top row, right column)",
+                 fontsize="medium")
     fig.colorbar(mesh, ax=ax, label="cells per bin (log scale)")
     for code, (x0, x1, y0, y1) in _region_boxes(m, lo):
         x0, y0 = max(x0, lo), max(y0, lo)
@@ -334,8 +350,7 @@ def fig6_occupancy(m: IMacMap, *, crop: bool = True) -> Figure:
     (``static_map``, ``static_occupancy >= static_threshold``) wherever a cell was observed.
     """
     view = _view([m], crop)
-    fig = Figure(figsize=(3 * _PANEL_W + 2.5, _panel_height(view) + 1.4),
-                 layout="constrained")
+    fig = _map_figure(view, 1, 3, 3.0)
     axes = fig.subplots(1, 3, sharex=True, sharey=True)
     gate = m.config.min_observations
     _probability_panel(fig, axes[0], m.layer("occupancy"), m,
@@ -345,7 +360,7 @@ def fig6_occupancy(m: IMacMap, *, crop: bool = True) -> Figure:
                        "standard occupancy grid (log-odds)", "P(occupied)", view)
     _static_panel(fig, axes[2], m, f"static map (threshold {m.config.static_threshold:g})",
                   view)
-    _legend_below(axes[0], [_unknown_handle("unknown")])
+    _figure_legend(fig, [_unknown_handle("unknown")])
     fig.suptitle(f"Fig. 6: occupancy after {m.n_scans} scans")
     return fig
 
@@ -354,13 +369,12 @@ def fig7_recency(with_recency: IMacMap, without_recency: IMacMap, *,
                  crop: bool = True) -> Figure:
     """Fig. 7: the static maps of two runs over the same scans, with and without recency."""
     view = _view([with_recency, without_recency], crop)
-    fig = Figure(figsize=(2 * _PANEL_W + 2.2, _panel_height(view) + 1.4),
-                 layout="constrained")
+    fig = _map_figure(view, 1, 2, 2.6)
     axes = fig.subplots(1, 2, sharex=True, sharey=True)
     for ax, m, what in ((axes[0], with_recency, "with"), (axes[1], without_recency, "without")):
         _static_panel(fig, ax, m, f"static map {what} recency weighting "
                       f"(threshold {m.config.static_threshold:g})", view)
-    _legend_below(axes[0], [_unknown_handle()])
+    _figure_legend(fig, [_unknown_handle()])
     fig.suptitle("Fig. 7: recency weighting")
     return fig
 
@@ -378,8 +392,7 @@ def fig8_activity(m: IMacMap, horizons: Sequence[int] = (8, 16, 32), *,
         raise ValueError("fig8_activity needs at least one horizon")
     view = _view([m], crop)
     k = len(horizons)
-    fig = Figure(figsize=(_PANEL_W * k + 1.6, _panel_height(view) + 1.4),
-                 layout="constrained")
+    fig = _map_figure(view, 1, k, 1.6)
     axes = fig.subplots(1, k, squeeze=False, sharex=True, sharey=True)[0]
     cmap = _cmap("RdBu_r", bad=_ACTIVITY_BAD)  # pale blue would read as data here
     norm = Normalize(0.0, 1.0)
@@ -392,7 +405,7 @@ def fig8_activity(m: IMacMap, horizons: Sequence[int] = (8, 16, 32), *,
     cb = fig.colorbar(im, ax=list(axes), shrink=0.9,
                       label="activity (1 keeps state, 0.5 converged, 0 alternates)")
     cb.set_ticks([0.0, 0.25, 0.5, 0.75, 1.0])
-    _legend_below(axes[0], [Patch(facecolor=_ACTIVITY_BAD, edgecolor="0.4",
+    _figure_legend(fig, [Patch(facecolor=_ACTIVITY_BAD, edgecolor="0.4",
                                   label="never observed")])
     fig.suptitle(f"Fig. 8: timescale activity after {m.n_scans} scans")
     return fig
@@ -405,7 +418,7 @@ def class_map(m: IMacMap, *, crop: bool = True) -> Figure:
     cells never observed at all are masked in pale blue. The legend gives cell counts.
     """
     view = _view([m], crop)
-    fig = Figure(figsize=(_PANEL_W + 2.8, _panel_height(view) + 1.0), layout="constrained")
+    fig = _map_figure(view, 1, 1, 3.2, 1.0)
     ax = fig.subplots()
     codes = sorted(CLASS_NAMES)
     cmap = ListedColormap([CLASS_COLORS[c] for c in codes]).with_extremes(bad=UNKNOWN_COLOR)
