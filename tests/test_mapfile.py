@@ -127,3 +127,13 @@ def test_failed_save_leaves_old_file(room_map: IMacMap, tmp_path: Path,
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["m.npz"]  # no temp file left
     assert zipfile.is_zipfile(path)
+
+
+def test_saved_files_get_ordinary_permissions(room_map: IMacMap, tmp_path: Path) -> None:
+    import os
+
+    path = tmp_path / "perm.npz"
+    room_map.save(path)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (path.stat().st_mode & 0o777) == (0o666 & ~umask)

@@ -1,0 +1,39 @@
+"""The FR079 static map against a plain hit-count map of the same log (real data)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from imac import IMacMap, MapConfig
+from imac.io import iter_batches, open_scans
+
+
+def test_fr079_static_walls_agree_with_hit_counts(shared_data: Path) -> None:
+    m = IMacMap(MapConfig(resolution=0.05, max_range=15.0))
+    hits = {}
+    src = open_scans(shared_data / "fr079_corrected.log.gz")
+    for b in iter_batches(src):
+        m.integrate_arrays(*b.arrays())
+        k = np.repeat(np.arange(b.n_scans), np.diff(b.offsets))
+        ok = np.isfinite(b.ranges) & (b.ranges < 15.0) & (b.ranges >= 0)
+        th = b.poses[k, 2] + b.angles
+        x = b.poses[k, 0] + b.ranges * np.cos(th)
+        y = b.poses[k, 1] + b.ranges * np.sin(th)
+        i = np.floor(x[ok] / 0.05).astype(np.int64)
+        j = np.floor(y[ok] / 0.05).astype(np.int64)
+        cells, counts = np.unique(np.stack([i, j], axis=1), axis=0, return_counts=True)
+        for (ci, cj), n in zip(cells.tolist(), counts.tolist(), strict=True):
+            hits[(ci, cj)] = hits.get((ci, cj), 0) + n
+    static = m.layer("static_map")
+    obs = m.layer("observations")
+    rows, cols = np.nonzero(static == 100)
+    assert rows.size > 500
+    i0, j0 = m.origin_cell
+    frac = np.array([hits.get((c + i0, r + j0), 0) / obs[r, c] for r, c in zip(rows, cols,
+                                                                                strict=True)])
+    # every static-occupied cell is a cell the laser really hits often: sharp, no smear
+    assert np.mean(frac >= 0.2) > 0.9
+    assert not math.isnan(frac.mean())
