@@ -8,7 +8,7 @@ inside a shape (a person walking through the robot) ignores that shape. Compiled
 numba with ``cache=True``.
 """
 
-# ruff: noqa: PLR0917, RUF046
+# ruff: noqa: RUF046
 # (numba kernels take positional arrays; int() casts kept for numba)
 from __future__ import annotations
 

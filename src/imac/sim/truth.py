@@ -33,7 +33,7 @@ The inputs are the world, the scan times, the true laser poses and the beam geom
 measured ranges and the logged (noisy) poses are never used.
 """
 
-# ruff: noqa: PLR0917, RUF046
+# ruff: noqa: RUF046
 # (numba kernels take positional arrays; int() casts kept for numba)
 from __future__ import annotations
 
