@@ -81,6 +81,7 @@ _RATE_FLOOR = 1e-6
 _ACTIVITY_BAD = "#9a9a9a"
 _PANEL_W = 5.0  # inches per map panel (before its colour bar)
 _PANEL_H_MAX = 7.0
+_WIDE_ASPECT = 0.6  # height / width below which panels are stacked
 _Box = tuple[float, float, float, float]
 
 
@@ -141,10 +142,25 @@ def _panel_size(view: _Box | None) -> tuple[float, float]:
     return w, max(h, 2.6)
 
 
+def _is_wide(view: _Box | None) -> bool:
+    """Whether panels of this view should be stacked in a column rather than side by side."""
+    if view is None or view[1] <= view[0]:
+        return False
+    return (view[3] - view[2]) / (view[1] - view[0]) < _WIDE_ASPECT
+
+
 def _map_figure(view: _Box | None, rows: int, cols: int, extra_w: float,
                 extra_h: float = 1.5) -> Figure:
     w, h = _panel_size(view)
+    if _is_wide(view):  # wide maps get wider panels so that one-cell walls stay visible
+        w, h = 2 * w, 2 * h
     return Figure(figsize=(w * cols + extra_w, h * rows + extra_h), layout="constrained")
+
+
+def _panel_row(fig: Figure, view: _Box | None, k: int) -> list[Axes]:
+    """``k`` map axes sharing x and y: one row, or one column for a wide view."""
+    shape = (k, 1) if _is_wide(view) else (1, k)
+    return list(fig.subplots(*shape, squeeze=False, sharex=True, sharey=True).ravel())
 
 
 def _map_axes(ax: Axes, title: str, view: _Box | None) -> None:
@@ -165,7 +181,7 @@ def _imshow(ax: Axes, grid: np.ndarray, m: IMacMap, cmap: Colormap, norm: Normal
         data = np.ma.masked_all((1, 1))
         extent = (extent[0], extent[0] + m.resolution, extent[2], extent[2] + m.resolution)
     return ax.imshow(data, origin="lower", extent=extent, cmap=cmap, norm=norm,
-                     interpolation="nearest", zorder=zorder)
+                     interpolation="antialiased", interpolation_stage="rgba", zorder=zorder)
 
 
 def _empty_note(ax: Axes, m: IMacMap) -> None:
@@ -242,8 +258,10 @@ def fig4_rates(maps: Sequence[IMacMap], labels: Sequence[str] | None = None, *,
     rows = (("lambda_entry", "revealed_free", "free -> occupied"),
             ("lambda_exit", "revealed_occupied", "occupied -> free"))
     n = len(maps)
-    fig = _map_figure(view, 2, n, 1.6, 2.0)
-    axes = fig.subplots(2, n, squeeze=False, sharex=True, sharey=True)
+    wide = _is_wide(view)
+    fig = _map_figure(view, n, 2, 2.4, 2.0) if wide else _map_figure(view, 2, n, 1.6, 2.0)
+    axes = fig.subplots(n, 2, squeeze=False, sharex=True, sharey=True).T if wide else \
+        fig.subplots(2, n, squeeze=False, sharex=True, sharey=True)
     status_cmap = ListedColormap([UNKNOWN_COLOR, UNREVEALED_COLOR]).with_extremes(bad="none")
     gate = maps[0].config.min_observations
     for r, (layer, revealed, change) in enumerate(rows):
@@ -350,8 +368,8 @@ def fig6_occupancy(m: IMacMap, *, crop: bool = True) -> Figure:
     (``static_map``, ``static_occupancy >= static_threshold``) wherever a cell was observed.
     """
     view = _view([m], crop)
-    fig = _map_figure(view, 1, 3, 3.0)
-    axes = fig.subplots(1, 3, sharex=True, sharey=True)
+    fig = _map_figure(view, 3, 1, 2.0, 1.5) if _is_wide(view) else _map_figure(view, 1, 3, 3.0)
+    axes = _panel_row(fig, view, 3)
     gate = m.config.min_observations
     _probability_panel(fig, axes[0], m.layer("occupancy"), m,
                        f"current occupancy (>= {gate} observations)",
@@ -369,8 +387,8 @@ def fig7_recency(with_recency: IMacMap, without_recency: IMacMap, *,
                  crop: bool = True) -> Figure:
     """Fig. 7: the static maps of two runs over the same scans, with and without recency."""
     view = _view([with_recency, without_recency], crop)
-    fig = _map_figure(view, 1, 2, 2.6)
-    axes = fig.subplots(1, 2, sharex=True, sharey=True)
+    fig = _map_figure(view, 2, 1, 2.0, 1.5) if _is_wide(view) else _map_figure(view, 1, 2, 2.6)
+    axes = _panel_row(fig, view, 2)
     for ax, m, what in ((axes[0], with_recency, "with"), (axes[1], without_recency, "without")):
         _static_panel(fig, ax, m, f"static map {what} recency weighting "
                       f"(threshold {m.config.static_threshold:g})", view)
@@ -392,8 +410,8 @@ def fig8_activity(m: IMacMap, horizons: Sequence[int] = (8, 16, 32), *,
         raise ValueError("fig8_activity needs at least one horizon")
     view = _view([m], crop)
     k = len(horizons)
-    fig = _map_figure(view, 1, k, 1.6)
-    axes = fig.subplots(1, k, squeeze=False, sharex=True, sharey=True)[0]
+    fig = _map_figure(view, k, 1, 1.8, 1.5) if _is_wide(view) else _map_figure(view, 1, k, 1.6)
+    axes = _panel_row(fig, view, k)
     cmap = _cmap("RdBu_r", bad=_ACTIVITY_BAD)  # pale blue would read as data here
     norm = Normalize(0.0, 1.0)
     im = None
