@@ -121,7 +121,7 @@ def test_failed_save_leaves_old_file(room_map: IMacMap, tmp_path: Path,
     def boom(*a: object, **k: object) -> None:
         raise OSError("disk full")
 
-    monkeypatch.setattr(np, "savez_compressed", boom)
+    monkeypatch.setattr(np.lib.format, "write_array", boom)
     with pytest.raises(OSError):
         room_map.save(path)
     assert path.read_bytes() == before
@@ -137,3 +137,14 @@ def test_saved_files_get_ordinary_permissions(room_map: IMacMap, tmp_path: Path)
     umask = os.umask(0)
     os.umask(umask)
     assert (path.stat().st_mode & 0o777) == (0o666 & ~umask)
+
+
+def test_map_file_bytes_do_not_depend_on_the_clock(room_map: IMacMap, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    import time as _time
+
+    room_map.save(tmp_path / "a.npz")
+    real = _time.time
+    monkeypatch.setattr(_time, "time", lambda: real() + 86400 * 400)
+    room_map.save(tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()

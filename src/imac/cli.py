@@ -59,6 +59,9 @@ def _known_errors() -> Any:
     except KeyboardInterrupt:
         typer.echo("imac: interrupted", err=True)
         raise typer.Exit(130) from None
+    except Interrupted as exc:
+        typer.echo(f"imac: {exc}", err=True)
+        raise typer.Exit(130) from None
     except (ImacError, ValueError) as exc:
         _fail(str(exc))
     except FileNotFoundError as exc:
@@ -211,37 +214,95 @@ def _split_for_bag_options(paths: Sequence[Path], fmt: str | None, opts: dict[st
     return opts
 
 
+class Interrupted(Exception):
+    """Ctrl-C during a build, after the checkpoint (if any) was written."""
+
+
 def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
               reader_options: dict[str, Any], fmt: str | None = None,
               snapshots: Sequence[int] = (), crop: bool = True, progress: bool = False,
-              echo: Callable[[str], None] | None = None) -> IMacMap:
-    """Build a map from logs/bags and save it (and snapshots); the library side of ``build``."""
+              echo: Callable[[str], None] | None = None, checkpoint: Path | None = None,
+              checkpoint_every: int = 0, resume: Path | None = None) -> IMacMap:
+    """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
+
+    With ``checkpoint``, the whole state is saved there every ``checkpoint_every`` scans and
+    on Ctrl-C (then :class:`Interrupted` is raised); ``resume`` continues from such a file and
+    gives the byte-identical map of an uninterrupted build.
+    """
+    import signal
+    import threading
     import warnings
 
+    from .checkpoint import input_identity, load_checkpoint, save_checkpoint
     from .io import iter_batches, open_many
     from .map import IMacMap
 
     echo = echo or (lambda s: None)
+    inputs = input_identity(paths)
     source = open_many([str(p) for p in paths], format=fmt, **reader_options)
-    m = IMacMap(config)
+    skip = 0
+    if resume is not None:
+        m, saved = load_checkpoint(resume)
+        if saved != inputs:
+            raise ImacError(f"{resume}: checkpoint of other inputs ({saved}), not {inputs}")
+        if m.config != config:
+            raise ImacError(f"{resume}: checkpoint was built with another config; resume "
+                            "with the same options")
+        skip = m.n_scans
+        echo(f"resuming from {resume} after {skip:,} scans")
+    else:
+        m = IMacMap(config)
     t0 = time.perf_counter()
-    pending = list(snapshots)
+    pending = [s for s in snapshots if s > skip]
     written: list[Path] = []
     bar = _Progress(progress)
     output.parent.mkdir(parents=True, exist_ok=True)
+    stop = threading.Event()
+    old_handler = None
+    if checkpoint is not None and threading.current_thread() is threading.main_thread():
+        # Ctrl-C only sets a flag: the batch in hand is finished, so the state stays whole
+        old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    last_ckpt = m.n_scans
+    seen = 0
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             for batch in iter_batches(source):
-                for part in _split_at(batch, m.n_scans, pending):
-                    m.integrate_arrays(*part.arrays())
+                if seen + batch.n_scans <= skip:  # resuming: already in the checkpoint
+                    seen += batch.n_scans
+                    continue
+                part = _split_at(batch, seen, [skip])[-1] if seen < skip else batch
+                seen += batch.n_scans
+                n0 = m.n_scans
+                marks = sorted({*pending, *(
+                    range((n0 // checkpoint_every + 1) * checkpoint_every,
+                          n0 + part.n_scans + 1, checkpoint_every)
+                    if checkpoint is not None and checkpoint_every > 0 else ())})
+                for piece in _split_at(part, n0, marks):
+                    m.integrate_arrays(*piece.arrays())
                     if pending and m.n_scans >= pending[0]:
                         snap = output.with_name(f"{output.stem}_scan{pending.pop(0)}.npz")
                         (m.cropped() if crop else m).save(snap)
                         written.append(snap)
+                    if checkpoint is not None and (stop.is_set() or (
+                            checkpoint_every > 0 and m.n_scans % checkpoint_every == 0
+                            and m.n_scans != last_ckpt)):
+                        save_checkpoint(checkpoint, m, inputs)
+                        last_ckpt = m.n_scans
+                    if stop.is_set():
+                        raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
+                                          f"{checkpoint} (resume with --resume {checkpoint})")
                 bar.update(m.n_scans)
+        except KeyboardInterrupt:
+            if checkpoint is not None:
+                save_checkpoint(checkpoint, m, inputs)
+                raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
+                                  f"{checkpoint} (resume with --resume {checkpoint})") from None
+            raise
         finally:
             bar.close()
+            if old_handler is not None:
+                signal.signal(signal.SIGINT, old_handler)
         for w in caught:
             typer.echo(f"imac: warning: {w.message}", err=True)
     if m.n_scans == 0:
@@ -350,6 +411,14 @@ def _build_command(
                                             "e.g. 20000,100000,250000 (Fig. 4)"),
     crop: bool = typer.Option(True, "--crop/--no-crop",
                               help="crop the saved map to the observed cells"),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint",  # noqa: UP045
+                                              help="save the build state here every "
+                                              "--checkpoint-every scans and on Ctrl-C"),
+    checkpoint_every: int = typer.Option(50000, "--checkpoint-every",
+                                         help="scans between checkpoints"),
+    resume: Optional[Path] = typer.Option(None, "--resume",  # noqa: UP045
+                                          help="continue a build from its checkpoint (same "
+                                          "inputs and options)"),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="no summary"),
     **cfg: Any,
 ) -> None:
@@ -362,6 +431,10 @@ def _build_command(
       imac build people.bag -o people.npz --pose 0,0,0 --no-recency
 
       imac build warehouse.log.gz -o wh.npz --preset paper --snapshots 20000,100000
+
+      imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz   # Ctrl-C, then:
+
+      imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz --resume long.ckpt.npz
     """
     with _known_errors():
         overrides = {k[len("cfg_"):]: v for k, v in cfg.items()}
@@ -374,7 +447,8 @@ def _build_command(
         echo = (lambda s: None) if quiet else (lambda s: typer.echo(s, err=True))
         m = build_map(logs, output, config, reader_options=opts, fmt=fmt,
                       snapshots=_parse_counts(snapshots), crop=crop,
-                      progress=_progress_enabled(), echo=echo)
+                      progress=_progress_enabled(), echo=echo, checkpoint=checkpoint,
+                      checkpoint_every=checkpoint_every, resume=resume)
         cfg_path = output.with_suffix(".config.json")
         from .mapfile import atomic_write
 

@@ -34,7 +34,7 @@ from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "atomic_write", "load_map", "save_map"]
+__all__ = ["FORMAT_VERSION", "atomic_write", "load_map", "save_map", "write_npz"]
 
 FORMAT_VERSION = 1
 
@@ -81,8 +81,13 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
 
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
-             *, compress: bool = True) -> None:
-    """Write a map file atomically (see the module docstring for its keys)."""
+             *, compress: bool = True, extra: dict[str, np.ndarray] | None = None) -> None:
+    """Write a map file atomically (see the module docstring for its keys).
+
+    The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
+    carry a fixed timestamp). ``extra`` adds arrays under other keys (checkpoints use it);
+    :func:`load_map` ignores keys it does not know.
+    """
     w = state.window
     payload: dict[str, np.ndarray] = dict(state.arrays())
     payload.update(
@@ -93,9 +98,23 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         format_version=np.int64(FORMAT_VERSION),
         config=np.array(config.to_json()),
     )
-    writer = np.savez_compressed if compress else np.savez
+    for key, value in (extra or {}).items():
+        if key in payload:
+            raise ValueError(f"extra key {key!r} clashes with a map key")
+        payload[key] = np.asarray(value)
     with atomic_write(path) as fh:
-        writer(fh, **payload)
+        write_npz(fh, payload, compress=compress)
+
+
+def write_npz(fh: Any, arrays: dict[str, np.ndarray], *, compress: bool = True) -> None:
+    """Write arrays as an ``.npz`` (what ``numpy.savez`` writes) with fixed zip timestamps."""
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(fh, mode="w", compression=method, allowZip64=True) as zf:
+        for key, value in arrays.items():
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = method
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:

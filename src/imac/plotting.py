@@ -26,10 +26,8 @@ Example:
 
 from __future__ import annotations
 
-import contextlib
 import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -461,15 +459,10 @@ def class_map(m: IMacMap, *, crop: bool = True) -> Figure:
 
 # ----------------------------------------------------------------------------- writing
 def _save_atomic(fig: Figure, path: Path, dpi: float) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png.tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    from .mapfile import atomic_write
+
+    with atomic_write(path) as fh:
+        fig.savefig(fh, format="png", dpi=dpi)
 
 
 def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,

@@ -1,0 +1,61 @@
+"""Checkpoints of a build: the whole map state plus where in which inputs the build stands.
+
+A checkpoint is a map file (:mod:`imac.mapfile`, uncropped, so that resuming changes no
+window) with two more keys: ``checkpoint_scans`` (scans integrated) and ``checkpoint_inputs``
+(JSON: the input paths with their sizes). Resuming re-reads the inputs, skips that many scans
+and goes on; because the result does not depend on batch boundaries or window growth, a
+resumed build saves the byte-identical map of an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import MapFileError
+from .map import IMacMap
+from .mapfile import save_map
+
+__all__ = ["input_identity", "load_checkpoint", "save_checkpoint"]
+
+
+def input_identity(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
+    """Name and size (bytes; summed over a folder) of each input, to recognise them again."""
+    out = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            size = sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+        else:
+            size = p.stat().st_size
+        out.append({"path": p.name, "size": size})
+    return out
+
+
+def save_checkpoint(path: str | os.PathLike[str], m: IMacMap,
+                    inputs: list[dict[str, Any]]) -> None:
+    """Write a checkpoint atomically (uncompressed: it is written often and read once)."""
+    save_map(path, m.state, m.config, m.n_scans, compress=False, extra={
+        "checkpoint_scans": np.int64(m.n_scans),
+        "checkpoint_inputs": np.array(json.dumps(inputs)),
+    })
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, list[dict[str, Any]]]:
+    """Read a checkpoint: the map and the identity of the inputs it was built from."""
+    m = IMacMap.load(path)
+    with np.load(path, allow_pickle=False) as z:
+        if "checkpoint_scans" not in z.files or "checkpoint_inputs" not in z.files:
+            raise MapFileError(f"{path}: a map file, but not a checkpoint")
+        n = int(z["checkpoint_scans"])
+        try:
+            inputs = json.loads(str(z["checkpoint_inputs"]))
+        except json.JSONDecodeError:
+            raise MapFileError(f"{path}: damaged checkpoint (inputs)") from None
+    if n != m.n_scans:
+        raise MapFileError(f"{path}: damaged checkpoint ({n} scans vs {m.n_scans})")
+    return m, inputs
