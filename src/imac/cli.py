@@ -560,8 +560,9 @@ def export(
         names = [n.strip() for n in layer.split(",") if n.strip()]
         if fmt != "bag" and len(names) != 1:
             raise CliError("only --format bag takes several layers")
-        for n in names:
-            m.layer(n) if fmt != "costmap" else None
+        if fmt != "costmap":
+            for n in names:
+                m.layer(n)  # an unknown name fails here, before anything is written
         written = export_layers(m, names, fmt, output, mode=mode, kind=kind,
                                 threshold=threshold, scale=scale)
         for p in written:
