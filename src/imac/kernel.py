@@ -219,19 +219,20 @@ def integrate_prepared(
             if kb == BEAM_DROP:
                 continue
             m = trace_beam(sxm, sym, ex[b], ey[b], resolution, i0, j0, width, beam_cells, 0)
+            # branch-free de-duplication: always write the candidate, advance only if new
+            # (whether a cell is new is close to random along a beam: a branch mispredicts)
             for t in range(m - 1):
                 c = beam_cells[t]
-                if mark[c] == 0:
-                    mark[c] = 1
-                    touched[n] = c
-                    n += 1
-            c = beam_cells[m - 1]
-            o = 2 if kb == BEAM_HIT else 1
-            if mark[c] == 0:
+                v = mark[c]
                 touched[n] = c
-                n += 1
-            if o > mark[c]:
-                mark[c] = o
+                n += v == 0
+                mark[c] = max(v, np.uint8(1))
+            c = beam_cells[m - 1]
+            o = np.uint8(2) if kb == BEAM_HIT else np.uint8(1)
+            v = mark[c]
+            touched[n] = c
+            n += v == 0
+            mark[c] = max(v, o)
         total += n
         for t in range(n):
             c = touched[t]
