@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import random_scans
+from _scenes import random_scans
 
 from imac import IMacMap, MapConfig, Scan
 from imac.geometry import cell_of
