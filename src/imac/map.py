@@ -53,6 +53,7 @@ LAYER_NAMES = (
 
 _ACTIVITY = re.compile(r"^activity_(\d+)$")
 _BATCH_BEAMS = 1 << 18
+_MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
 @dataclass(frozen=True)
@@ -198,6 +199,9 @@ class IMacMap:
         if not np.all(np.isfinite(poses)):
             bad = int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])
             raise ValueError(f"scan {self.n_scans + bad}: pose is not finite")
+        far = np.abs(poses[:, :2]).max(axis=1) > _MAX_COORD_CELLS * cfg.resolution
+        if far.any():
+            self._raise_far(poses, int(np.flatnonzero(far)[0]))
         nb = ranges.shape[0]
         ex = np.empty(nb)
         ey = np.empty(nb)
@@ -272,6 +276,13 @@ class IMacMap:
                     f"{cells:,} cells, over the budget max_cells={self.config.max_cells:,}"
                 )
         raise MapSizeError(f"map would exceed max_cells={self.config.max_cells:,}")
+
+    def _raise_far(self, poses: np.ndarray, k: int) -> None:
+        x, y, _ = poses[k]
+        lim = _MAX_COORD_CELLS * self.config.resolution
+        raise MapSizeError(f"scan {self.n_scans + k} (pose x={x:.6g} m, y={y:.6g} m) lies "
+                           f"beyond +-{lim:.3g} m (2**40 cells at {self.config.resolution} m) "
+                           "from the origin, where the grid would lose precision")
 
     def cropped(self, margin: int = 1) -> IMacMap:
         """A copy holding only the bounding box of observed cells plus ``margin`` cells."""

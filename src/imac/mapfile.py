@@ -21,9 +21,11 @@ config              str scalar                    the :class:`MapConfig` as JSON
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -127,9 +129,11 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     if not p.is_file():
         raise MapFileError(f"{p}: no such map file")
     try:
-        with np.load(p, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        data = _read_members(p)
+    except MapFileError:
+        raise
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError,
+            KeyError, zlib.error, NotImplementedError, MemoryError) as exc:
         raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
     if "format_version" not in data:
         raise MapFileError(f"{p}: not an imac map file (no format_version)")
@@ -172,6 +176,71 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
     state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
     return state, config, n_scans
+
+
+_KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
+               "format_version", "config")
+_MAX_CONFIG_BYTES = 1 << 20
+
+
+def _memory_bytes() -> int:
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 1 << 40
+
+
+def _read_members(p: Path) -> dict[str, np.ndarray]:
+    """The known arrays of a map file, each checked from its ``.npy`` header before loading.
+
+    Guards against files that are data, not maps: members that would need pickle (object
+    arrays), headers declaring arrays larger than the member holds (numpy allocates the
+    declared size before reading), and totals beyond half this machine's memory (zip
+    bombs). Members of unknown keys are not read.
+    """
+    with zipfile.ZipFile(p) as zf:
+        infos = {i.filename: i for i in zf.infolist()}
+        plan: list[tuple[str, zipfile.ZipInfo]] = []
+        total = 0
+        for key in _KNOWN_KEYS:
+            info = infos.get(key + ".npy")
+            if info is None:
+                continue
+            with zf.open(info) as fh:
+                try:
+                    version = np.lib.format.read_magic(fh)
+                except ValueError as exc:
+                    raise MapFileError(f"{p}: member {info.filename} is not a .npy array "
+                                       f"({exc})") from None
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+                else:
+                    raise MapFileError(f"{p}: member {info.filename} has unsupported .npy "
+                                       f"format version {version}")
+                offset = fh.tell()
+            if dtype.hasobject:
+                raise MapFileError(f"{p}: {key} is an object array (it would need pickle); "
+                                   "refused")
+            nbytes = math.prod(shape) * dtype.itemsize
+            held = info.file_size - offset
+            if nbytes != held:
+                raise MapFileError(f"{p}: {key} declares shape {shape} ({nbytes:,} bytes) "
+                                   f"but its member holds {max(held, 0):,} bytes")
+            if key == "config" and nbytes > _MAX_CONFIG_BYTES:
+                raise MapFileError(f"{p}: config is {nbytes:,} bytes, not a map config")
+            total += nbytes
+            plan.append((key, info))
+        memory = _memory_bytes()
+        if total > memory // 2:
+            raise MapFileError(f"{p}: declares {total / 1e9:.1f} GB of arrays, more than half "
+                               f"this machine's memory ({memory / 1e9:.1f} GB); refused")
+        data: dict[str, np.ndarray] = {}
+        for key, info in plan:
+            with zf.open(info) as fh:
+                data[key] = np.lib.format.read_array(fh, allow_pickle=False)
+    return data
 
 
 def _scalar(p: Path, data: dict[str, np.ndarray], key: str, kind: type) -> Any:

@@ -355,10 +355,12 @@ class CarmenReader:
         if nnum < p + 12 or ntok not in (n + m + 22, n + m + 24):
             return None
         start, fov, res, max_range = (float(v) for v in out[1:5])
+        angles = self._res_angles(start, fov, res, n)
+        if not math.isfinite(angles[-1]):
+            return None  # the slow path names the problem
         return _Record(lineno, float(out[p + 11]),
                        (float(out[p]), float(out[p + 1]), float(out[p + 2])),
-                       self._res_angles(start, fov, res, n), out[8:8 + n],
-                       max_range if max_range > 0 else math.inf)
+                       angles, out[8:8 + n], max_range if max_range > 0 else math.inf)
 
     def _old_angles(self, n: int) -> np.ndarray:
         key = (self.start, self.fov, n, self.linspace)
@@ -378,7 +380,8 @@ class CarmenReader:
         key = (start, res, n, True)
         angles = self._angle_cache.get(key)
         if angles is None:
-            angles = start + np.arange(n) * res
+            with np.errstate(over="ignore", invalid="ignore"):
+                angles = start + np.arange(n) * res
             angles.flags.writeable = False
             self._angle_cache[key] = angles
         return angles
@@ -439,6 +442,9 @@ class CarmenReader:
         if not math.isfinite(start):
             raise _Malformed("not a number", f"start_angle {start} is not finite")
         angles = self._res_angles(start, fov, res, n)
+        if not math.isfinite(angles[-1]):
+            raise _Malformed("angles not finite", f"beam angles start_angle {start} + i * "
+                             f"angular_res {res} overflow")
         rmax = max_range if (math.isfinite(max_range) and max_range > 0) else math.inf
         return _Record(lineno, t, (x, y, th), angles, ranges, rmax)
 
