@@ -163,16 +163,22 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     if origin.shape != (2,) or not np.issubdtype(origin.dtype, np.integer):
         raise MapFileError(f"{p}: origin_cell must be two integers")
     resolution = float(_scalar(p, data, "resolution", np.floating))
+    if data["config"].shape != () or data["config"].dtype.kind != "U":
+        raise MapFileError(f"{p}: config must be a JSON string")
     try:
         config = MapConfig.from_json(str(data["config"]))
     except ConfigError as exc:
         raise MapFileError(f"{p}: bad config in map file: {exc}") from None
     if not np.isclose(config.resolution, resolution, rtol=0, atol=1e-12):
         raise MapFileError(f"{p}: resolution {resolution} disagrees with its config")
-    if "log_odds_scale" in data and float(data["log_odds_scale"]) != LOG_ODDS_SCALE:
-        raise MapFileError(f"{p}: log_odds_scale {float(data['log_odds_scale'])} unsupported")
+    if "log_odds_scale" in data:
+        scale = float(_scalar(p, data, "log_odds_scale", np.floating))
+        if scale != LOG_ODDS_SCALE:
+            raise MapFileError(f"{p}: log_odds_scale {scale} unsupported")
     _check_values(p, data)
     n_scans = int(_scalar(p, data, "n_scans", np.integer)) if "n_scans" in data else 0
+    if n_scans < 0:
+        raise MapFileError(f"{p}: n_scans {n_scans} is negative")
     window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
     state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
     return state, config, n_scans
