@@ -35,8 +35,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from imac import IMacMap, MapConfig
-from imac import kernel
+from imac import IMacMap, MapConfig, kernel
 from imac.reference import ReferenceMap
 from imac.sim import simulate, write_carmen
 
@@ -166,14 +165,15 @@ def section_kernel(n_scans: int, reps: int, oct_scans: int, ref_scans: int) -> l
         oct_rate = oct_scans / med["octomap"] if "octomap" in med else float("nan")
         for name in (*CONFIGS, "traverse"):
             rate = K / med[name]
-            rows.append(f"{n_beams:>5} {name:<10} {rate:>9.0f} {cells[name] / med[name] / 1e6:>9.1f} "
+            mcells = cells[name] / med[name] / 1e6
+            rows.append(f"{n_beams:>5} {name:<10} {rate:>9.0f} {mcells:>9.1f} "
                         f"{rate / ceiling:>10.2f} {rate / oct_rate:>10.1f}")
         rows.append(f"{n_beams:>5} {'recency*':<10} {sub_rate:>9.0f} {'':>9} {'':>10} "
                     f"{sub_rate / oct_rate:>10.1f}")
         rows.append(f"{n_beams:>5} {'octomap*':<10} {oct_rate:>9.1f} {'':>9} {'':>10} {1.0:>10.1f}")
         # plain-Python reference
         ref_args = subset(args, 0, ref_scans)
-        from imac.io.sources import Batch  # noqa: PLC0415
+        from imac.io.sources import Batch
         b = Batch(*ref_args, times=np.zeros(ref_scans))
         ref = ReferenceMap(MapConfig())
         t = time.perf_counter()
@@ -220,7 +220,7 @@ def section_linear(sizes: list[int], reps: int) -> list[str]:
 
 
 def section_end_to_end(n_scans: int) -> list[str]:
-    from imac.io import iter_batches, open_scans  # noqa: PLC0415
+    from imac.io import iter_batches, open_scans
 
     rows = []
     t = time.perf_counter()
@@ -270,11 +270,16 @@ print(f"{t1 - t0:.3f} {t2 - t1:.3f}")
 def section_cache() -> list[str]:
     out = []
     for label in ("run 1", "run 2"):
+        env = dict(os.environ, NUMBA_DEBUG_CACHE="1")
         r = subprocess.run([sys.executable, "-c", _FIRST_CALL], capture_output=True, text=True,
-                           check=True)
-        imp, first = r.stdout.split()
+                           check=True, env=env)
+        lines = r.stdout.splitlines()
+        imp, first = lines[-1].split()
+        compiled = sum("data saved" in ln for ln in lines)  # a compile writes the cache
+        loaded = sum("data loaded" in ln for ln in lines)
         out.append(f"  fresh process, {label}: import {float(imp):.2f} s, first integrate "
-                   f"{float(first):.3f} s")
+                   f"{float(first):.3f} s; kernels compiled {compiled}, loaded from cache "
+                   f"{loaded}")
     return out
 
 
@@ -311,12 +316,12 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="small sizes (about a minute)")
     opt = ap.parse_args()
     q = opt.quick
-    import numba  # noqa: PLC0415
+    import numba
 
     print(f"imac benchmark: numba {numba.__version__}, {os.cpu_count()} cpus, "
           f"{'quick' if q else 'full'} run", flush=True)
     print("kernel (steady state, medians of interleaved repetitions):", flush=True)
-    rows = section_kernel(n_scans=600 if q else 2000, reps=3 if q else 7,
+    rows = section_kernel(n_scans=600 if q else 1500, reps=3 if q else 5,
                           oct_scans=20 if q else 60, ref_scans=2 if q else 4)
     print("\n".join(rows), flush=True)
     m = IMacMap(MapConfig())
@@ -325,7 +330,7 @@ def main() -> None:
     print("\n".join(section_memory(m)), flush=True)
     print("linearity:", flush=True)
     sizes = [1000, 2000, 4000] if q else [2000, 4000, 8000]
-    print("\n".join(section_linear(sizes, reps=1 if q else 3)), flush=True)
+    print("\n".join(section_linear(sizes, reps=1 if q else 2)), flush=True)
     print("end to end (CARMEN log):", flush=True)
     print("\n".join(section_end_to_end(5000 if q else 30000)), flush=True)
     print("numba cache:", flush=True)
