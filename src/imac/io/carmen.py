@@ -32,8 +32,8 @@ saturated sensor maximum such as 81.83, 81.91, 50.0 or 32.767), else no cut-off.
 Timestamps (``ipc_timestamp``) are kept as written, in file order; if they step backwards,
 repeat or are all zero, one :class:`imac.io.sources.ReaderWarning` says so at the end of the
 pass. Malformed laser lines (wrong token count, non-numbers, beam counts < 1 or > 100000,
-non-finite poses) are skipped with one counted warning naming the first ``file:line``, or
-raise :class:`imac.InputError` with ``strict=True``.
+non-finite poses, ROBOTLASER beam angles that overflow) are skipped with one counted warning
+naming the first ``file:line``, or raise :class:`imac.InputError` with ``strict=True``.
 """
 
 from __future__ import annotations
