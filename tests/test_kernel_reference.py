@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from _scenes import random_scans
 
+from _scenes import random_scans
 from imac import IMacMap, MapConfig, Scan
 from imac.geometry import cell_of
 from imac.kernel import trace_beam

@@ -264,33 +264,39 @@ def integrate_prepared(
                                 best = d2
                     if best <= r2max:
                         w = 1.0 - math.exp(-(best * res2) / sigma2)
+                # the common case (no event, below the limit) touches beta only
                 if s == 0:
                     bn = beta_entry[c] + 1.0
-                    an = alpha_entry[c] + w if o == 1 else alpha_entry[c] + 0.0
                     forget = recency and forget_every_update
-                    if recency and bn > n_limit:
-                        an = an * n_limit / bn
-                        bn = n_limit
-                        forget = True
-                    alpha_entry[c] = an
+                    capped = recency and bn > n_limit
+                    if o == 1 or capped:
+                        an = alpha_entry[c] + w if o == 1 else alpha_entry[c] + 0.0
+                        if capped:
+                            an = an * n_limit / bn
+                            bn = n_limit
+                            forget = True
+                        alpha_entry[c] = an
                     beta_entry[c] = bn
                     if forget:
                         alpha_exit[c] = 1.0 + (alpha_exit[c] - 1.0) * eta
                         beta_exit[c] = 1.0 + (beta_exit[c] - 1.0) * eta
                 else:
                     bn = beta_exit[c] + 1.0
-                    an = alpha_exit[c] + w if o == 0 else alpha_exit[c] + 0.0
                     forget = recency and forget_every_update
-                    if recency and bn > n_limit:
-                        an = an * n_limit / bn
-                        bn = n_limit
-                        forget = True
-                    alpha_exit[c] = an
+                    capped = recency and bn > n_limit
+                    if o == 0 or capped:
+                        an = alpha_exit[c] + w if o == 0 else alpha_exit[c] + 0.0
+                        if capped:
+                            an = an * n_limit / bn
+                            bn = n_limit
+                            forget = True
+                        alpha_exit[c] = an
                     beta_exit[c] = bn
                     if forget:
                         alpha_entry[c] = 1.0 + (alpha_entry[c] - 1.0) * eta
                         beta_entry[c] = 1.0 + (beta_entry[c] - 1.0) * eta
-            last_state[c] = o
+            if s != o:
+                last_state[c] = o
         for t in range(n):
             mark[touched[t]] = 0
     return total
