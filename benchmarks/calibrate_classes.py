@@ -3,18 +3,27 @@
 Method (see docs/EVALUATION.md):
 
 1. Simulate the training runs (``--train``, preset:seed), build an :class:`imac.IMacMap` of
-   each and compute its truth (:func:`imac.sim.truth_for_window` on the map's window).
-2. Grid-search the four thresholds (entry_static_free, entry_high, exit_low,
-   exit_static_occupied) to maximise the mean macro-F1 over the training maps. Classes come
-   from :func:`imac.classes.classify` on the maps' counters (no rebuild per candidate), on the
-   cells the evaluation scores (observable, >= min_observations observations, truth 1..5).
-3. Evaluate the best thresholds on held-out runs (``--test``) and run the ablations
-   (recency on/off, effective events on/off, with/without pose noise) on ``--ablate``.
+   each and compute its truth (:func:`imac.sim.truth_for_window` on the map's window, every
+   scan traced).
+2. Grid-search the thresholds (entry_static_free, entry_high, exit_low, exit_static_occupied,
+   min_events; :data:`GRID`) to maximise the mean macro-F1 over the training maps, against the
+   truth's ``classes_seen`` (``--objective seen``, the default) or its geometric ``class``
+   (``--objective geometric``). The cells scored are those :func:`imac.evaluate.evaluate`
+   scores (observable, >= min_observations observations, truth 1..5). The search is exact
+   but fast: every rate and event count is replaced by its bin between consecutive grid
+   values (a comparison with any grid value depends only on the bin), so each candidate is
+   scored on a few thousand bins instead of every cell; the winner is re-scored with
+   :func:`imac.classes.classify` on the cells as a check.
+3. Evaluate the best thresholds (and the earlier defaults, for comparison) on held-out runs
+   (``--test``) and run the ablations (recency on/off x effective events on/off, without and
+   with pose noise) on ``--ablate``.
 
-Prints a JSON report (also written to ``--out``). Example::
+Prints a summary and writes the JSON report to ``--out``. Example (the run of
+docs/EVALUATION.md)::
 
-    python benchmarks/calibrate_classes.py --train demo:0,demo:1 --test demo:2 \
-        --ablate demo:2 --out calib.json
+    python benchmarks/calibrate_classes.py --train demo:0,demo:1 \
+        --test demo:2,demo:3,warehouse_b:0,warehouse_busy:0 --ablate demo:2 \
+        --scans 15000 --beams 271 --out calib.json
 """
 
 from __future__ import annotations
@@ -29,16 +38,27 @@ from typing import Any
 import numpy as np
 
 from imac import IMacMap, MapConfig
-from imac.classes import ClassThresholds, classify
+from imac.classes import CellClass, ClassThresholds, classify
 from imac.evaluate import align_to_truth, class_scores, evaluate
 from imac.sim import simulate, truth_for_window
 
-GRID = {
-    "entry_static_free": [1e-4, 3e-4, 1e-3, 2e-3, 5e-3, 1e-2, 3e-2],
-    "entry_high": [0.01, 0.03, 0.1, 0.25, 0.5, 0.9],
-    "exit_low": [0.01, 0.03, 0.05, 0.1, 0.2, 0.35, 0.5],
-    "exit_static_occupied": [1e-3, 2e-3, 5e-3, 1e-2, 3e-2, 0.1, 0.2, 0.35],
+GRID: dict[str, list[float]] = {
+    "entry_static_free": [0.0, 1e-4, 3e-4, 5e-4, 1e-3, 2e-3, 5e-3],
+    "entry_high": [0.003, 0.01, 0.02, 0.03, 0.05, 0.1, 0.25, 0.4, 0.6],
+    "exit_low": [0.01, 0.03, 0.05, 0.1, 0.2, 0.35, 0.45, 0.6],
+    "exit_static_occupied": [1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.2, 0.35, 0.45],
+    "min_events": [1.0, 2.0, 3.0, 5.0],
 }
+
+#: thresholds to compare against on the held-out runs
+REFERENCE: dict[str, dict[str, float]] = {
+    "first defaults": {"entry_static_free": 0.002, "entry_high": 0.25, "exit_low": 0.05,
+                       "exit_static_occupied": 0.002, "min_events": 1.0},
+    "quick calibration": {"entry_static_free": 5e-4, "entry_high": 0.4, "exit_low": 0.45,
+                          "exit_static_occupied": 0.35, "min_events": 1.0},
+}
+
+_COUNTERS = ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit")
 
 
 def _parse(spec: str) -> list[tuple[str, int]]:
@@ -49,8 +69,19 @@ def _parse(spec: str) -> list[tuple[str, int]]:
     return out
 
 
+def _summary(e: dict[str, Any]) -> dict[str, Any]:
+    keys = ("static_f1_tol", "static_precision_tol", "static_recall_tol", "static_f1",
+            "macro_f1", "macro_f1_visible", "macro_f1_seen", "occupancy_accuracy")
+    out = {k: e.get(k) for k in keys}
+    out["ghost"] = e["ghost_rates"]
+    out["ghost_baseline"] = e["ghost_rates_baseline"]
+    out["class_f1_seen"] = e.get("class_f1_seen")
+    out["class_f1"] = e.get("class_f1")
+    return out
+
+
 def run(job: dict[str, Any]) -> dict[str, Any]:
-    """Simulate, build, compute truth; return the map arrays needed and the evaluation."""
+    """Simulate, build, compute truth; return the evaluation(s) and, if asked, the arrays."""
     t0 = time.perf_counter()
     sim = simulate(job["preset"], job["seed"], **job.get("sim", {}))
     t_sim = time.perf_counter() - t0
@@ -59,44 +90,145 @@ def run(job: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     sim.integrate_into(m)
     t_build = time.perf_counter() - t0
-    truth = truth_for_window(sim, m.window)
-    thr = job.get("thresholds")
-    res = evaluate(m, truth, ClassThresholds(**thr) if thr else None)
+    truth = truth_for_window(sim, m.window, stride=1)
     out: dict[str, Any] = {"job": {k: v for k, v in job.items() if k != "thresholds"},
-                           "eval": res.to_dict(), "n_scans": sim.n_scans,
-                           "sim_s": t_sim, "build_s": t_build}
-    out["eval"].pop("extra", None)
+                           "n_scans": sim.n_scans, "sim_s": t_sim, "build_s": t_build,
+                           "eval": {}}
+    for name, thr in job.get("thresholds", {"config": None}).items():
+        th = ClassThresholds(**thr, min_observations=cfg.min_observations) if thr else None
+        out["eval"][name] = _summary(evaluate(m, truth, th).to_dict())
     if job.get("keep_arrays"):
         st = m.state
         oc = m.origin_cell
         obs = align_to_truth(st.observations, oc, truth, 0)
         sel = (truth.observable & (obs >= cfg.min_observations) & (truth.classes >= 1)
                & (truth.classes <= 5))
-        out["arrays"] = {
-            name: align_to_truth(getattr(st, name), oc, truth, np.float32(1))[sel]
-            for name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit")}
-        out["arrays"]["observations"] = obs[sel]
-        out["arrays"]["truth"] = truth.classes[sel]
+        arrays = {name: align_to_truth(getattr(st, name), oc, truth, np.float32(1))[sel]
+                  .astype(np.float64) for name in _COUNTERS}
+        arrays["observations"] = obs[sel]
+        arrays["geometric"] = truth.classes[sel]
+        arrays["seen"] = truth.classes_seen[sel]
+        out["arrays"] = arrays
     return out
 
 
-def search(train: list[dict[str, Any]], min_obs: int) -> tuple[dict[str, float], float]:
+# ------------------------------------------------------------------------- binned search
+def _bins(a: dict[str, np.ndarray], min_obs: int, truth_key: str
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Unique (bin tuple) rows and their (U, 5) counts per truth class."""
+    ae, be, ax, bx = (a[k] for k in _COUNTERS)
+    free_seen = be - 1.0 >= min_obs
+    occ_seen = bx - 1.0 >= min_obs
+    le = np.where(free_seen, ae / be, 1.0)
+    lx = np.where(occ_seen, ax / bx, 1.0)
+    e_edges = np.unique(GRID["entry_static_free"] + GRID["entry_high"])
+    x_edges = np.unique(GRID["exit_low"] + GRID["exit_static_occupied"])
+    m_edges = np.unique(GRID["min_events"])
+    key = np.stack([
+        np.searchsorted(e_edges, le, side="right"),
+        np.searchsorted(x_edges, lx, side="right"),
+        np.searchsorted(m_edges, ae - 1.0, side="right"),
+        np.searchsorted(m_edges, ax - 1.0, side="right"),
+        free_seen.astype(np.int64), occ_seen.astype(np.int64)], axis=1)
+    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    counts = np.zeros((uniq.shape[0], 5), np.int64)
+    np.add.at(counts, (inv.ravel(), a[truth_key].astype(np.int64) - 1), 1)
+    return uniq, counts
+
+
+def _classify_bins(u: np.ndarray, p: dict[str, float]) -> np.ndarray:
+    """:func:`imac.classes.classify` on bin rows (exact for thresholds on the grid)."""
+    e_edges = np.unique(GRID["entry_static_free"] + GRID["entry_high"])
+    x_edges = np.unique(GRID["exit_low"] + GRID["exit_static_occupied"])
+    m_edges = np.unique(GRID["min_events"])
+
+    def below(b: np.ndarray, edges: np.ndarray, t: float) -> np.ndarray:
+        # value < t  <=>  fewer than (index of t + 1) edges are <= value
+        return b <= int(np.searchsorted(edges, t, side="left"))
+
+    eb, xb, ameb, xmeb = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
+    free_seen, occ_seen = u[:, 4].astype(bool), u[:, 5].astype(bool)
+    entry_zero = free_seen & (below(eb, e_edges, p["entry_static_free"])
+                              | below(ameb, m_edges, p["min_events"]))
+    entry_high = ~below(eb, e_edges, p["entry_high"])
+    exit_zero = occ_seen & (below(xb, x_edges, p["exit_static_occupied"])
+                            | below(xmeb, m_edges, p["min_events"]))
+    exit_low = below(xb, x_edges, p["exit_low"])
+    out = np.full(u.shape[0], CellClass.SEMI_STATIC, np.int64)
+    high_exit = ~exit_low
+    out[high_exit & entry_high] = CellClass.SENSOR_NOISE
+    out[high_exit & ~entry_high] = CellClass.DYNAMIC
+    out[high_exit & entry_zero] = CellClass.STATIC_FREE
+    out[exit_low & entry_high] = CellClass.SEMI_STATIC_OCCUPIED
+    out[exit_zero & entry_high] = CellClass.STATIC_OCCUPIED
+    return out
+
+
+def _macro(counts: np.ndarray, pred: np.ndarray) -> float:
+    conf = np.zeros((5, 7), np.int64)
+    for c in range(7):
+        sel = pred == c
+        if sel.any():
+            conf[:, c] = counts[sel].sum(axis=0)
+    f1 = []
+    for n in range(5):
+        tp = conf[n, n + 1]
+        den = 2 * tp + (conf[:, n + 1].sum() - tp) + (conf[n].sum() - tp)
+        if den:
+            f1.append(2 * tp / den)
+    return float(np.mean(f1)) if f1 else float("nan")
+
+
+def search(train: list[dict[str, np.ndarray]], min_obs: int, truth_key: str
+           ) -> tuple[dict[str, float], float, int]:
     """The grid point with the best mean macro-F1 over the training arrays."""
+    binned = [_bins(a, min_obs, truth_key) for a in train]
     best: tuple[float, dict[str, float]] = (-1.0, {})
-    for esf, eh, xl, xso in itertools.product(*GRID.values()):
-        if esf > eh or xso > xl:
+    n = 0
+    for combo in itertools.product(*GRID.values()):
+        p = dict(zip(GRID, combo, strict=True))
+        if p["entry_static_free"] > p["entry_high"] or p["exit_static_occupied"] > p["exit_low"]:
             continue
-        th = ClassThresholds(esf, eh, xl, xso, min_obs)
-        scores = []
-        for a in train:
-            pred = classify(a["alpha_entry"], a["beta_entry"], a["alpha_exit"], a["beta_exit"],
-                            a["observations"], th)
-            scores.append(class_scores(a["truth"], pred)[2])
-        s = float(np.mean(scores))
+        n += 1
+        s = float(np.mean([_macro(c, _classify_bins(u, p)) for u, c in binned]))
         if s > best[0]:
-            best = (s, {"entry_static_free": esf, "entry_high": eh, "exit_low": xl,
-                        "exit_static_occupied": xso})
-    return best[1], best[0]
+            best = (s, p)
+    # check the binned score against classify on the cells
+    th = ClassThresholds(**best[1], min_observations=min_obs)
+    direct = np.mean([class_scores(a[truth_key], classify(
+        *(a[k] for k in _COUNTERS), a["observations"], th))[2] for a in train])
+    if abs(direct - best[0]) > 1e-9:
+        raise AssertionError(f"binned search {best[0]} != classify {direct}")
+    return best[1], best[0], n
+
+
+def _table(results: list[dict[str, Any]], names: list[str]) -> str:
+    lines = ["| run | " + " | ".join(f"{n}: macro-F1 seen / geometric" for n in names) + " |",
+             "|---|" + "---|" * len(names)]
+    for r in results:
+        j = r["job"]
+        cells = [f"{r['eval'][n]['macro_f1_seen']:.3f} / {r['eval'][n]['macro_f1']:.3f}"
+                 for n in names]
+        lines.append(f"| {j['preset']}:{j['seed']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _ablation_table(results: list[dict[str, Any]]) -> str:
+    lines = ["| pose noise | recency | eff. events | static F1 tol | ghost dyn (base) | "
+             "ghost semi (base) | ghost door (base) | macro-F1 seen | macro-F1 |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        e = r["eval"]["calibrated"]
+        g, gb = e["ghost"], e["ghost_baseline"]
+        noisy = bool(r["job"]["sim"].get("pose_noise_xy"))
+        mp = r["job"]["map"]
+        lines.append(
+            f"| {'yes' if noisy else 'no'} | {mp['recency']} | {mp['effective_events']} | "
+            f"{e['static_f1_tol']:.4f} | "
+            + " | ".join(f"{100 * g[k]:.2f} % ({100 * gb[k]:.2f} %)"
+                         for k in ("dynamic", "semi_static", "door"))
+            + f" | {e['macro_f1_seen']:.3f} | {e['macro_f1']:.3f} |")
+    return "\n".join(lines)
 
 
 def main() -> None:
@@ -107,6 +239,7 @@ def main() -> None:
     ap.add_argument("--resolution", type=float, default=0.05)
     ap.add_argument("--scans", type=int, default=0, help="override n_scans of every run")
     ap.add_argument("--beams", type=int, default=0, help="override the beam count")
+    ap.add_argument("--objective", choices=("seen", "geometric"), default="seen")
     ap.add_argument("--pose-noise", type=float, nargs=2, default=(0.03, 0.01),
                     metavar=("XY_M", "THETA_RAD"))
     ap.add_argument("--workers", type=int, default=2)
@@ -118,39 +251,47 @@ def main() -> None:
     if args.beams:
         sim_over["laser_n_beams"] = args.beams
     base = {"resolution": args.resolution, "sim": sim_over}
+    t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
-        train_jobs = [dict(base, preset=p, seed=s, keep_arrays=True)
-                      for p, s in _parse(args.train)]
+        train_jobs = [dict(base, preset=p, seed=s, keep_arrays=True,
+                           thresholds=dict(REFERENCE)) for p, s in _parse(args.train)]
         train = list(pool.map(run, train_jobs))
         min_obs = MapConfig().min_observations
-        best, score = search([t["arrays"] for t in train], min_obs)
-        report: dict[str, Any] = {"grid": GRID, "best_thresholds": best,
-                                  "train_macro_f1": score,
-                                  "train_default": [t["eval"] for t in train]}
-        for t in train:
-            del t["arrays"]
-        test_jobs = [dict(base, preset=p, seed=s, thresholds={**best, "min_observations":
-                                                               min_obs})
+        best, score, n_cand = search([t["arrays"] for t in train], min_obs, args.objective)
+        report: dict[str, Any] = {
+            "args": vars(args), "grid": GRID, "n_candidates": n_cand,
+            "objective": args.objective, "best_thresholds": best, "train_macro_f1": score,
+            "train": [{k: v for k, v in t.items() if k != "arrays"} for t in train]}
+        del train
+        thr_sets = {**REFERENCE, "calibrated": best}
+        test_jobs = [dict(base, preset=p, seed=s, thresholds=thr_sets)
                      for p, s in _parse(args.test)]
         ablations = []
         xy, th = args.pose_noise
         for p, s in _parse(args.ablate):
             for noise in (False, True):
-                for rec, eff in ((True, False), (False, False), (True, True)):
+                for rec, eff in ((True, False), (False, False), (True, True), (False, True)):
                     sim = dict(sim_over)
                     if noise:
                         sim.update(pose_noise_xy=xy, pose_noise_theta=th)
                     ablations.append(dict(base, preset=p, seed=s, sim=sim,
                                           map={"recency": rec, "effective_events": eff},
-                                          thresholds={**best, "min_observations": min_obs}))
+                                          thresholds={"calibrated": best}))
         results = list(pool.map(run, test_jobs + ablations))
     report["test"] = results[:len(test_jobs)]
     report["ablations"] = results[len(test_jobs):]
-    text = json.dumps(report, indent=1, sort_keys=True)
+    report["wall_s"] = time.perf_counter() - t0
+    names = [*REFERENCE, "calibrated"]
+    summary = "\n\n".join([
+        f"objective {args.objective}, {n_cand} candidates, best {best}, train {score:.4f}",
+        "train:\n" + _table(report["train"], list(REFERENCE)),
+        "held out:\n" + _table(report["test"], names),
+        "ablations (calibrated thresholds):\n" + _ablation_table(report["ablations"])])
+    report["summary"] = summary
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
-            f.write(text)
-    print(text)
+            f.write(json.dumps(report, indent=1, sort_keys=True))
+    print(summary)
 
 
 if __name__ == "__main__":

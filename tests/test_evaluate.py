@@ -103,3 +103,19 @@ def test_tiny_end_to_end() -> None:
     assert n > 1000
     assert res.ghost_rates["dynamic"] <= res.ghost_rates_baseline["dynamic"]
     assert res.ghost_rates["semi_static"] < res.ghost_rates_baseline["semi_static"]
+
+
+def test_seen_truth_scores() -> None:
+    t = _synthetic_truth()
+    seen = t.classes.copy()
+    seen[10:12, 10:12] = 1  # the dynamic cells were never seen occupied
+    t.classes_seen = seen
+    pred = seen.copy()
+    res = evaluate_layers(t, static_map=np.where(t.classes == 2, 100, 0).astype(np.int8),
+                          baseline_map=np.zeros(t.shape, np.int8), classes=pred,
+                          occupancy=np.full(t.shape, np.nan), observations=np.full(t.shape, 500))
+    assert res.macro_f1_seen == 1.0  # dynamic absent from the seen truth: four classes scored
+    assert res.macro_f1 < 1.0  # the geometric truth still counts them
+    assert res.n_class_cells_seen["dynamic"] == 0
+    assert "seen truth" in res.format_table()
+    assert json.loads(res.to_json())["macro_f1_seen"] == 1.0

@@ -14,7 +14,10 @@ Metrics (see docs/EVALUATION.md):
 - class confusion (truth 1..5 vs the map's ``classes``) on observable cells with at least
   ``min_observations`` (100) observations, per-class F1 and their mean (macro-F1); also
   ``macro_f1_visible``: the same without dynamic / semi-static / door cells whose occupied
-  state no true ray ever hit (such cells look static free to any sensor);
+  state no true ray ever hit (such cells look static free to any sensor); and
+  ``macro_f1_seen`` (``class_f1_seen``, ``confusion_seen``): the same gated cells scored
+  against the truth's ``classes_seen`` (a dynamic cell needs two entries a perfect sensor
+  saw, a slot or door cell one seen change; :func:`imac.sim.truth.seen_classes`);
 - current-occupancy accuracy at the end (``occupancy >= 0.5`` vs ``occupied_end``) on gated
   (``occupancy`` defined) observable cells.
 """
@@ -57,6 +60,10 @@ class EvaluationResult:
     n_occupancy_cells: int
     class_f1_visible: dict[str, float] = field(default_factory=dict)
     macro_f1_visible: float = float("nan")
+    confusion_seen: list[list[int]] = field(default_factory=list)
+    class_f1_seen: dict[str, float] = field(default_factory=dict)
+    macro_f1_seen: float = float("nan")
+    n_class_cells_seen: dict[str, int] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -89,12 +96,19 @@ class EvaluationResult:
             row(f"F1 {k}", v)
         row("macro-F1 (classes 1-5)", self.macro_f1)
         row("macro-F1 (occupied state seen)", self.macro_f1_visible)
+        for k, v in self.class_f1_seen.items():
+            row(f"F1 {k} (seen truth)", v)
+        row("macro-F1 (seen truth)", self.macro_f1_seen)
         row("occupancy accuracy (end)", self.occupancy_accuracy)
         lines.append(f"{'observable cells':<30}  {self.n_observable}")
         lines.append(f"{'cells in class scores':<30}  {self.n_class_cells}")
         lines.append("confusion (rows truth 1..5, cols predicted 0..6):")
         for c, r in zip(TRUTH_CLASSES, self.confusion, strict=True):
             lines.append(f"  {c} " + " ".join(f"{v:>8d}" for v in r))
+        if self.confusion_seen:
+            lines.append("confusion, seen truth (rows 1..5, cols predicted 0..6):")
+            for c, r in zip(TRUTH_CLASSES, self.confusion_seen, strict=True):
+                lines.append(f"  {c} " + " ".join(f"{v:>8d}" for v in r))
         return "\n".join(lines)
 
 
@@ -199,6 +213,12 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
         _, f1v, macro_v = class_scores(tcls[vis], classes[vis])
     else:
         f1v, macro_v = f1s, macro
+    cs = getattr(truth, "classes_seen", None)
+    if cs is not None:
+        conf_s, f1_s, macro_s = class_scores(cs[gated], classes[gated])
+        n_s = {CLASS_NAMES[c]: int((cs[gated] == c).sum()) for c in TRUTH_CLASSES}
+    else:
+        conf_s, f1_s, macro_s, n_s = [], {}, float("nan"), {}
     occ_ok = obs_ok & np.isfinite(occupancy)
     acc = _ratio(int(((occupancy[occ_ok] >= 0.5) == truth.occupied_end[occ_ok]).sum()),
                  int(occ_ok.sum()))
@@ -208,7 +228,9 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
         ghost_rates=ghosts, ghost_rates_baseline=ghosts_b, ghost_cells=n_ghost,
         confusion=conf, class_f1=f1s, macro_f1=macro, occupancy_accuracy=acc,
         n_observable=int(obs_ok.sum()), n_class_cells=int(gated.sum()),
-        n_occupancy_cells=int(occ_ok.sum()), class_f1_visible=f1v, macro_f1_visible=macro_v)
+        n_occupancy_cells=int(occ_ok.sum()), class_f1_visible=f1v, macro_f1_visible=macro_v,
+        confusion_seen=conf_s, class_f1_seen=f1_s, macro_f1_seen=macro_s,
+        n_class_cells_seen=n_s)
 
 
 def evaluate(imac_map: Any, truth: Any, thresholds: ClassThresholds | None = None

@@ -64,7 +64,8 @@ def test_truth_never_reads_the_laser() -> None:
     ta = truth_for_window(a, resolution=0.1)
     tb = truth_for_window(b, resolution=0.1)
     for name in ("classes", "occupied_fraction", "occupied_end", "observable",
-                 "observations_possible"):
+                 "observations_possible", "hits_possible", "entries_seen", "exits_seen",
+                 "classes_seen"):
         np.testing.assert_array_equal(getattr(ta, name), getattr(tb, name))
 
 
@@ -82,3 +83,40 @@ def test_window_alignment_and_file(tmp_path) -> None:
     back = Truth.load(path)
     assert back.origin_cell == (5, 7) and back.resolution == 0.1
     np.testing.assert_array_equal(back.classes, sub.classes)
+    np.testing.assert_array_equal(back.classes_seen, sub.classes_seen)
+    np.testing.assert_array_equal(back.exits_seen, sub.exits_seen)
+
+
+def test_seen_events_and_classes() -> None:
+    t = _truth(_hand_world())
+
+    def at(a: np.ndarray, x: float, y: float) -> int:
+        return int(a[int(y / 0.1), int(x / 0.1)])
+
+    # the door (y 4.0..4.2) opened at 1 s and closed at 1.5 s, in full view of the sensor
+    assert at(t.exits_seen, 4.5, 4.05) == 1 and at(t.entries_seen, 4.5, 4.05) == 1
+    assert at(t.classes_seen, 4.5, 4.05) == CellClass.SEMI_STATIC_OCCUPIED
+    # the pallet face was seen leave once; its interior was never seen occupied
+    assert at(t.exits_seen, 4.05, 1.5) == 1
+    assert at(t.classes_seen, 4.05, 1.5) == CellClass.SEMI_STATIC
+    assert at(t.hits_possible, 4.55, 1.5) == 0
+    assert at(t.classes_seen, 4.55, 1.5) == CellClass.STATIC_FREE
+    assert at(t.classes, 4.55, 1.5) == CellClass.SEMI_STATIC  # the geometric class is kept
+    # static cells keep their class; no event on the free floor
+    np.testing.assert_array_equal(t.classes_seen[t.classes <= 2], t.classes[t.classes <= 2])
+    assert at(t.entries_seen, 3.5, 5.5) == 0
+    # dynamic needs two seen entries
+    dyn = t.classes == CellClass.DYNAMIC
+    np.testing.assert_array_equal(
+        t.classes_seen[dyn] == CellClass.DYNAMIC, t.entries_seen[dyn] >= 2)
+
+
+def test_seen_classes_rules() -> None:
+    from imac.sim.truth import seen_classes
+
+    cls = np.array([1, 2, 3, 3, 4, 4, 4, 5, 5], np.uint8)
+    ent = np.array([5, 5, 1, 2, 0, 0, 1, 0, 0])
+    exi = np.array([5, 5, 1, 0, 0, 0, 0, 0, 1])
+    hits = np.array([9, 9, 9, 9, 0, 9, 9, 9, 9])
+    np.testing.assert_array_equal(seen_classes(cls, ent, exi, hits),
+                                  [1, 2, 1, 3, 1, 2, 4, 2, 5])

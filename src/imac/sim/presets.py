@@ -41,7 +41,9 @@ class SimConfig:
     graph, pausing at a node with ``pause_probability`` for ``pause_mean`` s on average.
     Semi-static slots alternate present / empty with exponential periods (means
     ``slot_on_mean`` / ``slot_off_mean`` s plus minima); doors are closed for
-    ``door_closed_mean`` s and open for ``door_open_min + Exp(door_open_mean)`` s.
+    ``door_closed_mean`` s and open for ``door_open_min + Exp(door_open_mean)`` s (10 + 30 s
+    on average: a dock door stays open while a truck is loaded, tens of seconds to minutes;
+    the first version opened them for 1.5 + 3 s, which a laser cannot tell from a wall).
     The robot patrols the aisle graph at ``robot_speed`` (m/s); the logged pose gets Gaussian
     noise ``pose_noise_xy`` (m) and ``pose_noise_theta`` (rad) per scan.
     """
@@ -71,8 +73,8 @@ class SimConfig:
     n_doors: int = 3
     door_width: float = 2.0
     door_closed_mean: float = 240.0
-    door_open_mean: float = 3.0
-    door_open_min: float = 1.5
+    door_open_mean: float = 30.0
+    door_open_min: float = 10.0
     robot_speed: float = 1.0
     pose_noise_xy: float = 0.0
     pose_noise_theta: float = 0.0
@@ -97,7 +99,8 @@ PRESETS: dict[str, SimConfig] = {
     "tiny": SimConfig(
         name="tiny", width=20.0, height=15.0, n_rack_rows=2, n_scans=2500, n_people=3,
         n_vehicles=1, slot_on_mean=60.0, slot_off_mean=40.0, slot_min_on=20.0,
-        slot_min_off=10.0, n_doors=1, door_closed_mean=20.0, door_open_mean=2.0,
+        slot_min_off=10.0, n_doors=1, door_closed_mean=20.0, door_open_mean=4.0,
+        door_open_min=3.0,
         slot_pitch=1.6, laser=LaserSpec(n_beams=271, max_range=12.0),
     ),
     "demo": SimConfig(
@@ -114,7 +117,7 @@ PRESETS: dict[str, SimConfig] = {
     "warehouse_busy": SimConfig(
         name="warehouse_busy", n_people=14, n_vehicles=4, pause_probability=0.5,
         slot_on_mean=1200.0, slot_off_mean=600.0, slot_min_on=200.0,
-        door_closed_mean=120.0, door_open_mean=5.0,
+        door_closed_mean=120.0, door_open_mean=40.0,
     ),
 }
 

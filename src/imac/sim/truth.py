@@ -28,6 +28,15 @@ Arrays (all ``(H, W)``):
   hit (the cell was seen occupied). Rays are traced for every ``stride``-th scan and the
   counts are multiplied by ``stride``
   (an estimate when ``stride > 1``; ``stride`` is stored).
+- ``entries_seen`` / ``exits_seen``: the changes of state such a perfect sensor saw, scan by
+  scan over the traced scans (free -> occupied / occupied -> free; a cell is seen occupied in
+  a scan when a true ray ended in it on a hit, free when rays only passed through it). Not
+  scaled by ``stride``: with ``stride > 1`` they are the changes between traced scans.
+- ``classes_seen``: ``class`` restricted to what the sensor could know (see
+  :func:`seen_classes`): a dynamic cell needs ``dynamic_min_events`` (2) seen entries, a slot
+  or door cell at least one seen change; otherwise it takes the class of what was seen of it
+  (static occupied if ever hit, else static free). ``class`` itself is unchanged and stays
+  the geometric truth; :mod:`imac.evaluate` scores both.
 
 The inputs are the world, the scan times, the true laser poses and the beam geometry: the
 measured ranges and the logged (noisy) poses are never used.
@@ -56,6 +65,9 @@ if TYPE_CHECKING:
 __all__ = ["Truth", "compute_truth", "truth_for_window"]
 
 _JIT = {"cache": True, "nogil": True}
+#: a truth-dynamic cell counts as dynamic in ``classes_seen`` when a perfect sensor saw it
+#: become occupied at least this many times (see the module docstring)
+DYNAMIC_MIN_EVENTS = 2
 _EPS = 1e-9
 
 
@@ -72,6 +84,10 @@ class Truth:
     observations_possible: np.ndarray
     stride: int = 1
     hits_possible: np.ndarray | None = None
+    entries_seen: np.ndarray | None = None
+    exits_seen: np.ndarray | None = None
+    classes_seen: np.ndarray | None = None
+    dynamic_min_events: int = DYNAMIC_MIN_EVENTS
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -94,7 +110,11 @@ class Truth:
             occupied_end=self.occupied_end, observable=self.observable,
             observations_possible=self.observations_possible,
             hits_possible=(self.hits_possible if self.hits_possible is not None
-                           else np.zeros(self.shape, np.int64)))
+                           else np.zeros(self.shape, np.int64)),
+            dynamic_min_events=np.int64(self.dynamic_min_events),
+            **{name: getattr(self, name) for name in ("entries_seen", "exits_seen",
+                                                       "classes_seen")
+               if getattr(self, name) is not None})
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Truth:
@@ -106,7 +126,11 @@ class Truth:
                        z["occupied_fraction"], z["occupied_end"].astype(bool),
                        z["observable"].astype(bool), z["observations_possible"],
                        int(z["stride"]) if "stride" in z else 1,
-                       z.get("hits_possible", None))
+                       z.get("hits_possible", None), z.get("entries_seen", None),
+                       z.get("exits_seen", None),
+                       z["classes_seen"].astype(np.uint8) if "classes_seen" in z else None,
+                       int(z["dynamic_min_events"]) if "dynamic_min_events" in z
+                       else DYNAMIC_MIN_EVENTS)
 
 
 # ------------------------------------------------------------------------- kernels
@@ -153,39 +177,55 @@ def _agents_kernel(discs, rects, res, i0, j0, w, h, k_base, stamp, count, ever):
 
 
 @nb.njit(**_JIT)
-def _visit(i, j, i0, j0, w, h, k, stamp, count):
+def _visit(i, j, i0, j0, w, h, k, buf):
+    """Count one observation of cell (i, j) in scan k (once per scan) and the change it shows.
+
+    ``buf[r, c]`` holds, in one cache line: 0 the last scan that observed the cell, 1 the
+    observation count, 2 the last scan with a hit in it, 3 the hit count, 4 the last seen
+    state (-1 never, 0 free, 1 occupied), 5 the entry and 6 the exit events seen. The cell
+    is seen occupied in scan k when a true ray ended in it on a hit (marked before the
+    traversal: occupied wins, as in the map's update).
+    """
     c = i - i0
     r = j - j0
-    if 0 <= c < w and 0 <= r < h and stamp[r, c] != k:
-        stamp[r, c] = k
-        count[r, c] += 1
+    if 0 <= c < w and 0 <= r < h and buf[r, c, 0] != k:
+        buf[r, c, 0] = k
+        buf[r, c, 1] += 1
+        s = 1 if buf[r, c, 2] == k else 0
+        p = buf[r, c, 4]
+        if p == 0 and s == 1:
+            buf[r, c, 5] += 1
+        elif p == 1 and s == 0:
+            buf[r, c, 6] += 1
+        buf[r, c, 4] = s
 
 
 @nb.njit(**_JIT)
-def _visit_hit(i, j, i0, j0, w, h, k, stamp, count):
-    c = i - i0
-    r = j - j0
-    if 0 <= c < w and 0 <= r < h and stamp[r, c] != k:
-        stamp[r, c] = k
-        count[r, c] += 1
-
-
-@nb.njit(**_JIT)
-def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_base, stamp,
-                 count, hstamp, hits):
-    """Amanatides-Woo traversal of every true ray; one count per cell and scan."""
+def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_base, buf):
+    """Amanatides-Woo traversal of every true ray, scans in order (``buf``: see ``_visit``)."""
     for k in range(poses.shape[0]):
         kk = k_base + k
         px = poses[k, 0]
         py = poses[k, 1]
         ct = math.cos(poses[k, 2])
         st = math.sin(poses[k, 2])
+        # pass 1: the cells seen occupied in this scan
+        for b in range(cos_a.shape[0]):
+            rr = ranges[k, b]
+            if rr < max_range:
+                dxu = ct * cos_a[b] - st * sin_a[b]
+                dyu = st * cos_a[b] + ct * sin_a[b]
+                c = int(math.floor((px + dxu * rr) / res)) - i0
+                r = int(math.floor((py + dyu * rr) / res)) - j0
+                if 0 <= c < w and 0 <= r < h and buf[r, c, 2] != kk:
+                    buf[r, c, 2] = kk
+                    buf[r, c, 3] += 1
+        # pass 2: every cell a ray passed through or ended in
         for b in range(cos_a.shape[0]):
             dxu = ct * cos_a[b] - st * sin_a[b]
             dyu = st * cos_a[b] + ct * sin_a[b]
             rr = ranges[k, b]
-            hit = rr < max_range
-            if not hit:
+            if not rr < max_range:
                 rr = max_range
             ex = px + dxu * rr
             ey = py + dyu * rr
@@ -211,7 +251,7 @@ def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_ba
             else:
                 tdy = np.inf
                 tmy = np.inf
-            _visit(i, j, i0, j0, w, h, kk, stamp, count)
+            _visit(i, j, i0, j0, w, h, kk, buf)
             n = abs(ie - i) + abs(je - j)
             for _ in range(n):
                 if tmx <= tmy:
@@ -227,9 +267,7 @@ def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_ba
                 else:
                     j += sy
                     tmy += tdy
-                _visit(i, j, i0, j0, w, h, kk, stamp, count)
-            if hit:
-                _visit_hit(i, j, i0, j0, w, h, kk, hstamp, hits)
+                _visit(i, j, i0, j0, w, h, kk, buf)
 
 
 # ------------------------------------------------------------------------- truth
@@ -253,7 +291,8 @@ def default_window(world: World, resolution: float, margin: float = 2.0) -> Grid
 
 def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
                   angles: np.ndarray, max_range: float, window: GridWindow,
-                  stride: int = 1, chunk: int = 8192) -> Truth:
+                  stride: int = 1, chunk: int = 8192,
+                  dynamic_min_events: int = DYNAMIC_MIN_EVENTS) -> Truth:
     """Truth on ``window`` from the geometry at the scan ``times`` (s).
 
     Args:
@@ -263,6 +302,8 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
         angles: ``(n,)`` beam bearings (rad, laser frame); max_range: the laser's range (m).
         window: the lattice window (resolution included) of the output.
         stride: trace rays for every ``stride``-th scan only (observability).
+        dynamic_min_events: entries a perfect sensor must see for ``classes_seen`` to keep a
+            truth-dynamic cell dynamic.
     """
     times = np.asarray(times, np.float64)
     k_all = times.size
@@ -315,24 +356,48 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
     cls[static | (const_occ & ~semi & ~door)] = CellClass.STATIC_OCCUPIED
     # observability from true rays
     idx = np.arange(0, k_all, stride)
-    obs = np.zeros((h, w), np.int64)
-    ostamp = np.full((h, w), -1, np.int64)
-    hits = np.zeros((h, w), np.int64)
-    hstamp = np.full((h, w), -1, np.int64)
+    buf = np.zeros((h, w, 7), np.int64)
+    buf[:, :, (0, 2, 4)] = -1
     a = np.asarray(angles, np.float64)
     poses = np.asarray(true_laser_poses, np.float64)
     for s in range(0, idx.size, chunk):
         sel = idx[s:s + chunk]
         rng_true = cast_scans(world, poses[sel], times[sel], a, max_range)
         _rays_kernel(poses[sel], np.cos(a), np.sin(a), rng_true, float(max_range), res,
-                     window.i0, window.j0, w, h, s, ostamp, obs, hstamp, hits)
+                     window.i0, window.j0, w, h, s, buf)
+    obs, hits = buf[:, :, 1].copy(), buf[:, :, 3].copy()
+    ent, exi = buf[:, :, 5].copy(), buf[:, :, 6].copy()
+    del buf
+    seen = seen_classes(cls, ent, exi, hits, dynamic_min_events)
     return Truth((window.i0, window.j0), res, cls, frac, end, obs > 0, obs * stride, stride,
-                 hits * stride)
+                 hits * stride, ent, exi, seen, int(dynamic_min_events))
+
+
+def seen_classes(classes: np.ndarray, entries: np.ndarray, exits: np.ndarray,
+                 hits: np.ndarray, dynamic_min_events: int = DYNAMIC_MIN_EVENTS) -> np.ndarray:
+    """``classes_seen``: the geometric classes, demoted where the sensor never saw the change.
+
+    A dynamic cell with fewer than ``dynamic_min_events`` seen entries, and a slot or door
+    cell with no seen change at all, takes the class of what a perfect sensor saw of it:
+    static occupied if a true ray ever ended in it on a hit (a slot only ever seen full, a
+    door only ever seen closed), static free otherwise (a pallet interior, a lane crossed
+    unseen). Static free and static occupied cells are unchanged.
+    """
+    out = classes.copy()
+    ev = entries + exits
+    const = np.where(hits > 0, CellClass.STATIC_OCCUPIED, CellClass.STATIC_FREE).astype(np.uint8)
+    dyn = (classes == CellClass.DYNAMIC) & (entries < dynamic_min_events)
+    out[dyn] = CellClass.STATIC_FREE
+    timed = ((classes == CellClass.SEMI_STATIC) | (classes == CellClass.SEMI_STATIC_OCCUPIED)) \
+        & (ev == 0)
+    out[timed] = const[timed]
+    return out
 
 
 def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int], tuple[int, int]]
                      | None = None, resolution: float | None = None,
-                     stride: int | None = None, max_traced: int = 10_000) -> Truth:
+                     stride: int | None = None, max_traced: int = 10_000,
+                     dynamic_min_events: int = DYNAMIC_MIN_EVENTS) -> Truth:
     """Truth of a simulated run on a lattice window.
 
     Args:
@@ -343,6 +408,7 @@ def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int],
         resolution: cell size (m) when ``window`` is not a ``GridWindow``.
         stride: trace every ``stride``-th scan for observability (default: so that at most
             ``max_traced`` scans are traced).
+        dynamic_min_events: see :func:`compute_truth`.
     """
     if isinstance(window, GridWindow):
         win = window
@@ -357,4 +423,4 @@ def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int],
     if stride is None:
         stride = max(1, math.ceil(sim.n_scans / max_traced))
     return compute_truth(sim.world, sim.times, sim.true_poses, sim.angles, sim.laser.max_range,
-                         win, stride)
+                         win, stride, dynamic_min_events=dynamic_min_events)
