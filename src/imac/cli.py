@@ -234,7 +234,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     import warnings
 
     from .checkpoint import input_identity, load_checkpoint, save_checkpoint
-    from .io import iter_batches, open_many
+    from .io import iter_batches, open_many, prefetch
     from .map import IMacMap
 
     echo = echo or (lambda s: None)
@@ -267,7 +267,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            for batch in iter_batches(source):
+            # parsing runs a batch ahead in a thread while the kernel (GIL released) integrates
+            for batch in prefetch(iter_batches(source)):
                 if seen + batch.n_scans <= skip:  # resuming: already in the checkpoint
                     seen += batch.n_scans
                     continue

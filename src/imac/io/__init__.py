@@ -31,6 +31,7 @@ from .sources import (
     open_many,
     open_scans,
     pack_scans,
+    prefetch,
 )
 
 __all__ = [
@@ -48,4 +49,5 @@ __all__ = [
     "open_many",
     "open_scans",
     "pack_scans",
+    "prefetch",
 ]

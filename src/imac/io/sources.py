@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import math
 import os
+import queue
+import threading
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -44,6 +46,7 @@ __all__ = [
     "open_many",
     "open_scans",
     "pack_scans",
+    "prefetch",
 ]
 
 DEFAULT_BATCH_BEAMS = 1 << 18
@@ -379,3 +382,47 @@ class TimeOrderCheck:
                 f"{st.path}: scan timestamps are not increasing ({st.time_backsteps} backward "
                 f"step(s), {st.time_repeats} repeat(s); first at {self._first_where}); kept "
                 "file order", ReaderWarning, stacklevel=3)
+
+
+def prefetch(items: Iterable[Any], depth: int = 2) -> Iterator[Any]:
+    """Iterate ``items`` in a background thread, up to ``depth`` items ahead.
+
+    The integration kernel releases the GIL, so parsing the next batch overlaps with
+    integrating this one. Items arrive in order; an exception in the producer is raised in the
+    consumer; stopping the consumer (break, exception, Ctrl-C) stops the producer.
+    """
+    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=max(1, depth))
+    stop = threading.Event()
+
+    def put(entry: tuple[str, Any]) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(entry, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        try:
+            for item in items:
+                if not put(("item", item)):
+                    return
+            put(("end", None))
+        except BaseException as exc:  # handed to the consumer, raised there
+            put(("error", exc))
+
+    thread = threading.Thread(target=work, name="imac-prefetch", daemon=True)
+    thread.start()
+    try:
+        while True:
+            kind, value = q.get()
+            if kind == "item":
+                yield value
+            elif kind == "error":
+                raise value
+            else:
+                return
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)
