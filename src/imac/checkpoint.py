@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import MapFileError
 from .map import IMacMap
-from .mapfile import save_map
+from .mapfile import read_arrays, save_map
 
 __all__ = ["input_identity", "load_checkpoint", "save_checkpoint"]
 
@@ -48,14 +48,14 @@ def save_checkpoint(path: str | os.PathLike[str], m: IMacMap,
 def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, list[dict[str, Any]]]:
     """Read a checkpoint: the map and the identity of the inputs it was built from."""
     m = IMacMap.load(path)
-    with np.load(path, allow_pickle=False) as z:
-        if "checkpoint_scans" not in z.files or "checkpoint_inputs" not in z.files:
-            raise MapFileError(f"{path}: a map file, but not a checkpoint")
+    z = read_arrays(path, ("checkpoint_scans", "checkpoint_inputs"))
+    if len(z) != 2 or z["checkpoint_scans"].shape != () or z["checkpoint_inputs"].shape != ():
+        raise MapFileError(f"{path}: a map file, but not a checkpoint")
+    try:
         n = int(z["checkpoint_scans"])
-        try:
-            inputs = json.loads(str(z["checkpoint_inputs"]))
-        except json.JSONDecodeError:
-            raise MapFileError(f"{path}: damaged checkpoint (inputs)") from None
+        inputs = json.loads(str(z["checkpoint_inputs"]))
+    except (TypeError, ValueError):
+        raise MapFileError(f"{path}: damaged checkpoint") from None
     if n != m.n_scans:
         raise MapFileError(f"{path}: damaged checkpoint ({n} scans vs {m.n_scans})")
     return m, inputs

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, Optional
 import typer
 
 from .config import MapConfig
-from .errors import ConfigError, ImacError
+from .errors import ConfigError, ImacError, MapSizeError
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -294,6 +294,13 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                         raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
                                           f"{checkpoint} (resume with --resume {checkpoint})")
                 bar.update(m.n_scans)
+        except (MapSizeError, ValueError) as exc:
+            _remove(written)  # a failed build leaves no output behind
+            where = str(paths[0]) if len(paths) == 1 else "inputs " + ", ".join(map(str, paths))
+            raise ImacError(f"{where}: {exc}") from None
+        except ImacError:
+            _remove(written)
+            raise
         except KeyboardInterrupt:
             if checkpoint is not None:
                 save_checkpoint(checkpoint, m, inputs)
@@ -324,6 +331,11 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     if pending:
         echo(f"snapshots never reached (only {m.n_scans} scans): {pending}")
     return out
+
+
+def _remove(files: Sequence[Path]) -> None:
+    for f in files:
+        f.unlink(missing_ok=True)
 
 
 def _split_at(batch: Any, done: int, marks: Sequence[int]) -> list[Any]:

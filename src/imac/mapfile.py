@@ -26,6 +26,7 @@ import os
 import tempfile
 import zipfile
 import zlib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,7 @@ from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "atomic_write", "load_map", "save_map", "write_npz"]
+__all__ = ["FORMAT_VERSION", "atomic_write", "load_map", "read_arrays", "save_map", "write_npz"]
 
 FORMAT_VERSION = 1
 
@@ -196,7 +197,16 @@ def _memory_bytes() -> int:
         return 1 << 40
 
 
-def _read_members(p: Path) -> dict[str, np.ndarray]:
+def read_arrays(path: str | os.PathLike[str], keys: Sequence[str]) -> dict[str, np.ndarray]:
+    """Arrays ``keys`` of an ``.npz`` (those present), with the guards of :func:`load_map`."""
+    p = Path(path)
+    try:
+        return _read_members(p, tuple(keys))
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
+
+
+def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
     """The known arrays of a map file, each checked from its ``.npy`` header before loading.
 
     Guards against files that are data, not maps: members that would need pickle (object
@@ -208,7 +218,7 @@ def _read_members(p: Path) -> dict[str, np.ndarray]:
         infos = {i.filename: i for i in zf.infolist()}
         plan: list[tuple[str, zipfile.ZipInfo]] = []
         total = 0
-        for key in _KNOWN_KEYS:
+        for key in _KNOWN_KEYS if keys is None else keys:
             info = infos.get(key + ".npy")
             if info is None:
                 continue
