@@ -62,7 +62,7 @@ def test_cli_small_budget(tmp_path: Path) -> None:
     out = tmp_path / "walk.npz"
     code, _, err = run_cli(["build", log, "-o", out, "-q", "--max-cells", "10000"])
     line = assert_one_error(code, err, "max_cells=10,000")
-    assert line.startswith("imac: error: scan ")
+    assert ": scan " in line and line.startswith("imac: error: ")  # names file and scan
     assert not out.exists()
     code, _, err = run_cli(["build", log, "-o", out, "-q", "--max-cells", "1000000"])
     assert code == 0, err
