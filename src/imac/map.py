@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -162,17 +162,12 @@ class IMacMap:
 
     def integrate_many(self, scans: Iterable[Scan]) -> int:
         """Integrate scans in order (batched for speed); return the number integrated."""
+        from .io.sources import batches_from_scans
+
         count = 0
-        for batch in _batches(scans, _BATCH_BEAMS):
-            poses = np.array([s.pose for s in batch], dtype=np.float64)
-            offsets = np.zeros(len(batch) + 1, np.int64)
-            np.cumsum([s.n_beams for s in batch], out=offsets[1:])
-            angles = np.concatenate([s.angles for s in batch])
-            ranges = np.concatenate([s.ranges for s in batch])
-            rmin = np.array([s.range_min for s in batch], dtype=np.float64)
-            rmax = np.array([s.range_max for s in batch], dtype=np.float64)
-            self.integrate_arrays(poses, offsets, angles, ranges, rmin, rmax)
-            count += len(batch)
+        for batch in batches_from_scans(scans, _BATCH_BEAMS):
+            self.integrate_arrays(*batch.arrays())
+            count += batch.n_scans
         return count
 
     def integrate_arrays(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
@@ -428,16 +423,3 @@ def _trinary(p: np.ndarray, seen: np.ndarray, occ: float, free: float) -> np.nda
     out[seen & (p >= occ)] = 100
     out[seen & (p <= free)] = 0
     return out
-
-
-def _batches(scans: Iterable[Scan], max_beams: int) -> Iterator[list[Scan]]:
-    batch: list[Scan] = []
-    beams = 0
-    for s in scans:
-        batch.append(s)
-        beams += s.n_beams
-        if beams >= max_beams:
-            yield batch
-            batch, beams = [], 0
-    if batch:
-        yield batch
