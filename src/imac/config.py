@@ -86,11 +86,11 @@ class MapConfig:
     last_state_prior: float = 0.8
     activity_power_of_two: bool = False
     # calibrated on simulated truth (docs/EVALUATION.md, "Class thresholds")
-    entry_static_free: float = 0.0005
-    entry_high: float = 0.4
-    exit_low: float = 0.45
+    entry_static_free: float = 0.0
+    entry_high: float = 0.25
+    exit_low: float = 0.35
     exit_static_occupied: float = 0.35
-    min_events: float = 1.0
+    min_events: float = 2.0
     log_odds_hit: float = 0.85
     log_odds_miss: float = -0.4
     log_odds_min: float = -2.0
