@@ -202,12 +202,18 @@ def search(train: list[dict[str, np.ndarray]], min_obs: int, truth_key: str
     return best[1], best[0], n
 
 
+def _f(v: float | None, pct: bool = False) -> str:
+    if v is None or not np.isfinite(v):
+        return "n/a"
+    return f"{100 * v:.2f} %" if pct else f"{v:.3f}"
+
+
 def _table(results: list[dict[str, Any]], names: list[str]) -> str:
     lines = ["| run | " + " | ".join(f"{n}: macro-F1 seen / geometric" for n in names) + " |",
              "|---|" + "---|" * len(names)]
     for r in results:
         j = r["job"]
-        cells = [f"{r['eval'][n]['macro_f1_seen']:.3f} / {r['eval'][n]['macro_f1']:.3f}"
+        cells = [f"{_f(r['eval'][n]['macro_f1_seen'])} / {_f(r['eval'][n]['macro_f1'])}"
                  for n in names]
         lines.append(f"| {j['preset']}:{j['seed']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -224,10 +230,10 @@ def _ablation_table(results: list[dict[str, Any]]) -> str:
         mp = r["job"]["map"]
         lines.append(
             f"| {'yes' if noisy else 'no'} | {mp['recency']} | {mp['effective_events']} | "
-            f"{e['static_f1_tol']:.4f} | "
-            + " | ".join(f"{100 * g[k]:.2f} % ({100 * gb[k]:.2f} %)"
+            f"{_f(e['static_f1_tol'])} | "
+            + " | ".join(f"{_f(g[k], True)} ({_f(gb[k], True)})"
                          for k in ("dynamic", "semi_static", "door"))
-            + f" | {e['macro_f1_seen']:.3f} | {e['macro_f1']:.3f} |")
+            + f" | {_f(e['macro_f1_seen'])} | {_f(e['macro_f1'])} |")
     return "\n".join(lines)
 
 
@@ -281,16 +287,18 @@ def main() -> None:
     report["test"] = results[:len(test_jobs)]
     report["ablations"] = results[len(test_jobs):]
     report["wall_s"] = time.perf_counter() - t0
+    if args.out:  # the data first: a formatting slip must not lose the run
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write(json.dumps(report, indent=1, sort_keys=True))
     names = [*REFERENCE, "calibrated"]
     summary = "\n\n".join([
         f"objective {args.objective}, {n_cand} candidates, best {best}, train {score:.4f}",
         "train:\n" + _table(report["train"], list(REFERENCE)),
         "held out:\n" + _table(report["test"], names),
         "ablations (calibrated thresholds):\n" + _ablation_table(report["ablations"])])
-    report["summary"] = summary
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
-            f.write(json.dumps(report, indent=1, sort_keys=True))
+            f.write(json.dumps({**report, "summary": summary}, indent=1, sort_keys=True))
     print(summary)
 
 
