@@ -462,7 +462,7 @@ def _save_atomic(fig: Figure, path: Path, dpi: float) -> None:
     from .mapfile import atomic_write
 
     with atomic_write(path) as fh:
-        fig.savefig(fh, format="png", dpi=dpi)
+        fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.15)
 
 
 def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,
