@@ -132,7 +132,10 @@ def test_fig5_histogram(door_maps) -> None:
     texts = {t.get_text() for t in ax.texts}
     for name in ("static free", "static occupied", "dynamic", "semi-static", "sensor noise"):
         assert name in texts
-    assert len(ax.patches) == 6
+    # one box per class region of non-zero area (the door box is empty when the calibrated
+    # exit_static_occupied equals exit_low)
+    c = full.config
+    assert len(ax.patches) == 5 + (c.exit_static_occupied < c.exit_low)
     assert any("cells per bin" in a.get_ylabel() for a in fig.axes[1:])
     mesh = ax.collections[0]
     assert int(np.ma.sum(mesh.get_array())) == int((full.state.observations >= 20).sum())

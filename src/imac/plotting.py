@@ -292,6 +292,9 @@ def _region_boxes(m: IMacMap, lo: float) -> list[tuple[int, tuple[float, float, 
     """Table I regions as ``(class code, (x0, x1, y0, y1))`` in (lambda_entry, lambda_exit)."""
     c = m.config
     esf, eh, xl, xso = c.entry_static_free, c.entry_high, c.exit_low, c.exit_static_occupied
+    # "-> 0" is also "fewer than min_events events": drawn as the rate of a state seen
+    # min_observations times with min_events events (the bound at the evidence gate)
+    esf = min(max(esf, c.min_events / max(c.min_observations + 1, 1)), eh)
     return [
         (1, (lo, esf, xl, 1.0)),   # static free: exit high, entry -> 0
         (3, (esf, eh, xl, 1.0)),   # dynamic: exit high, entry low
