@@ -99,7 +99,7 @@ def steps_to_converge(le: npt.ArrayLike, lx: npt.ArrayLike, eps: float = 0.01) -
     """
     le, lx = _f(le), _f(lx)
     s = le + lx
-    r = np.abs(1.0 - s)
+    r = np.abs(second_eigenvalue(le, lx))  # the same rounding as distance_to_stationary
     d0 = le / s
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.ceil(np.log(eps / d0) / np.log(r))
