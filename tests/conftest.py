@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from _scenes import static_room_scans
+
+# CI runs the property tests derandomised, so that a red run is reproducible on any machine;
+# developers get fresh examples (and hypothesis' database) on every run
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else "default")
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "laser"
 
