@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from imac import IMacMap, MapConfig
-from imac.classes import CellClass, ClassThresholds, classify
+from imac.classes import ClassThresholds, classify, table_one
 from imac.evaluate import align_to_truth, class_scores, evaluate
 from imac.sim import simulate, truth_for_window
 
@@ -154,14 +154,7 @@ def _classify_bins(u: np.ndarray, p: dict[str, float]) -> np.ndarray:
     exit_zero = occ_seen & (below(xb, x_edges, p["exit_static_occupied"])
                             | below(xmeb, m_edges, p["min_events"]))
     exit_low = below(xb, x_edges, p["exit_low"])
-    out = np.full(u.shape[0], CellClass.SEMI_STATIC, np.int64)
-    high_exit = ~exit_low
-    out[high_exit & entry_high] = CellClass.SENSOR_NOISE
-    out[high_exit & ~entry_high] = CellClass.DYNAMIC
-    out[high_exit & entry_zero] = CellClass.STATIC_FREE
-    out[exit_low & entry_high] = CellClass.SEMI_STATIC_OCCUPIED
-    out[exit_zero & entry_high] = CellClass.STATIC_OCCUPIED
-    return out
+    return table_one(entry_zero, entry_high, exit_zero, exit_low).astype(np.int64)
 
 
 def _macro(counts: np.ndarray, pred: np.ndarray) -> float:

@@ -28,7 +28,8 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["CLASS_COLORS", "CLASS_NAMES", "CellClass", "ClassThresholds", "classify"]
+__all__ = ["CLASS_COLORS", "CLASS_NAMES", "CellClass", "ClassThresholds", "classify",
+           "table_one"]
 
 
 class CellClass(IntEnum):
@@ -107,13 +108,19 @@ def classify(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike, alpha_exit: 
     entry_high = le >= t.entry_high
     exit_zero = occ_seen & ((lx < t.exit_static_occupied) | (ax - 1.0 < t.min_events))
     exit_low = lx < t.exit_low
+    out = table_one(entry_zero, entry_high, exit_zero, exit_low)
+    out[obs < max(gate, 1.0)] = CellClass.UNKNOWN
+    return out
 
-    out = np.full(np.shape(le), CellClass.SEMI_STATIC, np.uint8)
+
+def table_one(entry_zero: np.ndarray, entry_high: np.ndarray, exit_zero: np.ndarray,
+              exit_low: np.ndarray) -> npt.NDArray[np.uint8]:
+    """Table I as a decision on four boolean rate tests ("-> 0", "high", "-> 0", "low")."""
+    out = np.full(np.shape(entry_zero), CellClass.SEMI_STATIC, np.uint8)
     high_exit = ~exit_low
     out[high_exit & entry_high] = CellClass.SENSOR_NOISE
     out[high_exit & ~entry_high] = CellClass.DYNAMIC
     out[high_exit & entry_zero] = CellClass.STATIC_FREE
     out[exit_low & entry_high] = CellClass.SEMI_STATIC_OCCUPIED
     out[exit_zero & entry_high] = CellClass.STATIC_OCCUPIED
-    out[obs < max(gate, 1.0)] = CellClass.UNKNOWN
     return out

@@ -37,7 +37,8 @@ from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "atomic_write", "load_map", "read_arrays", "save_map", "write_npz"]
+__all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arrays", "save_map",
+           "write_npz"]
 
 FORMAT_VERSION = 1
 
@@ -71,16 +72,21 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
-        with contextlib.suppress(OSError):
-            dfd = os.open(folder, os.O_RDONLY)
-            try:
-                os.fsync(dfd)
-            finally:
-                os.close(dfd)
+        fsync_dir(folder)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def fsync_dir(folder: str | os.PathLike[str]) -> None:
+    """Make a rename in ``folder`` durable (best effort: some filesystems refuse)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from ..mapfile import fsync_dir
 from .ros_map import to_percent
 
 if TYPE_CHECKING:
@@ -119,7 +120,7 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
         if target.exists():  # overwrite: move the old bag aside (deleted with tmpdir)
             os.replace(target, tmpdir / (target.name + ".old"))
         os.replace(staged, target)
-        _fsync_dir(folder)
+        fsync_dir(folder)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
     return target
@@ -140,13 +141,6 @@ def _fsync_tree(folder: Path) -> None:
         if p.is_file():
             with contextlib.suppress(OSError), open(p, "rb") as fh:
                 os.fsync(fh.fileno())
-    _fsync_dir(folder)
+    fsync_dir(folder)
 
 
-def _fsync_dir(folder: Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
