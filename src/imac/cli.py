@@ -255,7 +255,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     t0 = time.perf_counter()
     pending = [s for s in snapshots if s > skip]
     written: list[Path] = []
-    bar = _Progress(progress)
+    bar = _Progress(progress, sum(int(i["size"]) for i in inputs))
     output.parent.mkdir(parents=True, exist_ok=True)
     stop = threading.Event()
     old_handler = None
@@ -369,10 +369,27 @@ def _source_stats(source: Any) -> dict[str, int]:
     return {"scans": scans, "skipped": skipped}
 
 
-class _Progress:
-    """A rich progress line on stderr (scans, scans/s); silent when not a TTY."""
+def _bytes_read() -> int | None:
+    """Bytes this process has read so far (Linux ``/proc/self/io`` rchar), or None."""
+    try:
+        with open("/proc/self/io", "rb") as fh:
+            for line in fh:
+                if line.startswith(b"rchar:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None
 
-    def __init__(self, enabled: bool) -> None:
+
+class _Progress:
+    """A rich progress line on stderr (scans, scans/s, ETA); silent when not a TTY.
+
+    The ETA comes from the process's read counter: the bytes read per scan since the first
+    update (after any detection pre-pass of a reader) give the scans in the inputs' total
+    size. It needs no cooperation from the readers; it is an estimate.
+    """
+
+    def __init__(self, enabled: bool, total_bytes: int = 0) -> None:
         self._p = None
         if enabled:
             from rich.console import Console
@@ -380,16 +397,29 @@ class _Progress:
 
             self._p = Progress(SpinnerColumn(), TextColumn("{task.completed:,} scans"),
                                TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                               TextColumn("{task.fields[eta]}"),
                                console=Console(stderr=True, no_color=bool(os.environ.get(
                                    "NO_COLOR"))), transient=True)
-            self._task = self._p.add_task("build", total=None, rate="")
+            self._task = self._p.add_task("build", total=None, rate="", eta="")
             self._t0 = time.perf_counter()
+            self._total = total_bytes
+            self._first: tuple[int, int] | None = None
             self._p.start()
 
     def update(self, n: int) -> None:
         if self._p is not None:
-            rate = n / max(time.perf_counter() - self._t0, 1e-9)
-            self._p.update(self._task, completed=n, rate=f"{rate:,.0f} scans/s")
+            dt = max(time.perf_counter() - self._t0, 1e-9)
+            eta = ""
+            now = _bytes_read()
+            if now is not None and self._first is None:
+                self._first = (n, now)
+            elif now is not None and self._first is not None and self._total > 0:
+                n1, r1 = self._first
+                if n > n1 and now > r1:
+                    scans_total = self._total * (n - n1) / (now - r1)
+                    left = max(scans_total - n, 0.0) / (n / dt)
+                    eta = f"ETA {int(left // 60)}:{int(left % 60):02d}"
+            self._p.update(self._task, completed=n, rate=f"{n / dt:,.0f} scans/s", eta=eta)
 
     def close(self) -> None:
         if self._p is not None:
