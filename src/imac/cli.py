@@ -319,11 +319,11 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     out.save(output)
     dt = time.perf_counter() - t0
     stats = _source_stats(source)
-    h, w = out.shape
+    rows, cols = out.shape
     observed = int((out.layer("observations") > 0).sum())
     echo(f"read {stats['scans']} scans ({stats['skipped']} lines/messages skipped) from "
          f"{len(paths)} file(s) in {dt:.1f} s ({m.n_scans / max(dt, 1e-9):,.0f} scans/s)")
-    echo(f"map {w} x {h} cells at {out.resolution} m ({observed:,} observed), "
+    echo(f"map {cols} x {rows} cells at {out.resolution} m ({observed:,} observed), "
          f"extent x {out.extent[0]:.2f}..{out.extent[1]:.2f} m, "
          f"y {out.extent[2]:.2f}..{out.extent[3]:.2f} m -> {output}")
     for s in written:
@@ -357,16 +357,9 @@ def _split_at(batch: Any, done: int, marks: Sequence[int]) -> list[Any]:
 
 
 def _source_stats(source: Any) -> dict[str, int]:
-    subs = getattr(source, "sources", None) or [source]
-    scans = skipped = 0
-    for s in subs:
-        st = getattr(s, "stats", None)
-        if st is None:
-            continue
-        scans += int(getattr(st, "scans", 0))
-        sk = getattr(st, "skipped", {})
-        skipped += int(sum(sk.values())) if hasattr(sk, "values") else int(sk)
-    return {"scans": scans, "skipped": skipped}
+    """Scans read and lines/messages skipped in the last pass (merged over the inputs)."""
+    st = source.stats
+    return {"scans": int(st.scans), "skipped": int(sum(st.skipped.values()))}
 
 
 def _bytes_read() -> int | None:
@@ -620,7 +613,9 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
     if fmt == "ros":
         from .export import write_ros_map_layer
 
-        y = write_ros_map_layer(m, names[0], str(output), mode=mode)
+        if mode not in (None, "trinary", "raw", "scale"):
+            raise CliError(f"--mode must be trinary, raw or scale, got {mode!r}")
+        y = write_ros_map_layer(m, names[0], str(output), mode=mode)  # type: ignore[arg-type]
         return [Path(y), *sorted(Path(y).parent.glob(Path(y).stem + ".p*m"))]
     if fmt == "npy":
         from .export import write_npy_layer
@@ -644,7 +639,8 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
 
         if kind not in ("speed", "keepout"):
             raise CliError(f"--kind must be speed or keepout, got {kind!r}")
-        return [Path(p) for p in write_costmap_mask(m, str(output), kind=kind,
+        return [Path(p) for p in write_costmap_mask(m, str(output),
+                                                    kind=kind,  # type: ignore[arg-type]
                                                     threshold=threshold)]
     raise CliError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
 

@@ -90,7 +90,7 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
-             *, compress: bool = True, extra: dict[str, np.ndarray] | None = None) -> None:
+             *, compress: bool = True, extra: dict[str, Any] | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
@@ -98,7 +98,7 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
     :func:`load_map` ignores keys it does not know.
     """
     w = state.window
-    payload: dict[str, np.ndarray] = dict(state.arrays())
+    payload: dict[str, Any] = dict(state.arrays())
     payload.update(
         log_odds_scale=np.float64(LOG_ODDS_SCALE),
         origin_cell=np.array([w.i0, w.j0], dtype=np.int64),
