@@ -321,8 +321,10 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     stats = _source_stats(source)
     rows, cols = out.shape
     observed = int((out.layer("observations") > 0).sum())
-    echo(f"read {stats['scans']} scans ({stats['skipped']} lines/messages skipped) from "
-         f"{len(paths)} file(s) in {dt:.1f} s ({m.n_scans / max(dt, 1e-9):,.0f} scans/s)")
+    why = ", ".join(f"{k} {v}" for k, v in stats["reasons"].items())
+    echo(f"read {stats['scans']:,} scans from {len(paths)} file(s) in {dt:.1f} s "
+         f"({m.n_scans / max(dt, 1e-9):,.0f} scans/s); {stats['skipped']:,} bad lines/messages "
+         f"skipped{f' ({why})' if why else ''}; {stats['ignored']:,} other messages ignored")
     echo(f"map {cols} x {rows} cells at {out.resolution} m ({observed:,} observed), "
          f"extent x {out.extent[0]:.2f}..{out.extent[1]:.2f} m, "
          f"y {out.extent[2]:.2f}..{out.extent[3]:.2f} m -> {output}")
@@ -356,10 +358,15 @@ def _split_at(batch: Any, done: int, marks: Sequence[int]) -> list[Any]:
     return parts
 
 
-def _source_stats(source: Any) -> dict[str, int]:
-    """Scans read and lines/messages skipped in the last pass (merged over the inputs)."""
+def _source_stats(source: Any) -> dict[str, Any]:
+    """Scans read, bad lines/messages skipped (by reason) and other messages ignored."""
     st = source.stats
-    return {"scans": int(st.scans), "skipped": int(sum(st.skipped.values()))}
+    benign = {"blank", "comment", "unknown"}
+    bad = {k: int(v) for k, v in st.skipped.items()
+           if k not in benign and not (k.isupper() and k.isalnum())}
+    ignored = int(sum(st.skipped.values())) - sum(bad.values())
+    return {"scans": int(st.scans), "skipped": sum(bad.values()), "reasons": bad,
+            "ignored": ignored}
 
 
 def _bytes_read() -> int | None:
