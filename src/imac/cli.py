@@ -12,15 +12,16 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 
+from .build import Interrupted
 from .config import MapConfig
-from .errors import ConfigError, ImacError, MapSizeError
+from .errors import ConfigError, ImacError
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -214,161 +215,6 @@ def _split_for_bag_options(paths: Sequence[Path], fmt: str | None, opts: dict[st
     return opts
 
 
-class Interrupted(Exception):
-    """Ctrl-C during a build, after the checkpoint (if any) was written."""
-
-
-def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
-              reader_options: dict[str, Any], fmt: str | None = None,
-              snapshots: Sequence[int] = (), crop: bool = True, progress: bool = False,
-              echo: Callable[[str], None] | None = None, checkpoint: Path | None = None,
-              checkpoint_every: int = 0, resume: Path | None = None) -> IMacMap:
-    """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
-
-    With ``checkpoint``, the whole state is saved there every ``checkpoint_every`` scans and
-    on Ctrl-C (then :class:`Interrupted` is raised); ``resume`` continues from such a file and
-    gives the byte-identical map of an uninterrupted build.
-    """
-    import signal
-    import threading
-    import warnings
-
-    from .checkpoint import input_identity, load_checkpoint, save_checkpoint
-    from .io import iter_batches, open_many, prefetch
-    from .map import IMacMap
-
-    echo = echo or (lambda s: None)
-    inputs = input_identity(paths)
-    source = open_many([str(p) for p in paths], format=fmt, **reader_options)
-    skip = 0
-    if resume is not None:
-        m, saved = load_checkpoint(resume)
-        if saved != inputs:
-            raise ImacError(f"{resume}: checkpoint of other inputs ({saved}), not {inputs}")
-        if m.config != config:
-            raise ImacError(f"{resume}: checkpoint was built with another config; resume "
-                            "with the same options")
-        skip = m.n_scans
-        echo(f"resuming from {resume} after {skip:,} scans")
-    else:
-        m = IMacMap(config)
-    t0 = time.perf_counter()
-    pending = [s for s in snapshots if s > skip]
-    written: list[Path] = []
-    bar = _Progress(progress, sum(int(i["size"]) for i in inputs))
-    output.parent.mkdir(parents=True, exist_ok=True)
-    stop = threading.Event()
-    old_handler = None
-    if checkpoint is not None and threading.current_thread() is threading.main_thread():
-        # Ctrl-C only sets a flag: the batch in hand is finished, so the state stays whole
-        old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
-    last_ckpt = m.n_scans
-    seen = 0
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            # parsing runs a batch ahead in a thread while the kernel (GIL released) integrates
-            for batch in prefetch(iter_batches(source)):
-                if seen + batch.n_scans <= skip:  # resuming: already in the checkpoint
-                    seen += batch.n_scans
-                    continue
-                part = _split_at(batch, seen, [skip])[-1] if seen < skip else batch
-                seen += batch.n_scans
-                n0 = m.n_scans
-                marks = sorted({*pending, *(
-                    range((n0 // checkpoint_every + 1) * checkpoint_every,
-                          n0 + part.n_scans + 1, checkpoint_every)
-                    if checkpoint is not None and checkpoint_every > 0 else ())})
-                for piece in _split_at(part, n0, marks):
-                    m.integrate_arrays(*piece.arrays())
-                    if pending and m.n_scans >= pending[0]:
-                        snap = output.with_name(f"{output.stem}_scan{pending.pop(0)}.npz")
-                        (m.cropped() if crop else m).save(snap)
-                        written.append(snap)
-                    if checkpoint is not None and (stop.is_set() or (
-                            checkpoint_every > 0 and m.n_scans % checkpoint_every == 0
-                            and m.n_scans != last_ckpt)):
-                        save_checkpoint(checkpoint, m, inputs)
-                        last_ckpt = m.n_scans
-                    if stop.is_set():
-                        raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
-                                          f"{checkpoint} (resume with --resume {checkpoint})")
-                bar.update(m.n_scans)
-        except (MapSizeError, ValueError) as exc:
-            _remove(written)  # a failed build leaves no output behind
-            where = str(paths[0]) if len(paths) == 1 else "inputs " + ", ".join(map(str, paths))
-            raise ImacError(f"{where}: {exc}") from None
-        except ImacError:
-            _remove(written)
-            raise
-        except KeyboardInterrupt:
-            if checkpoint is not None:
-                save_checkpoint(checkpoint, m, inputs)
-                raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
-                                  f"{checkpoint} (resume with --resume {checkpoint})") from None
-            raise
-        finally:
-            bar.close()
-            if old_handler is not None:
-                signal.signal(signal.SIGINT, old_handler)
-        for w in caught:
-            typer.echo(f"imac: warning: {w.message}", err=True)
-    if m.n_scans == 0:
-        raise ImacError(f"{', '.join(map(str, paths))}: no usable scan")
-    out = m.cropped() if crop else m
-    out.save(output)
-    dt = time.perf_counter() - t0
-    stats = _source_stats(source)
-    rows, cols = out.shape
-    observed = int((out.layer("observations") > 0).sum())
-    why = ", ".join(f"{k} {v}" for k, v in stats["reasons"].items())
-    echo(f"read {stats['scans']:,} scans from {len(paths)} file(s) in {dt:.1f} s "
-         f"({m.n_scans / max(dt, 1e-9):,.0f} scans/s); {stats['skipped']:,} bad lines/messages "
-         f"skipped{f' ({why})' if why else ''}; {stats['ignored']:,} other messages ignored")
-    echo(f"map {cols} x {rows} cells at {out.resolution} m ({observed:,} observed), "
-         f"extent x {out.extent[0]:.2f}..{out.extent[1]:.2f} m, "
-         f"y {out.extent[2]:.2f}..{out.extent[3]:.2f} m -> {output}")
-    for s in written:
-        echo(f"snapshot -> {s}")
-    if pending:
-        echo(f"snapshots never reached (only {m.n_scans} scans): {pending}")
-    return out
-
-
-def _remove(files: Sequence[Path]) -> None:
-    for f in files:
-        f.unlink(missing_ok=True)
-
-
-def _split_at(batch: Any, done: int, marks: Sequence[int]) -> list[Any]:
-    """Cut a packed batch so that every scan count in ``marks`` falls on a boundary."""
-    from .io import Batch
-
-    cuts = [c - done for c in marks if done < c < done + batch.n_scans]
-    if not cuts:
-        return [batch]
-    parts = []
-    lo = 0
-    for hi in [*cuts, batch.n_scans]:
-        a, b = int(batch.offsets[lo]), int(batch.offsets[hi])
-        parts.append(Batch(batch.poses[lo:hi], batch.offsets[lo:hi + 1] - a,
-                           batch.angles[a:b], batch.ranges[a:b], batch.range_min[lo:hi],
-                           batch.range_max[lo:hi], batch.times[lo:hi]))
-        lo = hi
-    return parts
-
-
-def _source_stats(source: Any) -> dict[str, Any]:
-    """Scans read, bad lines/messages skipped (by reason) and other messages ignored."""
-    st = source.stats
-    benign = {"blank", "comment", "unknown"}
-    bad = {k: int(v) for k, v in st.skipped.items()
-           if k not in benign and not (k.isupper() and k.isalnum())}
-    ignored = int(sum(st.skipped.values())) - sum(bad.values())
-    return {"scans": int(st.scans), "skipped": sum(bad.values()), "reasons": bad,
-            "ignored": ignored}
-
-
 def _bytes_read() -> int | None:
     """Bytes this process has read so far (Linux ``/proc/self/io`` rchar), or None."""
     try:
@@ -487,11 +333,20 @@ def _build_command(
         opts = _split_for_bag_options(logs, fmt, opts)
         if output.suffix != ".npz":
             raise CliError(f"output {output} must end in .npz")
-        echo = (lambda s: None) if quiet else (lambda s: typer.echo(s, err=True))
-        m = build_map(logs, output, config, reader_options=opts, fmt=fmt,
-                      snapshots=_parse_counts(snapshots), crop=crop,
-                      progress=_progress_enabled(), echo=echo, checkpoint=checkpoint,
-                      checkpoint_every=checkpoint_every, resume=resume)
+        from .build import build_map
+        from .checkpoint import input_identity
+
+        def stderr(s: str) -> None:
+            typer.echo(s, err=True)
+
+        bar = _Progress(_progress_enabled(), sum(int(i["size"]) for i in input_identity(logs)))
+        try:
+            m = build_map(logs, output, config, reader_options=opts, fmt=fmt,
+                          snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
+                          echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
+                          checkpoint_every=checkpoint_every, resume=resume)
+        finally:
+            bar.close()
         cfg_path = output.with_suffix(".config.json")
         from .mapfile import atomic_write
 
@@ -517,7 +372,7 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz)"),
       imac info fr079.npz
     """
     with _known_errors():
-        summary = map_summary(_load(map_path))
+        summary = _load(map_path).summary()
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
             return
@@ -537,28 +392,6 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz)"),
         typer.echo("config")
         for k, v in summary["config"].items():
             typer.echo(f"  {k:<22} {v}")
-
-
-def map_summary(m: IMacMap) -> dict[str, Any]:
-    """A JSON-able summary of a map (what ``imac info`` prints)."""
-    import numpy as np
-
-    from .classes import CLASS_NAMES
-
-    obs = m.layer("observations")
-    classes = m.layer("classes")
-    hist = np.bincount(classes.ravel(), minlength=len(CLASS_NAMES))
-    h, w = m.shape
-    return {
-        "width": w, "height": h, "cells": w * h, "resolution": m.resolution,
-        "extent_m": list(m.extent), "origin_cell": list(m.origin_cell), "scans": m.n_scans,
-        "observed_cells": int((obs > 0).sum()),
-        "gated_cells": int((obs >= max(m.config.min_observations, 1)).sum()),
-        "min_observations": m.config.min_observations,
-        "max_observations": int(obs.max()) if obs.size else 0,
-        "classes": {CLASS_NAMES[i]: int(hist[i]) for i in range(len(CLASS_NAMES))},
-        "config": m.config.to_dict(),
-    }
 
 
 def _load(path: Path) -> IMacMap:
@@ -606,50 +439,12 @@ def export(
         if fmt != "costmap":
             for n in names:
                 m.layer(n)  # an unknown name fails here, before anything is written
+        from .export.formats import export_layers
+
         written = export_layers(m, names, fmt, output, mode=mode, kind=kind,
                                 threshold=threshold, scale=scale)
         for p in written:
             typer.echo(str(p))
-
-
-def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
-                  mode: str | None = None, kind: str = "speed", threshold: int = 50,
-                  scale: int = 1) -> list[Path]:
-    """Write layers in one of the export formats; return the files written."""
-    output.parent.mkdir(parents=True, exist_ok=True)
-    if fmt == "ros":
-        from .export import write_ros_map_layer
-
-        if mode not in (None, "trinary", "raw", "scale"):
-            raise CliError(f"--mode must be trinary, raw or scale, got {mode!r}")
-        y = write_ros_map_layer(m, names[0], str(output), mode=mode)  # type: ignore[arg-type]
-        return [Path(y), *sorted(Path(y).parent.glob(Path(y).stem + ".p*m"))]
-    if fmt == "npy":
-        from .export import write_npy_layer
-
-        units = {"lambda_entry": "1/scan", "lambda_exit": "1/scan",
-                 "observations": "count"}.get(names[0], "dimensionless")
-        return [Path(p) for p in write_npy_layer(
-            m.layer(names[0]), str(output), resolution=m.resolution, origin=m.origin,
-            layer_name=names[0], units=units)]
-    if fmt == "png":
-        from .export import write_png_map_layer
-
-        path = output if output.suffix == ".png" else output.with_suffix(".png")
-        return [Path(write_png_map_layer(m, names[0], str(path), scale=scale))]
-    if fmt == "bag":
-        from .export import write_map_bag
-
-        return [Path(write_map_bag(m, str(output), layer_names=tuple(names), overwrite=True))]
-    if fmt == "costmap":
-        from .export import write_costmap_mask
-
-        if kind not in ("speed", "keepout"):
-            raise CliError(f"--kind must be speed or keepout, got {kind!r}")
-        return [Path(p) for p in write_costmap_mask(m, str(output),
-                                                    kind=kind,  # type: ignore[arg-type]
-                                                    threshold=threshold)]
-    raise CliError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
 
 
 # -------------------------------------------------------------------------------- figures
@@ -705,33 +500,12 @@ def simulate(
       imac simulate demo -o sim && imac build sim/demo.log.gz -o sim/demo.npz
     """
     with _known_errors():
+        from .sim.files import simulate_to
+
         logp, truthp = simulate_to(preset, output, seed=seed, scans=scans,
                                    resolution=resolution, pose_noise=pose_noise)
         typer.echo(str(logp))
         typer.echo(str(truthp))
-
-
-def simulate_to(preset: str, output: Path, *, seed: int = 0, scans: int | None = None,
-                resolution: float = 0.05, pose_noise: float | None = None
-                ) -> tuple[Path, Path]:
-    """Simulate a preset and write its log and truth; return both paths."""
-    from .sim import PRESETS, simulate, truth_for_window, write_carmen
-
-    if preset not in PRESETS:
-        raise CliError(f"unknown preset {preset!r} (known: {', '.join(PRESETS)})")
-    overrides: dict[str, Any] = {}
-    if scans is not None:
-        overrides["n_scans"] = scans
-    if pose_noise is not None:
-        overrides["pose_noise_xy"] = pose_noise
-    sim = simulate(preset, seed=seed, **overrides)
-    output.mkdir(parents=True, exist_ok=True)
-    logp = output / f"{preset}.log.gz"
-    write_carmen(logp, sim)
-    truth = truth_for_window(sim, resolution=resolution)
-    truthp = output / f"{preset}_truth.npz"
-    truth.save(truthp)
-    return logp, truthp
 
 
 # ------------------------------------------------------------------------------- evaluate

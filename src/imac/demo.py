@@ -23,10 +23,12 @@ __all__ = ["run_demo"]
 def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
              echo: Callable[[str], None] = print) -> Path:
     """Run the demo into ``output``; return the path of the report."""
-    from .cli import build_map, export_layers, simulate_to
+    from .build import build_map
     from .evaluate import evaluate
+    from .export.formats import export_layers
     from .plotting import write_figures
     from .sim import get_preset
+    from .sim.files import simulate_to
 
     t0 = time.perf_counter()
     output.mkdir(parents=True, exist_ok=True)
@@ -78,9 +80,7 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
 
 def _report(m, norec, result, result_norec, figs, exported, output: Path, seconds: float,
             n: int, seed: int) -> str:  # type: ignore[no-untyped-def]
-    from .cli import map_summary
-
-    s = map_summary(m)
+    s = m.summary()
     rel = lambda p: Path(p).relative_to(output).as_posix()  # noqa: E731
     lines = [
         "# imac demo report",

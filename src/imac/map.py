@@ -13,6 +13,7 @@ import os
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -375,6 +376,23 @@ class IMacMap:
         out = np.rint(score).astype(np.int8)
         out[~gated] = -1
         return out
+
+    def summary(self) -> dict[str, Any]:
+        """A JSON-able summary: size, extent (m), counts, class histogram, config."""
+        obs = self._state.observations
+        hist = np.bincount(self.layer("classes").ravel(), minlength=len(CLASS_NAMES))
+        h, w = self.shape
+        return {
+            "width": w, "height": h, "cells": w * h, "resolution": self.resolution,
+            "extent_m": list(self.extent), "origin_cell": list(self.origin_cell),
+            "scans": self.n_scans,
+            "observed_cells": int((obs > 0).sum()),
+            "gated_cells": int((obs >= max(self.config.min_observations, 1)).sum()),
+            "min_observations": self.config.min_observations,
+            "max_observations": int(obs.max()) if obs.size else 0,
+            "classes": {CLASS_NAMES[i]: int(hist[i]) for i in range(len(CLASS_NAMES))},
+            "config": self.config.to_dict(),
+        }
 
     def cell(self, x: float, y: float) -> CellChain:
         """The chain of the cell holding world point ``(x, y)`` (m)."""
