@@ -99,35 +99,3 @@ def test_forgetting_at_limit_only_after_limit() -> None:
     m2.integrate_many(single_cell_scans(seq))
     _, _, ax2, bx2 = cell_counts(m2)
     assert ax2 < 2.0 and bx2 < 4.0  # forgot towards the prior on every free update
-
-
-def test_effective_rules_differ_on_a_new_object() -> None:
-    # a cell seen free ten times, then hit: a new object, nothing moved next to it
-    seq = [False] * 10 + [True]
-    weights = {}
-    for rule in ("same_scan", "border"):
-        cfg = MapConfig(resolution=0.1, max_range=2.0, recency=False, effective_events=True,
-                        effective_rule=rule)
-        m = IMacMap(cfg)
-        m.integrate_many(single_cell_scans(seq))
-        weights[rule] = cell_counts(m)[0] - 1.0
-    # SPEC 5: the free cell just before it (d = 1 cell) weighs the entry 1 - e^-1
-    assert abs(weights["same_scan"] - (1.0 - np.exp(-1.0))) < 1e-6
-    # no neighbour was occupied before: a new object, a full event
-    assert weights["border"] == 1.0
-
-
-def test_border_rule_discounts_a_shifted_border() -> None:
-    # the hit moves back and forth between two neighbouring cells (a border under pose noise)
-    scans = [Scan(time=float(k), pose=(0.05, 0.05, 0.0), angles=[0.0],
-                  ranges=[0.5 if k % 2 else 0.6]) for k in range(40)]
-    cfg = MapConfig(resolution=0.1, max_range=2.0, recency=False, effective_events=True,
-                    effective_rule="border")
-    m = IMacMap(cfg)
-    m.integrate_many(scans)
-    r, c = m.row_col(0.55, 0.05)
-    events = float(m.state.alpha_exit[r, c]) - 1.0
-    plain = IMacMap(cfg.replace(effective_events=False))
-    plain.integrate_many(scans)
-    # d = 1 cell = 0.1 m = sigma: each exit weighs 1 - e^-1
-    assert events < 0.7 * (float(plain.state.alpha_exit[r, c]) - 1.0)

@@ -18,7 +18,6 @@ __all__ = ["MapConfig"]
 
 Forgetting = Literal["at_limit", "every_update"]
 CountDtype = Literal["float32", "float64"]
-EffectiveRule = Literal["same_scan", "border"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,12 +43,6 @@ class MapConfig:
             distance to the nearest cell of this scan observed in the state being left.
         effective_sigma: sigma in metres.
         effective_radius: search radius for ``d`` in cells (the paper: two resolutions).
-        effective_rule: which neighbour sets ``d``. ``"same_scan"`` (default, SPEC 5): the
-            nearest cell observed in this scan in the state this cell is leaving.
-            ``"border"`` (the project's alternative, see docs/EVALUATION.md): the nearest
-            occupied cell: for an exit one observed occupied in this scan (as SPEC 5), for an
-            entry one that was occupied before this scan, so that a genuinely new object in
-            free space counts fully while a border that shifted by a cell counts little.
 
     Queries:
         min_observations: evidence gate (the paper's 100): fewer observations means unknown
@@ -88,7 +81,6 @@ class MapConfig:
     effective_events: bool = False
     effective_sigma: float = 0.1
     effective_radius: int = 2
-    effective_rule: EffectiveRule = "same_scan"
     min_observations: int = 100
     static_threshold: float = 0.6
     last_state_prior: float = 0.8
@@ -143,9 +135,6 @@ class MapConfig:
         need(0 < self.eta <= 1, f"eta must be in (0, 1], got {self.eta}")
         need(self.forgetting in ("at_limit", "every_update"),
              f"forgetting must be 'at_limit' or 'every_update', got {self.forgetting!r}")
-        need(self.effective_rule in ("same_scan", "border"),
-             f"effective_rule must be 'same_scan' or 'border', got "
-             f"{self.effective_rule!r}")
         need(self.effective_sigma > 0, f"effective_sigma must be > 0 m, got {self.effective_sigma}")
         need(0 <= self.effective_radius <= 10,
              f"effective_radius must be 0..10 cells, got {self.effective_radius}")
@@ -233,8 +222,7 @@ class MapConfig:
 _FIELD_TYPES: dict[str, type] = {
     "resolution": float, "max_range": float, "recency": bool, "n_limit": float, "eta": float,
     "forgetting": str, "effective_events": bool, "effective_sigma": float,
-    "effective_radius": int, "effective_rule": str, "min_observations": int,
-    "static_threshold": float,
+    "effective_radius": int, "min_observations": int, "static_threshold": float,
 "last_state_prior": float, "activity_power_of_two": bool,
     "entry_static_free": float, "entry_high": float, "exit_low": float,
     "exit_static_occupied": float, "min_events": float, "log_odds_hit": float,

@@ -184,7 +184,6 @@ def integrate_prepared(
     recency, n_limit, eta, forget_every_update,
     effective, sigma, radius,
     lo_hit, lo_miss, lo_min, lo_max,
-    effective_rule=0,
 ):
     """Integrate prepared scans into the flat cell-state arrays, in order.
 
@@ -201,11 +200,6 @@ def integrate_prepared(
         poses, offsets, ex, ey, kind: as produced by :func:`prepare_beams`.
         recency, n_limit, eta, forget_every_update: recency weighting (SPEC 4).
         effective, sigma, radius: effective events (SPEC 5), sigma in m, radius in cells.
-        effective_rule: 0 = SPEC 5's reading (nearest cell of this scan observed in the state
-            being left); 1 = "border": the nearest occupied cell, i.e. for an exit a cell of
-            this scan observed occupied (as rule 0), for an entry a cell that was occupied
-            before this scan (an obstacle that was already there). Rule 1 stores each touched
-            cell's previous state in bits 2-3 of ``mark`` before the update pass.
         lo_hit, lo_miss, lo_min, lo_max: baseline log-odds increments and clamps (int, fixed
             point like ``log_odds``).
 
@@ -240,13 +234,9 @@ def integrate_prepared(
             n += v == 0
             mark[c] = max(v, o)
         total += n
-        if effective and effective_rule == 1:
-            for t in range(n):
-                c = touched[t]
-                mark[c] |= np.uint8((last_state[c] + 1) << 2)
         for t in range(n):
             c = touched[t]
-            o = (mark[c] & 3) - 1
+            o = mark[c] - 1
             s = last_state[c]
             observations[c] += 1
             if o == 1:
@@ -270,15 +260,7 @@ def integrate_prepared(
                             d2 = di * di + dj * dj
                             if cc < 0 or cc >= width or d2 == 0 or d2 > r2max:
                                 continue
-                            nc = rr * width + cc
-                            mk = mark[nc]
-                            if effective_rule == 1 and s == 0:
-                                # entry: was the neighbour occupied before this scan?
-                                prev = (mk >> 2) - 1 if mk != 0 else last_state[nc]
-                                hit = prev == 1
-                            else:
-                                hit = (mk & 3) == s + 1
-                            if hit and d2 < best:
+                            if mark[rr * width + cc] == s + 1 and d2 < best:
                                 best = d2
                     if best <= r2max:
                         w = 1.0 - math.exp(-(best * res2) / sigma2)

@@ -227,7 +227,6 @@ class IMacMap:
             cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
             cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
             *_log_odds_params(cfg),
-            1 if cfg.effective_rule == "border" else 0,
         )
         self.n_scans += k
 

@@ -107,15 +107,6 @@ class ReferenceMap:
         lo = [round(v * LOG_ODDS_SCALE) for v in (cfg.log_odds_hit, cfg.log_odds_miss,
                                                  cfg.log_odds_min, cfg.log_odds_max)]
         radius = cfg.effective_radius
-        border = cfg.effective_rule == "border"
-        # states before this scan (cells are updated in the loop below)
-        prev = {k: (self.cells[k].last if k in self.cells else -1) for k in obs}
-
-        def prev_state(k: tuple[int, int]) -> int:
-            if k in prev:
-                return prev[k]
-            return self.cells[k].last if k in self.cells else -1
-
         for key, o in obs.items():
             cell = self.cells.setdefault(key, ReferenceCell())
             s = cell.last
@@ -130,12 +121,8 @@ class ReferenceMap:
                             d2 = di * di + dj * dj
                             if d2 == 0 or d2 > radius * radius:
                                 continue
-                            nk = (key[0] + dj, key[1] + di)
-                            if border and s == 0:
-                                hit = prev_state(nk) == 1
-                            else:
-                                hit = obs.get(nk) == s
-                            if hit and (best is None or d2 < best):
+                            if obs.get((key[0] + dj, key[1] + di)) == s and (
+                                    best is None or d2 < best):
                                 best = d2
                     if best is not None:
                         res2 = cfg.resolution * cfg.resolution
