@@ -18,6 +18,8 @@ CONFIGS = {
     "recency_at_limit": dict(recency=True, n_limit=6.0, eta=0.9),
     "recency_every_update": dict(recency=True, n_limit=6.0, eta=0.9, forgetting="every_update"),
     "effective": dict(recency=False, effective_events=True),
+    "effective_exits_only": dict(recency=False, effective_events=True,
+                                 effective_exits_only=True),
     "effective_recency": dict(recency=True, n_limit=5.0, eta=0.8, effective_events=True,
                               effective_sigma=0.07),
     "float64": dict(recency=True, n_limit=4.0, eta=0.95, count_dtype="float64"),

@@ -40,9 +40,16 @@ class MapConfig:
 
     Effective events (SPEC 5):
         effective_events: weight an event by ``1 - exp(-d^2 / sigma^2)`` where ``d`` is the
-            distance to the nearest cell of this scan observed in the state being left.
+            distance to the nearest cell of this scan observed in the state being left (on by
+            default, for exits only: see ``effective_exits_only``).
         effective_sigma: sigma in metres.
         effective_radius: search radius for ``d`` in cells (the paper: two resolutions).
+        effective_exits_only: weight only exits (occupied -> free); entries count fully
+            (default). The project's choice over SPEC 5's "every event" (``False``): measured on
+            simulated truth, weighting both changes of a flickering wall face pulls its static
+            occupancy ``0.5 (1 + le - lx)`` towards 0.5 and empties the static map (F1 0.92 ->
+            0.06), while weighting exits only raises it (0.92 -> 0.98; with 3 cm pose noise
+            0.49 -> 0.84). See docs/EVALUATION.md.
 
     Queries:
         min_observations: evidence gate (the paper's 100): fewer observations means unknown
@@ -78,9 +85,12 @@ class MapConfig:
     n_limit: float = 10000.0
     eta: float = 2000.0 / 2001.0
     forgetting: Forgetting = "at_limit"
-    effective_events: bool = False
+    # on by default with exits only: measured to help with and without pose noise
+    # (docs/EVALUATION.md, "Effective events"); MapConfig.paper() keeps the basic model
+    effective_events: bool = True
     effective_sigma: float = 0.1
     effective_radius: int = 2
+    effective_exits_only: bool = True
     min_observations: int = 100
     static_threshold: float = 0.6
     last_state_prior: float = 0.8
@@ -222,8 +232,9 @@ class MapConfig:
 _FIELD_TYPES: dict[str, type] = {
     "resolution": float, "max_range": float, "recency": bool, "n_limit": float, "eta": float,
     "forgetting": str, "effective_events": bool, "effective_sigma": float,
-    "effective_radius": int, "min_observations": int, "static_threshold": float,
-"last_state_prior": float, "activity_power_of_two": bool,
+    "effective_radius": int, "effective_exits_only": bool,
+    "min_observations": int, "static_threshold": float,
+    "last_state_prior": float, "activity_power_of_two": bool,
     "entry_static_free": float, "entry_high": float, "exit_low": float,
     "exit_static_occupied": float, "min_events": float, "log_odds_hit": float,
     "log_odds_miss": float,

@@ -184,6 +184,7 @@ def integrate_prepared(
     recency, n_limit, eta, forget_every_update,
     effective, sigma, radius,
     lo_hit, lo_miss, lo_min, lo_max,
+    effective_exits_only=False,
 ):
     """Integrate prepared scans into the flat cell-state arrays, in order.
 
@@ -246,7 +247,7 @@ def integrate_prepared(
             log_odds[c] = min(max(lo, lo_min), lo_max)
             if s >= 0:
                 w = 1.0
-                if effective and o != s:
+                if effective and o != s and (s == 1 or not effective_exits_only):
                     # nearest cell of this scan observed in the state being left (mark s + 1)
                     row = c // width
                     col = c - row * width

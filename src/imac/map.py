@@ -227,6 +227,7 @@ class IMacMap:
             cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
             cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
             *_log_odds_params(cfg),
+            cfg.effective_exits_only,
         )
         self.n_scans += k
 

@@ -114,7 +114,8 @@ class ReferenceMap:
             cell.log_odds = min(max(cell.log_odds + (lo[0] if o == 1 else lo[1]), lo[2]), lo[3])
             if s >= 0:
                 w = 1.0
-                if cfg.effective_events and o != s:
+                if cfg.effective_events and o != s and (
+                        s == 1 or not cfg.effective_exits_only):
                     best = None
                     for di in range(-radius, radius + 1):
                         for dj in range(-radius, radius + 1):
