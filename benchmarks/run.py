@@ -6,8 +6,8 @@ dropouts), with 541 and 1,081 beams over 270 degrees, 5 cm cells.
 
 Contenders, timed on the same scans in the same process, interleaved, medians of repetitions:
 
-* imac ``basic`` (no recency), ``recency`` (the default config), ``effective`` (recency plus
-  effective events): :meth:`imac.IMacMap.integrate_arrays` on a map whose window already holds
+* imac ``basic`` (no recency), ``recency`` (recency, no effective events), ``effective``
+  (recency plus effective events on exits: the default config): :meth:`imac.IMacMap.integrate_arrays` on a map whose window already holds
   the scans (steady state: the first pass grows the window and is not timed);
 * ``traverse``: :func:`imac.kernel.traverse_only`, the same traversal writing one byte per
   traversed cell and nothing else (the ceiling);
@@ -40,9 +40,9 @@ from imac.reference import ReferenceMap
 from imac.sim import simulate, write_carmen
 
 CONFIGS = {
-    "basic": dict(recency=False),
-    "recency": dict(recency=True),
-    "effective": dict(recency=True, effective_events=True),
+    "basic": dict(recency=False, effective_events=False),
+    "recency": dict(recency=True, effective_events=False),
+    "effective": dict(recency=True, effective_events=True),  # the default config
 }
 
 
