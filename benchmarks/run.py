@@ -7,7 +7,8 @@ dropouts), with 541 and 1,081 beams over 270 degrees, 5 cm cells.
 Contenders, timed on the same scans in the same process, interleaved, medians of repetitions:
 
 * imac ``basic`` (no recency), ``recency`` (recency, no effective events), ``effective``
-  (recency plus effective events on exits: the default config): :meth:`imac.IMacMap.integrate_arrays` on a map whose window already holds
+  (recency plus effective events on exits: the default config):
+  :meth:`imac.IMacMap.integrate_arrays` on a map whose window already holds
   the scans (steady state: the first pass grows the window and is not timed);
 * ``traverse``: :func:`imac.kernel.traverse_only`, the same traversal writing one byte per
   traversed cell and nothing else (the ceiling);
