@@ -98,8 +98,8 @@ class MapConfig:
     # calibrated on simulated truth (docs/EVALUATION.md, "Class thresholds")
     entry_static_free: float = 0.0
     entry_high: float = 0.25
-    exit_low: float = 0.35
-    exit_static_occupied: float = 0.35
+    exit_low: float = 0.1
+    exit_static_occupied: float = 0.1
     min_events: float = 2.0
     log_odds_hit: float = 0.85
     log_odds_miss: float = -0.4
