@@ -223,10 +223,6 @@ class MapConfig:
             raise ConfigError(f"config is not valid JSON: {exc}") from None
         return cls.from_dict(data)
 
-    @classmethod
-    def field_names(cls) -> list[str]:
-        """Names of the public fields, in declaration order."""
-        return [f.name for f in fields(cls) if not f.name.startswith("_")]
 
 
 _FIELD_TYPES: dict[str, type] = {

@@ -8,7 +8,6 @@ Windows only grow, and growth never moves a cell: two maps of one resolution alw
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,12 +69,6 @@ class GridWindow:
         i, j = cell_of(x, y, self.resolution)
         return j - self.j0, i - self.i0
 
-    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
-        """World coordinates (m) of the cell centres along columns (x) and rows (y)."""
-        xs = (self.i0 + np.arange(self.width) + 0.5) * self.resolution
-        ys = (self.j0 + np.arange(self.height) + 0.5) * self.resolution
-        return xs, ys
-
 
 def grown_window(window: GridWindow, imin: int, imax: int, jmin: int, jmax: int) -> GridWindow:
     """The window grown to hold the inclusive cell box, with amortising slack.
@@ -106,8 +99,3 @@ def grown_window(window: GridWindow, imin: int, imax: int, jmin: int, jmax: int)
 def window_for_cells(imin: int, imax: int, jmin: int, jmax: int, resolution: float) -> GridWindow:
     """The exact window holding an inclusive cell box (no slack)."""
     return GridWindow(imin, jmin, imax - imin + 1, jmax - jmin + 1, resolution)
-
-
-def ceil_cells(distance_m: float, resolution: float) -> int:
-    """Number of whole cells needed to cover a distance (m)."""
-    return math.ceil(distance_m / resolution)

@@ -53,7 +53,6 @@ LAYER_NAMES = (
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
 
 _ACTIVITY = re.compile(r"^activity_(\d+)$")
-_BATCH_BEAMS = 1 << 18
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
@@ -166,7 +165,7 @@ class IMacMap:
         from .io.sources import batches_from_scans
 
         count = 0
-        for batch in batches_from_scans(scans, _BATCH_BEAMS):
+        for batch in batches_from_scans(scans):
             self.integrate_arrays(*batch.arrays())
             count += batch.n_scans
         return count

@@ -56,11 +56,6 @@ class CellState:
         """The arrays by name."""
         return {name: getattr(self, name) for name in self.ARRAY_NAMES}
 
-    @property
-    def nbytes_per_cell(self) -> int:
-        """Bytes of state per cell."""
-        return sum(a.dtype.itemsize for a in self.arrays().values())
-
     def moved_to(self, window: GridWindow) -> CellState:
         """The same cells in another window of the same lattice (grow or crop).
 

@@ -262,21 +262,13 @@ class TfTree:
         return _compose(_inverse(b[1]), a[1])
 
 
-def _transform_of(msg: Any) -> Transform:
-    tr, ro = msg.translation, msg.rotation
-    q = _normalized((float(ro.x), float(ro.y), float(ro.z), float(ro.w)))
-    t = (float(tr.x), float(tr.y), float(tr.z))
+def _transform(position: Any, orientation: Any, what: str) -> Transform:
+    """A transform from message vector/point and quaternion fields; refuses non-finite ones."""
+    q = _normalized((float(orientation.x), float(orientation.y), float(orientation.z),
+                     float(orientation.w)))
+    t = (float(position.x), float(position.y), float(position.z))
     if not all(math.isfinite(v) for v in t):
-        raise ValueError("translation not finite")
-    return t, q
-
-
-def _pose_transform(pose: Any) -> Transform:
-    p, o = pose.position, pose.orientation
-    q = _normalized((float(o.x), float(o.y), float(o.z), float(o.w)))
-    t = (float(p.x), float(p.y), float(p.z))
-    if not all(math.isfinite(v) for v in t):
-        raise ValueError("position not finite")
+        raise ValueError(f"{what} not finite")
     return t, q
 
 
@@ -427,7 +419,8 @@ class RosbagReader:
                 continue
             if conn.topic == self.odom_topic and odom is not None:
                 try:
-                    value = _pose_transform(msg.pose.pose)
+                    value = _transform(msg.pose.pose.position, msg.pose.pose.orientation,
+                                       "position")
                 except ValueError:
                     stats.skipped["bad odometry"] += 1
                     continue
@@ -437,7 +430,8 @@ class RosbagReader:
             static = conn.topic.endswith("tf_static")
             for tr in msg.transforms:
                 try:
-                    value = _transform_of(tr.transform)
+                    value = _transform(tr.transform.translation, tr.transform.rotation,
+                                       "translation")
                 except ValueError:
                     stats.skipped["bad transform"] += 1
                     continue
