@@ -6,11 +6,12 @@ Method (see docs/EVALUATION.md):
    each and compute its truth (:func:`imac.sim.truth_for_window` on the map's window, every
    scan traced).
 2. Grid-search the thresholds (entry_static_free, entry_high, exit_low, exit_static_occupied,
-   min_events; :data:`GRID`) to maximise the mean macro-F1 over the training maps, against the
-   truth's ``classes_seen`` (``--objective seen``, the default) or its geometric ``class``
-   (``--objective geometric``). The cells scored are those :func:`imac.evaluate.evaluate`
-   scores (observable, >= min_observations observations, truth 1..5). The search is exact
-   but fast: every rate and event count is replaced by its bin between consecutive grid
+   min_events, and the door rule's door_occupancy; :data:`GRID`) to maximise the mean
+   macro-F1 over the training maps, against the truth's ``classes_seen`` (``--objective
+   seen``, the default) or its geometric ``class`` (``--objective geometric``). The cells
+   scored are those :func:`imac.evaluate.evaluate` scores (observable, >= min_observations
+   observations, truth 1..5). The search is exact but fast: every rate, event count and
+   stationary occupancy ``le / (le + lx)`` is replaced by its bin between consecutive grid
    values (a comparison with any grid value depends only on the bin), so each candidate is
    scored on a few thousand bins instead of every cell; the winner is re-scored with
    :func:`imac.classes.classify` on the cells as a check.
@@ -18,19 +19,24 @@ Method (see docs/EVALUATION.md):
    (``--test``) and run the ablations (recency on/off x effective events on/off, without and
    with pose noise) on ``--ablate``.
 
-Prints a summary and writes the JSON report to ``--out``. Example (the run of
-docs/EVALUATION.md)::
+Prints a summary and writes the JSON report to ``--out``. ``--cache DIR`` keeps each run's
+map (:meth:`imac.IMacMap.save`) and truth (:meth:`imac.sim.Truth.save`, both ``.npz``, no
+pickle) so that a second calibration on the same runs skips simulation and mapping.
+Example (the run of docs/EVALUATION.md)::
 
-    python benchmarks/calibrate_classes.py --train demo:0,demo:1 \
+    python benchmarks/calibrate_classes.py \
+        --train demo:0,demo:1,warehouse:1,warehouse_b:1,warehouse_busy:1 \
         --test demo:2,demo:3,warehouse_b:0,warehouse_busy:0 --ablate demo:2 \
-        --scans 15000 --beams 271 --out calib.json
+        --scans 15000 --beams 271 --pose-noise 0.03 0.005 --workers 1 --out calib.json
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import itertools
 import json
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -40,14 +46,17 @@ import numpy as np
 from imac import IMacMap, MapConfig
 from imac.classes import ClassThresholds, classify, table_one
 from imac.evaluate import align_to_truth, class_scores, evaluate
-from imac.sim import simulate, truth_for_window
+from imac.sim import Truth, simulate, truth_for_window
 
 GRID: dict[str, list[float]] = {
     "entry_static_free": [0.0, 1e-4, 3e-4, 5e-4, 1e-3, 2e-3, 5e-3],
-    "entry_high": [0.003, 0.01, 0.02, 0.03, 0.05, 0.1, 0.25, 0.4, 0.6],
-    "exit_low": [0.01, 0.03, 0.05, 0.1, 0.2, 0.35, 0.45, 0.6],
-    "exit_static_occupied": [1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.2, 0.35, 0.45],
+    "entry_high": [0.003, 0.01, 0.02, 0.03, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.6],
+    "exit_low": [0.01, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.35, 0.45, 0.6],
+    "exit_static_occupied": [1e-3, 3e-3, 1e-2, 3e-2, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2,
+                             0.35, 0.45],
     "min_events": [1.0, 2.0, 3.0, 5.0],
+    # door rule (stationary occupancy of Table I's semi-static cells); 1.0 = off (Table I)
+    "door_occupancy": [0.5, 0.6, 0.65, 0.68, 0.7, 0.72, 0.75, 0.8, 0.85, 1.0],
 }
 
 #: thresholds to compare against on the held-out runs
@@ -56,6 +65,13 @@ REFERENCE: dict[str, dict[str, float]] = {
                        "exit_static_occupied": 0.002, "min_events": 1.0},
     "quick calibration": {"entry_static_free": 5e-4, "entry_high": 0.4, "exit_low": 0.45,
                           "exit_static_occupied": 0.35, "min_events": 1.0},
+    "previous defaults": {"entry_static_free": 0.0, "entry_high": 0.25, "exit_low": 0.1,
+                          "exit_static_occupied": 0.1, "min_events": 2.0,
+                          "door_occupancy": 1.0},
+    # the door rule as calibrated on demo:0, demo:1 alone (doors are seen >= 100 times there)
+    "demo-only, door rule": {"entry_static_free": 0.0, "entry_high": 0.2, "exit_low": 0.12,
+                             "exit_static_occupied": 0.12, "min_events": 2.0,
+                             "door_occupancy": 0.68},
 }
 
 _COUNTERS = ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit")
@@ -80,19 +96,52 @@ def _summary(e: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _cache_paths(job: dict[str, Any]) -> tuple[str, str] | None:
+    """The map and truth files of ``job`` in its cache folder (None: no cache)."""
+    folder = job.get("cache")
+    if not folder:
+        return None
+    key = json.dumps({k: job.get(k) for k in ("preset", "seed", "resolution", "sim", "map")},
+                     sort_keys=True)
+    tag = f"{job['preset']}_{job['seed']}_{hashlib.sha1(key.encode()).hexdigest()[:12]}"
+    return os.path.join(folder, f"{tag}_map.npz"), os.path.join(folder, f"{tag}_truth.npz")
+
+
 def run(job: dict[str, Any]) -> dict[str, Any]:
-    """Simulate, build, compute truth; return the evaluation(s) and, if asked, the arrays."""
-    t0 = time.perf_counter()
-    sim = simulate(job["preset"], job["seed"], **job.get("sim", {}))
-    t_sim = time.perf_counter() - t0
+    """Simulate, build, compute truth (or read them from the cache); return the
+    evaluation(s) and, if asked, the arrays."""
     cfg = MapConfig(resolution=job["resolution"], max_range=15.0, **job.get("map", {}))
-    m = IMacMap(cfg)
-    t0 = time.perf_counter()
-    sim.integrate_into(m)
-    t_build = time.perf_counter() - t0
-    truth = truth_for_window(sim, m.window, stride=1)
-    out: dict[str, Any] = {"job": {k: v for k, v in job.items() if k != "thresholds"},
-                           "n_scans": sim.n_scans, "sim_s": t_sim, "build_s": t_build,
+    paths = _cache_paths(job)
+    t_sim = t_build = 0.0
+    m: IMacMap | None = None
+    if paths and all(os.path.exists(p) for p in paths):
+        m = IMacMap.load(paths[0])
+        # the class thresholds do not change the counters: a map cached under other defaults
+        # is the same map
+        same = {k: v for k, v in m.config.to_dict().items() if k not in GRID} == \
+            {k: v for k, v in cfg.to_dict().items() if k not in GRID}
+        if same:
+            m.config = cfg
+            truth = Truth.load(paths[1])
+        else:
+            m = None
+    if m is None:
+        t0 = time.perf_counter()
+        sim = simulate(job["preset"], job["seed"], **job.get("sim", {}))
+        t_sim = time.perf_counter() - t0
+        m = IMacMap(cfg)
+        t0 = time.perf_counter()
+        sim.integrate_into(m)
+        t_build = time.perf_counter() - t0
+        truth = truth_for_window(sim, m.window, stride=1)
+        del sim
+        if paths:
+            os.makedirs(os.path.dirname(paths[0]) or ".", exist_ok=True)
+            m.save(paths[0])
+            truth.save(paths[1])
+    out: dict[str, Any] = {"job": {k: v for k, v in job.items()
+                                   if k not in ("thresholds", "cache")},
+                           "n_scans": m.n_scans, "sim_s": t_sim, "build_s": t_build,
                            "eval": {}}
     for name, thr in job.get("thresholds", {"config": None}).items():
         th = ClassThresholds(**thr, min_observations=cfg.min_observations) if thr else None
@@ -121,31 +170,45 @@ def _bins(a: dict[str, np.ndarray], min_obs: int, truth_key: str
     occ_seen = bx - 1.0 >= min_obs
     le = np.where(free_seen, ae / be, 1.0)
     lx = np.where(occ_seen, ax / bx, 1.0)
-    e_edges = np.unique(GRID["entry_static_free"] + GRID["entry_high"])
-    x_edges = np.unique(GRID["exit_low"] + GRID["exit_static_occupied"])
-    m_edges = np.unique(GRID["min_events"])
+    e_edges, x_edges, m_edges, q_edges = _edges()
     key = np.stack([
         np.searchsorted(e_edges, le, side="right"),
         np.searchsorted(x_edges, lx, side="right"),
         np.searchsorted(m_edges, ae - 1.0, side="right"),
         np.searchsorted(m_edges, ax - 1.0, side="right"),
-        free_seen.astype(np.int64), occ_seen.astype(np.int64)], axis=1)
+        free_seen.astype(np.int64), occ_seen.astype(np.int64),
+        np.searchsorted(q_edges, le / (le + lx), side="right")], axis=1)
     uniq, inv = np.unique(key, axis=0, return_inverse=True)
     counts = np.zeros((uniq.shape[0], 5), np.int64)
     np.add.at(counts, (inv.ravel(), a[truth_key].astype(np.int64) - 1), 1)
     return uniq, counts
 
 
+def _edges() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bin edges of lambda_entry, lambda_exit, event counts and stationary occupancy."""
+    return (np.unique(GRID["entry_static_free"] + GRID["entry_high"]),
+            np.unique(GRID["exit_low"] + GRID["exit_static_occupied"]),
+            np.unique(GRID["min_events"]), np.unique(GRID["door_occupancy"]))
+
+
+def _below(b: np.ndarray, edges: np.ndarray, t: float) -> np.ndarray:
+    """``value < t`` from the bin index ``b`` of value (``t`` one of ``edges``)."""
+    # value < t  <=>  fewer than (index of t + 1) edges are <= value
+    return b <= int(np.searchsorted(edges, t, side="left"))
+
+
+def _door_bins(u: np.ndarray, pred: np.ndarray, door_occupancy: float) -> np.ndarray:
+    """:func:`imac.classes.door_rule` on bin rows: a copy of ``pred``."""
+    out = pred.copy()
+    if door_occupancy < 1.0:
+        out[(pred == 4) & ~_below(u[:, 6], _edges()[3], door_occupancy)] = 5
+    return out
+
+
 def _classify_bins(u: np.ndarray, p: dict[str, float]) -> np.ndarray:
     """:func:`imac.classes.classify` on bin rows (exact for thresholds on the grid)."""
-    e_edges = np.unique(GRID["entry_static_free"] + GRID["entry_high"])
-    x_edges = np.unique(GRID["exit_low"] + GRID["exit_static_occupied"])
-    m_edges = np.unique(GRID["min_events"])
-
-    def below(b: np.ndarray, edges: np.ndarray, t: float) -> np.ndarray:
-        # value < t  <=>  fewer than (index of t + 1) edges are <= value
-        return b <= int(np.searchsorted(edges, t, side="left"))
-
+    e_edges, x_edges, m_edges, _ = _edges()
+    below = _below
     eb, xb, ameb, xmeb = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
     free_seen, occ_seen = u[:, 4].astype(bool), u[:, 5].astype(bool)
     entry_zero = free_seen & (below(eb, e_edges, p["entry_static_free"])
@@ -154,7 +217,8 @@ def _classify_bins(u: np.ndarray, p: dict[str, float]) -> np.ndarray:
     exit_zero = occ_seen & (below(xb, x_edges, p["exit_static_occupied"])
                             | below(xmeb, m_edges, p["min_events"]))
     exit_low = below(xb, x_edges, p["exit_low"])
-    return table_one(entry_zero, entry_high, exit_zero, exit_low).astype(np.int64)
+    pred = table_one(entry_zero, entry_high, exit_zero, exit_low).astype(np.int64)
+    return _door_bins(u, pred, p.get("door_occupancy", 1.0))
 
 
 def _macro(counts: np.ndarray, pred: np.ndarray) -> float:
@@ -178,14 +242,18 @@ def search(train: list[dict[str, np.ndarray]], min_obs: int, truth_key: str
     binned = [_bins(a, min_obs, truth_key) for a in train]
     best: tuple[float, dict[str, float]] = (-1.0, {})
     n = 0
-    for combo in itertools.product(*GRID.values()):
-        p = dict(zip(GRID, combo, strict=True))
+    table_keys = [k for k in GRID if k != "door_occupancy"]
+    for combo in itertools.product(*(GRID[k] for k in table_keys)):
+        p = dict(zip(table_keys, combo, strict=True))
         if p["entry_static_free"] > p["entry_high"] or p["exit_static_occupied"] > p["exit_low"]:
             continue
-        n += 1
-        s = float(np.mean([_macro(c, _classify_bins(u, p)) for u, c in binned]))
-        if s > best[0]:
-            best = (s, p)
+        base = [_classify_bins(u, p) for u, _ in binned]
+        for door in GRID["door_occupancy"]:
+            n += 1
+            s = float(np.mean([_macro(c, _door_bins(u, b, door))
+                               for (u, c), b in zip(binned, base, strict=True)]))
+            if s > best[0]:
+                best = (s, {**p, "door_occupancy": door})
     # check the binned score against classify on the cells
     th = ClassThresholds(**best[1], min_observations=min_obs)
     direct = np.mean([class_scores(a[truth_key], classify(
@@ -209,6 +277,21 @@ def _table(results: list[dict[str, Any]], names: list[str]) -> str:
         cells = [f"{_f(r['eval'][n]['macro_f1_seen'])} / {_f(r['eval'][n]['macro_f1'])}"
                  for n in names]
         lines.append(f"| {j['preset']}:{j['seed']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _class_table(results: list[dict[str, Any]], names: list[str]) -> str:
+    short = ("free", "occupied", "dynamic", "semi-static", "door")
+    lines = ["| run | thresholds | " + " | ".join(short) + " | static F1 tol | ghost semi (base) |",
+             "|---|---|" + "---|" * (len(short) + 2)]
+    for r in results:
+        j = r["job"]
+        for n in names:
+            e = r["eval"][n]
+            f1 = list(e["class_f1_seen"].values())
+            lines.append(f"| {j['preset']}:{j['seed']} | {n} | " + " | ".join(_f(v) for v in f1)
+                         + f" | {_f(e['static_f1_tol'])} | {_f(e['ghost']['semi_static'], True)}"
+                         f" ({_f(e['ghost_baseline']['semi_static'], True)}) |")
     return "\n".join(lines)
 
 
@@ -241,15 +324,23 @@ def main() -> None:
     ap.add_argument("--objective", choices=("seen", "geometric"), default="seen")
     ap.add_argument("--pose-noise", type=float, nargs=2, default=(0.03, 0.01),
                     metavar=("XY_M", "THETA_RAD"))
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=1,
+                    help="processes (each one core; default 1, the machine may be shared)")
+    ap.add_argument("--door-grid", default="",
+                    help="comma-separated door_occupancy values to search instead of GRID's "
+                         "(1.0 alone: plain Table I, the door rule off)")
+    ap.add_argument("--cache", default="",
+                    help="folder for the runs' maps and truths (.npz); reused when present")
     ap.add_argument("--out", default="")
     args = ap.parse_args()
+    if args.door_grid:
+        GRID["door_occupancy"] = sorted({float(v) for v in args.door_grid.split(",")} | {1.0})
     sim_over: dict[str, Any] = {}
     if args.scans:
         sim_over["n_scans"] = args.scans
     if args.beams:
         sim_over["laser_n_beams"] = args.beams
-    base = {"resolution": args.resolution, "sim": sim_over}
+    base = {"resolution": args.resolution, "sim": sim_over, "cache": args.cache}
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         train_jobs = [dict(base, preset=p, seed=s, keep_arrays=True,
@@ -288,6 +379,8 @@ def main() -> None:
         f"objective {args.objective}, {n_cand} candidates, best {best}, train {score:.4f}",
         "train:\n" + _table(report["train"], list(REFERENCE)),
         "held out:\n" + _table(report["test"], names),
+        "held out, per class F1 (seen truth):\n" + _class_table(
+            report["test"], ["previous defaults", "demo-only, door rule", "calibrated"]),
         "ablations (calibrated thresholds):\n" + _ablation_table(report["ablations"])])
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:

@@ -55,3 +55,59 @@ def test_door_becomes_door_like() -> None:
     assert chain.lambda_exit < 0.05 and chain.lambda_entry > 0.01
     assert m.layer("classes")[r, c] in (CellClass.SEMI_STATIC_OCCUPIED, CellClass.SEMI_STATIC)
     MapConfig()  # thresholds come from the config
+
+
+def test_door_rule_off_is_table_one() -> None:
+    """door_occupancy = 1 (off) reproduces plain Table I on any counters."""
+    rng = np.random.default_rng(3)
+    n = 20_000
+    be = rng.integers(1, 3000, n).astype(np.float64)
+    bx = rng.integers(1, 3000, n).astype(np.float64)
+    ae = 1 + rng.binomial(be.astype(np.int64), rng.uniform(0, 0.6, n))
+    ax = 1 + rng.binomial(bx.astype(np.int64), rng.uniform(0, 0.6, n))
+    obs = (be + bx - 2).astype(np.int64)
+    kw = {"entry_static_free": 0.0, "entry_high": 0.25, "exit_low": 0.1,
+          "exit_static_occupied": 0.05, "min_observations": 100, "min_events": 2.0}
+    plain = classify(ae, be, ax, bx, obs, ClassThresholds(**kw))
+    off = classify(ae, be, ax, bx, obs, ClassThresholds(**kw, door_occupancy=1.0))
+    assert np.array_equal(plain, off)
+    # the same with a config whose door rule is off
+    cfg = MapConfig(door_occupancy=1.0, **{k: v for k, v in kw.items()})
+    assert np.array_equal(classify(ae, be, ax, bx, obs, ClassThresholds.from_config(cfg)), plain)
+    # on: only semi-static cells change, and only to door-like
+    on = classify(ae, be, ax, bx, obs, ClassThresholds(**kw, door_occupancy=0.5))
+    changed = on != plain
+    assert changed.any()
+    assert np.all(plain[changed] == CellClass.SEMI_STATIC)
+    assert np.all(on[changed] == CellClass.SEMI_STATIC_OCCUPIED)
+    le, lx = ae / be, ax / bx
+    assert np.all(le[changed] / (le[changed] + lx[changed]) >= 0.5)
+
+
+def test_door_rule_mostly_closed_vs_slot() -> None:
+    """Both rates low: a mostly-occupied chain is a door, a mostly-free one a slot."""
+    t = ClassThresholds(entry_static_free=0.0, entry_high=0.25, exit_low=0.1,
+                        exit_static_occupied=0.01, min_observations=100, min_events=2.0,
+                        door_occupancy=0.68)
+    # door: le 0.15, lx 0.05 -> stationary occupancy 0.75
+    door = classify([151], [1001], [51], [1001], [2000], t)[0]
+    # slot: le 0.05, lx 0.05 -> 0.5
+    slot = classify([51], [1001], [51], [1001], [2000], t)[0]
+    assert door == CellClass.SEMI_STATIC_OCCUPIED
+    assert slot == CellClass.SEMI_STATIC
+    # the rule never touches Table I's other classes
+    assert one(1, 5001, 1, 1) == CellClass.STATIC_FREE
+
+
+def test_door_occupancy_is_a_config_field() -> None:
+    c = MapConfig(door_occupancy=0.7)
+    assert MapConfig.from_json(c.to_json()) == c
+    assert ClassThresholds.from_config(c).door_occupancy == 0.7
+    assert ClassThresholds.from_config(MapConfig()).door_occupancy == MapConfig().door_occupancy
+
+
+def test_door_occupancy_flag_in_build_help(capsys) -> None:  # type: ignore[no-untyped-def]
+    from imac.cli import main
+
+    assert main(["build", "--help"]) == 0
+    assert "--door-occupancy" in capsys.readouterr().out

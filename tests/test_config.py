@@ -29,6 +29,7 @@ def test_json_round_trip() -> None:
         {"eta": 1.5}, {"n_limit": 0.5}, {"recency": "yes"}, {"min_observations": 2.5},
         {"forgetting": "sometimes"}, {"count_dtype": "int8"}, {"static_threshold": 0.3},
         {"entry_static_free": 0.5, "entry_high": 0.1}, {"max_cells": 0},
+        {"door_occupancy": 1.5}, {"door_occupancy": -0.1},
     ],
 )
 def test_invalid_values_are_refused(bad: dict) -> None:

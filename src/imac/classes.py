@@ -18,6 +18,13 @@ code  class                                      lambda_exit  lambda_entry
 "-> 0" and "low" are told apart by their own thresholds (``entry_static_free`` and
 ``exit_static_occupied``), or by the state having been observed, revealed, with fewer than
 ``min_events`` changes out of it; see docs/EVALUATION.md for how the defaults were calibrated.
+
+Door rule (beyond Table I): a door that is closed for minutes and open for tens of seconds has
+*both* rates low, like a pallet slot, so Table I calls it semi-static (4). Among the cells
+Table I calls semi-static, those whose chain is mostly occupied, i.e. whose stationary
+occupancy ``lambda_entry / (lambda_entry + lambda_exit)`` is at or above ``door_occupancy``,
+are called door-like (5) instead. ``door_occupancy = 1`` disables the rule (the stationary
+occupancy of a chain is always below 1, as ``lambda_exit > 0``): plain Table I.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["CLASS_COLORS", "CLASS_NAMES", "CellClass", "ClassThresholds", "classify",
-           "table_one"]
+           "door_rule", "table_one"]
 
 
 class CellClass(IntEnum):
@@ -67,7 +74,11 @@ CLASS_COLORS: dict[int, str] = {
 
 @dataclass(frozen=True)
 class ClassThresholds:
-    """Rate thresholds of the classes (dimensionless rates per scan) and the evidence gate."""
+    """Rate thresholds of the classes (dimensionless rates per observation) and the evidence gate.
+
+    ``door_occupancy`` (dimensionless, 0..1) is the stationary-occupancy threshold of the door
+    rule (see the module docstring); the default 1.0 disables it (plain Table I).
+    """
 
     entry_static_free: float
     entry_high: float
@@ -75,6 +86,7 @@ class ClassThresholds:
     exit_static_occupied: float
     min_observations: int
     min_events: float = 1.0
+    door_occupancy: float = 1.0
 
     @classmethod
     def from_config(cls, config: object) -> ClassThresholds:
@@ -86,6 +98,7 @@ class ClassThresholds:
             exit_static_occupied=config.exit_static_occupied,  # type: ignore[attr-defined]
             min_observations=config.min_observations,  # type: ignore[attr-defined]
             min_events=config.min_events,  # type: ignore[attr-defined]
+            door_occupancy=config.door_occupancy,  # type: ignore[attr-defined]
         )
 
 
@@ -109,8 +122,21 @@ def classify(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike, alpha_exit: 
     exit_zero = occ_seen & ((lx < t.exit_static_occupied) | (ax - 1.0 < t.min_events))
     exit_low = lx < t.exit_low
     out = table_one(entry_zero, entry_high, exit_zero, exit_low)
+    if t.door_occupancy < 1.0:
+        door_rule(out, le, lx, t.door_occupancy)
     out[obs < max(gate, 1.0)] = CellClass.UNKNOWN
     return out
+
+
+def door_rule(classes: np.ndarray, lambda_entry: np.ndarray, lambda_exit: np.ndarray,
+              door_occupancy: float) -> np.ndarray:
+    """In place: semi-static cells (4) whose stationary occupancy ``le / (le + lx)`` is at or
+    above ``door_occupancy`` become door-like (5). Returns ``classes``."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = lambda_entry / (lambda_entry + lambda_exit)
+    classes[(classes == CellClass.SEMI_STATIC) & (q >= door_occupancy)] = \
+        CellClass.SEMI_STATIC_OCCUPIED
+    return classes
 
 
 def table_one(entry_zero: np.ndarray, entry_high: np.ndarray, exit_zero: np.ndarray,

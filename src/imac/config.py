@@ -68,6 +68,10 @@ class MapConfig:
         exit_static_occupied: lambda_exit below this is "-> 0".
         min_events: a revealed state with fewer (weighted) changes out of it than this is
             "-> 0" whatever its rate.
+        door_occupancy: door rule beyond Table I (dimensionless, 0..1): a cell Table I calls
+            semi-static (both rates low) whose stationary occupancy
+            ``lambda_entry / (lambda_entry + lambda_exit)`` is at or above this is door-like
+            (class 5: mostly closed, briefly open). 1.0 disables the rule (plain Table I).
 
     Baseline log-odds grid (OctoMap's defaults, in nats):
         log_odds_hit, log_odds_miss: increments for an occupied / free observation.
@@ -97,10 +101,12 @@ class MapConfig:
     activity_power_of_two: bool = False
     # calibrated on simulated truth (docs/EVALUATION.md, "Class thresholds")
     entry_static_free: float = 0.0
-    entry_high: float = 0.25
-    exit_low: float = 0.1
-    exit_static_occupied: float = 0.1
+    entry_high: float = 0.3
+    exit_low: float = 0.12
+    exit_static_occupied: float = 0.12
     min_events: float = 2.0
+    # the door rule: off, as calibrated over all five scenario families (on demo alone: 0.68)
+    door_occupancy: float = 1.0
     log_odds_hit: float = 0.85
     log_odds_miss: float = -0.4
     log_odds_min: float = -2.0
@@ -151,7 +157,8 @@ class MapConfig:
         need(self.min_observations >= 0, "min_observations must be >= 0")
         need(0.5 <= self.static_threshold < 1, "static_threshold must be in [0.5, 1)")
         need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
-        for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied"):
+        for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied",
+                     "door_occupancy"):
             need(0 <= getattr(self, name) <= 1, f"{name} must be in [0, 1]")
         need(self.entry_static_free <= self.entry_high,
              "entry_static_free must not exceed entry_high")
@@ -232,7 +239,8 @@ _FIELD_TYPES: dict[str, type] = {
     "min_observations": int, "static_threshold": float,
     "last_state_prior": float, "activity_power_of_two": bool,
     "entry_static_free": float, "entry_high": float, "exit_low": float,
-    "exit_static_occupied": float, "min_events": float, "log_odds_hit": float,
+    "exit_static_occupied": float, "min_events": float, "door_occupancy": float,
+    "log_odds_hit": float,
     "log_odds_miss": float,
     "log_odds_min": float, "log_odds_max": float, "count_dtype": str, "max_cells": int,
 }
