@@ -17,7 +17,7 @@ from imac.cli import main
 @pytest.fixture(scope="module")
 def log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("ck")
-    assert main(["simulate", "tiny", "-o", str(out), "--scans", "2500"]) == 0
+    assert main(["simulate", "tiny", "-o", str(out), "--scans", "6000"]) == 0
     return out / "tiny.log.gz"
 
 
@@ -31,13 +31,13 @@ def reference(log: Path) -> Path:
 def test_resume_after_checkpoint_is_byte_identical(log: Path, reference: Path,
                                                    tmp_path: Path) -> None:
     ck = tmp_path / "ck.npz"
-    # a build that checkpoints every 300 scans; then resume from its last checkpoint
+    # a build that checkpoints every 700 scans; then resume from its last checkpoint
     assert main(["build", str(log), "-o", str(tmp_path / "a.npz"), "-q", "--checkpoint",
-                 str(ck), "--checkpoint-every", "300"]) == 0
+                 str(ck), "--checkpoint-every", "700"]) == 0
     from imac.checkpoint import load_checkpoint
 
     m, _ = load_checkpoint(ck)
-    assert 0 < m.n_scans < 2500
+    assert 0 < m.n_scans < 6000
     out = tmp_path / "resumed.npz"
     assert main(["build", str(log), "-o", str(out), "-q", "--resume", str(ck)]) == 0
     assert out.read_bytes() == reference.read_bytes()

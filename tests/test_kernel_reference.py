@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from _scenes import random_scans
+from _scenes import random_scans, static_room_scans
 from imac import IMacMap, MapConfig, Scan
 from imac.geometry import cell_of
 from imac.kernel import trace_beam
@@ -169,3 +169,31 @@ def test_growth_never_moves_a_cell() -> None:
     assert a.origin_cell == b.origin_cell and a.shape == b.shape
     for name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit", "observations"):
         np.testing.assert_array_equal(a.layer(name), b.layer(name))
+
+
+@pytest.mark.parametrize("name", ["basic", "recency_long", "recency_every_update_long",
+                                  "float64_long", "effective_exits_only"])
+def test_deferred_free_observations_match_reference(name: str) -> None:
+    """Long runs of free observations in one call (the kernel defers them, up to 126 at a time,
+    and flushes before events, at the limit and at the end) give the reference's counters."""
+    long = {
+        "basic": dict(recency=False),
+        "recency_long": dict(recency=True, n_limit=60.0, eta=0.9),
+        "recency_every_update_long": dict(recency=True, n_limit=60.0, eta=0.9,
+                                          forgetting="every_update"),
+        "float64_long": dict(recency=True, n_limit=150.0, eta=0.97, count_dtype="float64"),
+        "effective_exits_only": dict(recency=True, n_limit=90.0, effective_events=True),
+    }
+    cfg = MapConfig(resolution=0.1, max_range=6.0, **long[name])
+    # a room with a door open a quarter of the time: inner cells are seen free 400 times in a
+    # row, door cells alternate after 50-150 scans (their entry pair is forgotten while closed,
+    # so its beta is no longer an integer when the free run starts)
+    scans = static_room_scans(400, res=0.1, n_beams=120, door=True, seed=3)
+    m = IMacMap(cfg)
+    ref = ReferenceMap(cfg)
+    m.integrate_many(scans[:3])
+    m.integrate_many(scans[3:])
+    ref.integrate_many(scans)
+    assert_same(m, ref)
+    assert int(m.state.observations.max()) >= 390
+    assert set(np.unique(m.state.last_state)) <= {-1, 0, 1}

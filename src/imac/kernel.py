@@ -12,6 +12,15 @@ Three steps, all serial and compiled once (``cache=True``):
    rule, recency weighting and effective events to each observed cell, writing the update inline
    (a helper taking the count arrays in the inner loop was measured 5-7x slower).
 
+The common observation, a free cell seen free again, is *deferred*: instead of touching
+``observations``, ``log_odds`` and ``beta_entry`` it only counts itself in ``last_state``
+(values ``2 .. 126`` mean "free, with ``value - 1`` free observations pending"). The pending
+observations are applied, in order and with the very same arithmetic, by :func:`_flush_free`
+before the cell's next event, when the count would overflow, and for every cell at the end of
+each call, so that outside :func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and
+the counters are exactly those of the undeferred update (the reference tests check it bit for
+bit). It halves the arrays the common update touches and gave 1.36-1.53x (docs/PERFORMANCE.md).
+
 Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
 plain-Python mirror in :mod:`imac.reference` follows the same operation order so that the two
 agree bit for bit.
@@ -175,6 +184,42 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
     return n
 
 
+
+@nb.njit(**_JIT)
+def _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit, observations, log_odds,
+                recency, n_limit, eta, forget_every_update, lo_miss, lo_min, lo_max):
+    """Apply ``p`` deferred free observations of a cell in the free state, exactly in order.
+
+    Each of them is the update of SPEC 3 for ``s = o = free`` (``observations + 1``, a log-odds
+    miss, ``beta_entry + 1`` with recency's limit and forgetting). Closed forms are used where
+    they are exact: the clamped log-odds of ``p`` misses (a negative increment), and
+    ``beta_entry + p`` for an integer count that stays below the limit and below 2**24 (where
+    float32 sums of integers are exact); otherwise the steps are replayed one by one. Called
+    rarely (once per cell per run of up to 126 free observations), so the call overhead of
+    passing the arrays does not matter here.
+    """
+    observations[c] += p
+    # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
+    log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
+    b = beta_entry[c]
+    if (not forget_every_update and b == math.floor(b) and b + p < 16777216.0
+            and (not recency or b + p <= n_limit)):
+        beta_entry[c] = b + p
+        return
+    for _ in range(p):
+        bn = beta_entry[c] + 1.0
+        forget = recency and forget_every_update
+        if recency and bn > n_limit:
+            an = (alpha_entry[c] + 0.0) * n_limit / bn
+            bn = n_limit
+            forget = True
+            alpha_entry[c] = an
+        beta_entry[c] = bn
+        if forget:
+            alpha_exit[c] = 1.0 + (alpha_exit[c] - 1.0) * eta
+            beta_exit[c] = 1.0 + (beta_exit[c] - 1.0) * eta
+
+
 @nb.njit(**_JIT)
 def integrate_prepared(
     alpha_entry, beta_entry, alpha_exit, beta_exit, last_state, observations, log_odds,
@@ -190,7 +235,8 @@ def integrate_prepared(
 
     Args:
         alpha_entry, beta_entry, alpha_exit, beta_exit: flat float32/float64 counters.
-        last_state: flat int8, -1 unknown / 0 free / 1 occupied.
+        last_state: flat int8, -1 unknown / 0 free / 1 occupied on entry and on return
+            (inside the call, 2..126 count deferred free observations; see the module doc).
         observations: flat uint32, observations per cell (recency does not shrink it).
         log_odds: flat int16, the baseline clamped log-odds grid fed the same observations,
             in fixed point (units of 1/1000 nat; see :data:`imac.state.LOG_ODDS_SCALE`).
@@ -208,6 +254,8 @@ def integrate_prepared(
         The number of cell observations applied.
     """
     total = np.int64(0)
+    cmin = np.int64(2**62)
+    cmax = np.int64(-1)
     sigma2 = sigma * sigma
     r2max = radius * radius
     res2 = resolution * resolution
@@ -239,6 +287,24 @@ def integrate_prepared(
             c = touched[t]
             o = mark[c] - 1
             s = last_state[c]
+            cmin = min(cmin, c)
+            cmax = max(cmax, c)
+            if o == 0 and s != 1 and s >= 0:
+                # free seen in the free state: defer it (a last_state v >= 2 holds v - 1 pending)
+                if s < 126:
+                    last_state[c] = s + 2 if s == 0 else s + 1
+                    continue
+                _flush_free(c, s, alpha_entry, beta_entry, alpha_exit, beta_exit, observations,
+                            log_odds, recency, n_limit, eta, forget_every_update, lo_miss,
+                            lo_min, lo_max)
+                last_state[c] = 0
+                continue
+            if s >= 2:
+                _flush_free(c, s - 1, alpha_entry, beta_entry, alpha_exit, beta_exit,
+                            observations, log_odds, recency, n_limit, eta, forget_every_update,
+                            lo_miss, lo_min, lo_max)
+                s = 0
+                last_state[c] = 0
             observations[c] += 1
             if o == 1:
                 lo = log_odds[c] + lo_hit
@@ -300,6 +366,13 @@ def integrate_prepared(
                 last_state[c] = o
         for t in range(n):
             mark[touched[t]] = 0
+    for c in range(cmin, cmax + 1):
+        s = last_state[c]
+        if s >= 2:
+            _flush_free(c, s - 1, alpha_entry, beta_entry, alpha_exit, beta_exit, observations,
+                        log_odds, recency, n_limit, eta, forget_every_update, lo_miss, lo_min,
+                        lo_max)
+            last_state[c] = 0
     return total
 
 
