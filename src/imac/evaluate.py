@@ -18,6 +18,10 @@ Metrics (see docs/EVALUATION.md):
   ``macro_f1_seen`` (``class_f1_seen``, ``confusion_seen``): the same gated cells scored
   against the truth's ``classes_seen`` (a dynamic cell needs two entries a perfect sensor
   saw, a slot or door cell one seen change; :func:`imac.sim.truth.seen_classes`);
+- ``surface_free_seen``: a diagnostic, not a score: the gated cells the seen truth calls
+  static free although a perfect sensor saw them change (>= 2 seen entries, hit by true rays)
+  -- surface cells whose centre lies just outside a wall, rack or slot face -- counted by the
+  class the map gives them (most errors of "static occupied" and "sensor noise" are these);
 - current-occupancy accuracy at the end (``occupancy >= 0.5`` vs ``occupied_end``) on gated
   (``occupancy`` defined) observable cells.
 """
@@ -64,6 +68,7 @@ class EvaluationResult:
     class_f1_seen: dict[str, float] = field(default_factory=dict)
     macro_f1_seen: float = float("nan")
     n_class_cells_seen: dict[str, int] = field(default_factory=dict)
+    surface_free_seen: dict[str, int] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -99,6 +104,10 @@ class EvaluationResult:
         for k, v in self.class_f1_seen.items():
             row(f"F1 {k} (seen truth)", v)
         row("macro-F1 (seen truth)", self.macro_f1_seen)
+        if self.surface_free_seen:
+            n = sum(self.surface_free_seen.values())
+            wrong = n - self.surface_free_seen.get(CLASS_NAMES[1], 0)
+            lines.append(f"{'seen-free surface cells':<30}  {n} ({wrong} not called free)")
         row("occupancy accuracy (end)", self.occupancy_accuracy)
         lines.append(f"{'observable cells':<30}  {self.n_observable}")
         lines.append(f"{'cells in class scores':<30}  {self.n_class_cells}")
@@ -217,8 +226,13 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
     if cs is not None:
         conf_s, f1_s, macro_s = class_scores(cs[gated], classes[gated])
         n_s = {CLASS_NAMES[c]: int((cs[gated] == c).sum()) for c in TRUTH_CLASSES}
+        ent = getattr(truth, "entries_seen", None)
+        surf: dict[str, int] = {}
+        if ent is not None and hp is not None:
+            sel = gated & (cs == 1) & (ent >= 2) & (hp > 0)
+            surf = {CLASS_NAMES[c]: int((classes[sel] == c).sum()) for c in range(7)}
     else:
-        conf_s, f1_s, macro_s, n_s = [], {}, float("nan"), {}
+        conf_s, f1_s, macro_s, n_s, surf = [], {}, float("nan"), {}, {}
     occ_ok = obs_ok & np.isfinite(occupancy)
     acc = _ratio(int(((occupancy[occ_ok] >= 0.5) == truth.occupied_end[occ_ok]).sum()),
                  int(occ_ok.sum()))
@@ -230,7 +244,7 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
         n_observable=int(obs_ok.sum()), n_class_cells=int(gated.sum()),
         n_occupancy_cells=int(occ_ok.sum()), class_f1_visible=f1v, macro_f1_visible=macro_v,
         confusion_seen=conf_s, class_f1_seen=f1_s, macro_f1_seen=macro_s,
-        n_class_cells_seen=n_s)
+        n_class_cells_seen=n_s, surface_free_seen=surf)
 
 
 def evaluate(imac_map: Any, truth: Any, thresholds: ClassThresholds | None = None
