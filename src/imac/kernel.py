@@ -19,7 +19,9 @@ observations are applied, in order and with the very same arithmetic, by :func:`
 before the cell's next event, when the count would overflow, and for every cell at the end of
 each call, so that outside :func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and
 the counters are exactly those of the undeferred update (the reference tests check it bit for
-bit). It halves the arrays the common update touches and gave 1.36-1.53x (docs/PERFORMANCE.md).
+bit). It halves the arrays the common update touches: 1.4-1.8x on batches of hundreds of
+scans (docs/PERFORMANCE.md). A call with fewer than :data:`DEFER_MIN_SCANS` scans (the online
+case, one scan at a time) does not defer: its cells would all be flushed at once, for nothing.
 
 Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
 plain-Python mirror in :mod:`imac.reference` follows the same operation order so that the two
@@ -46,6 +48,9 @@ __all__ = [
 BEAM_DROP = 0
 BEAM_HIT = 1
 BEAM_NOHIT = 2
+
+#: calls with fewer scans update every observation at once (no deferral, see the module doc)
+DEFER_MIN_SCANS = 16
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -186,6 +191,18 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
 
 
 @nb.njit(**_JIT)
+def _sum_is_exact(b, p, recency, n_limit, forget_every_update):
+    """Whether ``p`` free observations may be applied to ``beta_entry = b`` as one sum ``b + p``.
+
+    True when no step would reach recency's limit or forget the other pair, and ``b`` is an
+    integer whose sums stay below 2**24, where float32 (and float64) add integers exactly, so
+    one addition equals ``p`` additions of 1.
+    """
+    return (not forget_every_update and b == math.floor(b) and b + p < 16777216.0
+            and (not recency or b + p <= n_limit))
+
+
+@nb.njit(**_JIT)
 def _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit, observations, log_odds,
                 recency, n_limit, eta, forget_every_update, lo_miss, lo_min, lo_max):
     """Apply ``p`` deferred free observations of a cell in the free state, exactly in order.
@@ -202,8 +219,7 @@ def _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit, observatio
     # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
     log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
     b = beta_entry[c]
-    if (not forget_every_update and b == math.floor(b) and b + p < 16777216.0
-            and (not recency or b + p <= n_limit)):
+    if _sum_is_exact(b, p, recency, n_limit, forget_every_update):
         beta_entry[c] = b + p
         return
     for _ in range(p):
@@ -254,6 +270,8 @@ def integrate_prepared(
         The number of cell observations applied.
     """
     total = np.int64(0)
+    # deferring pays when cells are seen in many scans of the call (not for one scan at a time)
+    defer = poses.shape[0] >= DEFER_MIN_SCANS
     cmin = np.int64(2**62)
     cmax = np.int64(-1)
     sigma2 = sigma * sigma
@@ -289,7 +307,7 @@ def integrate_prepared(
             s = last_state[c]
             cmin = min(cmin, c)
             cmax = max(cmax, c)
-            if o == 0 and s != 1 and s >= 0:
+            if defer and o == 0 and s != 1 and s >= 0:
                 # free seen in the free state: defer it (a last_state v >= 2 holds v - 1 pending)
                 if s < 126:
                     last_state[c] = s + 2 if s == 0 else s + 1
@@ -366,13 +384,23 @@ def integrate_prepared(
                 last_state[c] = o
         for t in range(n):
             mark[touched[t]] = 0
-    for c in range(cmin, cmax + 1):
-        s = last_state[c]
-        if s >= 2:
-            _flush_free(c, s - 1, alpha_entry, beta_entry, alpha_exit, beta_exit, observations,
-                        log_odds, recency, n_limit, eta, forget_every_update, lo_miss, lo_min,
-                        lo_max)
-            last_state[c] = 0
+    if defer:
+        # apply what is still pending, over the flat range of every cell the call observed
+        for c in range(cmin, cmax + 1):
+            s = last_state[c]
+            if s >= 2:
+                p = s - 1
+                b = beta_entry[c]
+                # the common closed form inline (a call per cell costs more than the update)
+                if _sum_is_exact(b, p, recency, n_limit, forget_every_update):
+                    observations[c] += p
+                    log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
+                    beta_entry[c] = b + p
+                else:
+                    _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit,
+                                observations, log_odds, recency, n_limit, eta, forget_every_update,
+                                lo_miss, lo_min, lo_max)
+                last_state[c] = 0
     return total
 
 
