@@ -331,6 +331,9 @@ def main() -> None:
                          "(1.0 alone: plain Table I, the door rule off)")
     ap.add_argument("--cache", default="",
                     help="folder for the runs' maps and truths (.npz); reused when present")
+    ap.add_argument("--map", default="{}",
+                    help='JSON of MapConfig fields for every map, e.g. \'{"effective_events": '
+                         'true}\' (the class thresholds are searched, not taken from here)')
     ap.add_argument("--out", default="")
     args = ap.parse_args()
     if args.door_grid:
@@ -340,7 +343,9 @@ def main() -> None:
         sim_over["n_scans"] = args.scans
     if args.beams:
         sim_over["laser_n_beams"] = args.beams
-    base = {"resolution": args.resolution, "sim": sim_over, "cache": args.cache}
+    map_over: dict[str, Any] = json.loads(args.map)
+    base = {"resolution": args.resolution, "sim": sim_over, "cache": args.cache,
+            "map": map_over}
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         train_jobs = [dict(base, preset=p, seed=s, keep_arrays=True,
@@ -365,7 +370,8 @@ def main() -> None:
                     if noise:
                         sim.update(pose_noise_xy=xy, pose_noise_theta=th)
                     ablations.append(dict(base, preset=p, seed=s, sim=sim,
-                                          map={"recency": rec, "effective_events": eff},
+                                          map={**map_over, "recency": rec,
+                                               "effective_events": eff},
                                           thresholds={"calibrated": best}))
         results = list(pool.map(run, test_jobs + ablations))
     report["test"] = results[:len(test_jobs)]

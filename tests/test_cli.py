@@ -44,7 +44,8 @@ def test_build_equals_library_path(built: Path, sim_dir: Path) -> None:
     from imac import MapConfig
     from imac.io import iter_batches, open_scans
 
-    m = IMacMap(MapConfig(resolution=0.1, min_observations=50))
+    # `imac build` starts from the robust preset (MapConfig() is the contract's basic model)
+    m = IMacMap(MapConfig.robust(resolution=0.1, min_observations=50))
     for b in iter_batches(open_scans(sim_dir / "tiny.log.gz")):
         m.integrate_arrays(*b.arrays())
     got = IMacMap.load(built)

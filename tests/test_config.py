@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from imac import ConfigError, MapConfig
+from imac.config import ROBUST
 
 
 def test_defaults_and_paper() -> None:
@@ -42,3 +43,19 @@ def test_unknown_fields_are_refused() -> None:
         MapConfig.from_dict({"resolutoin": 0.1})
     with pytest.raises(ConfigError, match="unknown preset"):
         MapConfig.preset("fast")
+
+
+def test_contract_defaults_and_robust_preset() -> None:
+    """MapConfig() is the public contract's basic model; `robust` (the CLI's default) adds
+    exits-only effective events with their own calibrated class thresholds."""
+    d = MapConfig()
+    assert (d.resolution, d.max_range, d.n_limit, d.eta) == (0.05, 15.0, 10000.0, 2000 / 2001)
+    assert d.effective_events is False
+    r = MapConfig.preset("robust")
+    assert r == MapConfig.robust()
+    assert r.effective_events and r.effective_exits_only
+    assert r.replace(**{k: getattr(d, k) for k in ROBUST}) == d  # nothing else differs
+    assert MapConfig.robust(resolution=0.1).resolution == 0.1
+    assert MapConfig.preset("basic") == MapConfig.preset("default") == d
+    from imac.cli import DEFAULT_PRESET
+    assert DEFAULT_PRESET == "robust"

@@ -122,6 +122,10 @@ def _load_yaml_config(path: Path) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------- build
+#: the preset `imac build` starts from: the setting measured to help (docs/EVALUATION.md)
+DEFAULT_PRESET = "robust"
+_PANEL = f"Map configuration (defaults of --preset {DEFAULT_PRESET})"
+
 _CONFIG_HELP = {
     "resolution": "cell size [m]",
     "max_range": "readings at or beyond this are no-hits [m]",
@@ -138,6 +142,8 @@ _CONFIG_HELP = {
     "exit_low": "classes: lambda_exit below this is 'low' [1/scan]",
     "exit_static_occupied": "classes: lambda_exit below this is '-> 0' [1/scan]",
     "min_events": "classes: a revealed state with fewer changes is '-> 0'",
+    "door_occupancy": "classes: semi-static cells with le/(le+lx) at or above this are "
+                      "door-like (1 = off)",
     "log_odds_hit": "baseline grid: log-odds added by a hit [nat]",
     "log_odds_miss": "baseline grid: log-odds added by a miss [nat]",
     "log_odds_min": "baseline grid: lower clamp [nat]",
@@ -156,19 +162,20 @@ def _config_options() -> list[inspect.Parameter]:
     import dataclasses
 
     params = []
+    shown = MapConfig.preset(DEFAULT_PRESET)  # the defaults of `imac build`
     for f in dataclasses.fields(MapConfig):
-        default = f.default
+        default = getattr(shown, f.name)
         kind: Any = type(default)
         flag = f.name.replace("_", "-")
         if kind is bool:
             opt = typer.Option(None, f"--{flag}/--no-{flag}",
                                help=_CONFIG_HELP.get(f.name, f"config field {f.name}")
-                               + f" [default: {default}]", rich_help_panel="Map configuration",
+                               + f" [default: {default}]", rich_help_panel=_PANEL,
                                show_default=False)
         else:
             opt = typer.Option(None, f"--{flag}",
                                help=_CONFIG_HELP.get(f.name, f"config field {f.name}")
-                               + f" [default: {default}]", rich_help_panel="Map configuration",
+                               + f" [default: {default}]", rich_help_panel=_PANEL,
                                show_default=False)
         params.append(inspect.Parameter(f"cfg_{f.name}", inspect.Parameter.KEYWORD_ONLY,
                                         default=opt, annotation=Optional[kind]))  # noqa: UP045
@@ -286,7 +293,10 @@ def _build_command(
     logs: list[Path] = typer.Argument(..., help="CARMEN logs (.log/.clf[.gz]) or ROS bags "
                                       "(.bag, ROS2 folder, .mcap), read in order"),
     output: Path = typer.Option(..., "-o", "--output", help="map file to write (.npz)"),
-    preset: str = typer.Option("default", "--preset", help="config preset: default or paper"),
+    preset: str = typer.Option(DEFAULT_PRESET, "--preset",
+                               help="config preset: robust (exits-only effective events, the "
+                               "calibrated setting), default (the basic model, as "
+                               "MapConfig()) or paper"),
     config_file: Optional[Path] = typer.Option(None, "--config",  # noqa: UP045
                                                help="YAML file of config fields"),
     fmt: Optional[str] = typer.Option(None, "--format",  # noqa: UP045

@@ -1,7 +1,11 @@
 """The map's configuration: one typed, validated, JSON-serialisable object.
 
 Every field is flat (so that the CLI can offer each one as a flag) and has a unit in its
-docstring. ``MapConfig.paper()`` gives the values of Saarinen et al. (IROS 2012).
+docstring. ``MapConfig()`` is the public contract's basic model (no effective events);
+``MapConfig.paper()`` gives the values of Saarinen et al. (IROS 2012);
+``MapConfig.preset("robust")`` adds exits-only effective events and the class thresholds
+calibrated for them, the setting measured to help on simulated ground truth and on real logs
+(docs/EVALUATION.md), and is what ``imac build`` and ``imac demo`` use unless told otherwise.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from typing import Any, Literal
 
 from .errors import ConfigError
 
-__all__ = ["MapConfig"]
+__all__ = ["PRESETS", "ROBUST", "MapConfig"]
 
 Forgetting = Literal["at_limit", "every_update"]
 CountDtype = Literal["float32", "float64"]
@@ -40,16 +44,18 @@ class MapConfig:
 
     Effective events (SPEC 5):
         effective_events: weight an event by ``1 - exp(-d^2 / sigma^2)`` where ``d`` is the
-            distance to the nearest cell of this scan observed in the state being left (on by
-            default, for exits only: see ``effective_exits_only``).
+            distance to the nearest cell of this scan observed in the state being left. Off
+            by default (the public contract's ``effective_events=False``); on, for exits only,
+            in the ``robust`` preset (see ``effective_exits_only``).
         effective_sigma: sigma in metres.
         effective_radius: search radius for ``d`` in cells (the paper: two resolutions).
         effective_exits_only: weight only exits (occupied -> free); entries count fully
-            (default). The project's choice over SPEC 5's "every event" (``False``): measured on
-            simulated truth, weighting both changes of a flickering wall face pulls its static
-            occupancy ``0.5 (1 + le - lx)`` towards 0.5 and empties the static map (F1 0.92 ->
-            0.06), while weighting exits only raises it (0.92 -> 0.98; with 3 cm pose noise
-            0.49 -> 0.84). See docs/EVALUATION.md.
+            (default, used when ``effective_events`` is on). The project's choice over SPEC 5's
+            "every event" (``False``): measured on simulated truth, weighting both changes of
+            a flickering wall face pulls its static occupancy ``0.5 (1 + le - lx)`` towards
+            0.5 and empties the static map (F1 0.92 -> 0.06), while weighting exits only
+            raises it (0.92 -> 0.98; with 3 cm pose noise 0.49 -> 0.84). See
+            docs/EVALUATION.md.
 
     Queries:
         min_observations: evidence gate (the paper's 100): fewer observations means unknown
@@ -89,9 +95,10 @@ class MapConfig:
     n_limit: float = 10000.0
     eta: float = 2000.0 / 2001.0
     forgetting: Forgetting = "at_limit"
-    # on by default with exits only: measured to help with and without pose noise
-    # (docs/EVALUATION.md, "Effective events"); MapConfig.paper() keeps the basic model
-    effective_events: bool = True
+    # off: the public contract's default (the basic model of SPEC 3). Exits-only effective
+    # events were measured to help, with and without pose noise (docs/EVALUATION.md): they are
+    # the "robust" preset, which the CLI uses by default
+    effective_events: bool = False
     effective_sigma: float = 0.1
     effective_radius: int = 2
     effective_exits_only: bool = True
@@ -99,14 +106,16 @@ class MapConfig:
     static_threshold: float = 0.6
     last_state_prior: float = 0.8
     activity_power_of_two: bool = False
-    # calibrated on simulated truth (docs/EVALUATION.md, "Class thresholds")
+    # calibrated on simulated truth for these defaults (no effective events) over all five
+    # scenario families (docs/EVALUATION.md, "Thresholds of the two presets"); the robust
+    # preset has its own (ROBUST below)
     entry_static_free: float = 0.0
     entry_high: float = 0.3
-    exit_low: float = 0.12
-    exit_static_occupied: float = 0.12
+    exit_low: float = 0.35
+    exit_static_occupied: float = 0.35
     min_events: float = 2.0
-    # the door rule: off, as calibrated over all five scenario families (on demo alone: 0.68)
-    door_occupancy: float = 1.0
+    # the door rule: chosen by the same calibration (off for the robust preset)
+    door_occupancy: float = 0.68
     log_odds_hit: float = 0.85
     log_odds_miss: float = -0.4
     log_odds_min: float = -2.0
@@ -192,13 +201,25 @@ class MapConfig:
         return cls(**base)
 
     @classmethod
+    def robust(cls, **overrides: Any) -> MapConfig:
+        """The defaults plus exits-only effective events and the class thresholds calibrated
+        on maps built with them (docs/EVALUATION.md): keeps flickering wall faces in the static
+        map (held-out static F1 0.92-0.97 -> 0.975-0.986; 0.49 -> 0.84 under 3 cm pose noise).
+        """
+        base: dict[str, Any] = dict(ROBUST)
+        base.update(overrides)
+        return cls(**base)
+
+    @classmethod
     def preset(cls, name: str, **overrides: Any) -> MapConfig:
-        """A named preset: ``default`` or ``paper``."""
+        """A named preset: ``default`` (alias ``basic``), ``paper`` or ``robust``."""
         if name == "paper":
             return cls.paper(**overrides)
-        if name == "default":
+        if name == "robust":
+            return cls.robust(**overrides)
+        if name in ("default", "basic"):
             return cls(**overrides)
-        raise ConfigError(f"unknown preset {name!r} (known: default, paper)")
+        raise ConfigError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
 
     def replace(self, **changes: Any) -> MapConfig:
         """A copy with some fields changed (validated)."""
@@ -231,6 +252,23 @@ class MapConfig:
         return cls.from_dict(data)
 
 
+
+#: names accepted by :meth:`MapConfig.preset`
+PRESETS = ("default", "basic", "paper", "robust")
+
+#: the ``robust`` preset's changes to the defaults: exits-only effective events and the class
+#: thresholds calibrated on maps built with them (docs/EVALUATION.md, "Door rule and
+#: re-calibration over all scenario families")
+ROBUST: dict[str, Any] = {
+    "effective_events": True,
+    "effective_exits_only": True,
+    "entry_static_free": 0.0,
+    "entry_high": 0.3,
+    "exit_low": 0.12,
+    "exit_static_occupied": 0.12,
+    "min_events": 2.0,
+    "door_occupancy": 1.0,
+}
 
 _FIELD_TYPES: dict[str, type] = {
     "resolution": float, "max_range": float, "recency": bool, "n_limit": float, "eta": float,

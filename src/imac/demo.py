@@ -38,7 +38,7 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     logp, truthp = simulate_to("demo", output / "sim", seed=seed, scans=n, resolution=0.05)
     marks = sorted({max(1, n // 10), max(2, n * 4 // 10)})
     echo(f"[2/6] building the map from {logp.name} (snapshots at {marks})")
-    config = MapConfig(resolution=0.05, max_range=15.0)
+    config = MapConfig.robust(resolution=0.05, max_range=15.0)
     maps_dir = output / "maps"
     m = build_map([logp], maps_dir / "demo.npz", config, reader_options={},
                   snapshots=marks, echo=echo)
