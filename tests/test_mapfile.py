@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 from pathlib import Path
 
@@ -148,3 +149,30 @@ def test_map_file_bytes_do_not_depend_on_the_clock(room_map: IMacMap, tmp_path: 
     monkeypatch.setattr(_time, "time", lambda: real() + 86400 * 400)
     room_map.save(tmp_path / "b.npz")
     assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+
+
+def test_stale_temp_files_of_dead_writers_are_removed(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from imac.mapfile import atomic_write, temp_prefix
+
+    target = tmp_path / "m.npz"
+    mine = temp_prefix(target)  # ".m.npz.HOST.PID."
+    host = mine.split(".")[3]
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = tmp_path / f".m.npz.{host}.{dead.pid}.abc.tmp"
+    stale_dir = tmp_path / f".m.npz.{host}.{dead.pid}.def.tmp"
+    alive = tmp_path / f".m.npz.{host}.{os.getppid()}.ghi.tmp"  # a running process
+    other_host = tmp_path / f".m.npz.otherhost.{dead.pid}.jkl.tmp"
+    other_file = tmp_path / f".n.npz.{host}.{dead.pid}.mno.tmp"
+    for p in (stale, alive, other_host, other_file):
+        p.write_bytes(b"x")
+    stale_dir.mkdir()
+    (stale_dir / "inner").write_bytes(b"x")
+    with atomic_write(target) as fh:
+        fh.write(b"data")
+    assert target.read_bytes() == b"data"
+    assert not stale.exists() and not stale_dir.exists()
+    assert alive.exists() and other_host.exists() and other_file.exists()

@@ -23,6 +23,8 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import shutil
+import socket
 import tempfile
 import zipfile
 import zlib
@@ -37,8 +39,8 @@ from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arrays", "save_map",
-           "write_npz"]
+__all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arrays",
+           "remove_stale_temps", "save_map", "temp_prefix", "write_npz"]
 
 FORMAT_VERSION = 1
 
@@ -53,15 +55,61 @@ _DTYPES: dict[str, tuple[str, ...]] = {
 }
 
 
+def temp_prefix(target: Path) -> str:
+    """The prefix of the temporary files written beside ``target``: ``.NAME.HOST.PID.``.
+
+    Naming the host and process lets a later write remove what a killed one left behind
+    (:func:`remove_stale_temps`) without touching a write still in progress elsewhere.
+    """
+    host = socket.gethostname().replace(".", "_") or "host"
+    return f".{target.name}.{host}.{os.getpid()}."
+
+
+def remove_stale_temps(target: Path) -> int:
+    """Remove temporary files or folders beside ``target`` that a killed process of this host
+    left (its pid no longer runs); return how many. Best effort: errors are ignored."""
+    folder = target.parent if str(target.parent) else Path(".")
+    host = socket.gethostname().replace(".", "_") or "host"
+    lead = f".{target.name}.{host}."
+    removed = 0
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(folder):
+            name = entry.name
+            if not (name.startswith(lead) and name.endswith(".tmp")):
+                continue
+            pid_text = name[len(lead):].split(".", 1)[0]
+            if not pid_text.isdigit() or int(pid_text) == os.getpid() or _alive(int(pid_text)):
+                continue
+            with contextlib.suppress(OSError):
+                if entry.is_dir(follow_symlinks=False):
+                    shutil.rmtree(entry.path)
+                else:
+                    os.unlink(entry.path)
+                removed += 1
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists but is not ours
+        return True
+    return True
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
     """Open a temporary file beside ``path``; on success fsync it and rename it over ``path``.
 
     A crash at any moment leaves either the old file or the complete new one, never a part.
+    A temporary file that a killed process left beside ``path`` is removed by the next write.
     """
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    remove_stale_temps(target)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder)
     try:
         # mkstemp makes the file private (0600); give it the permissions open() would
         umask = os.umask(0)

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ..mapfile import fsync_dir
+from ..mapfile import fsync_dir, remove_stale_temps, temp_prefix
 from .ros_map import to_percent
 
 if TYPE_CHECKING:
@@ -107,7 +107,8 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
                                                frame_id=frame_id, stamp_ns=stamp, typestore=ts))
                 for topic, g in layers.items()]
     folder = target.parent if str(target.parent) else Path(".")
-    tmpdir = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder))
+    remove_stale_temps(target)
+    tmpdir = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder))
     try:
         staged = tmpdir / target.name
         with Writer(staged, version=Writer.VERSION_LATEST,
