@@ -89,6 +89,9 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
         "pallets and roller cages that stay for long periods and then move (semi-static) and",
         "doors that are mostly closed (door-like), mapped with iMac from the CARMEN log the",
         "simulator wrote, and scored against the simulator's per-cell ground truth.",
+        "The map uses the `robust` preset, as `imac build` does: the defaults plus",
+        "exits-only effective events and the class thresholds calibrated for them",
+        "(`MapConfig.robust()`; `MapConfig()` is the basic model, docs/EVALUATION.md).",
         f"Everything here took {seconds:.0f} s.",
         "",
         f"Map: {s['width']} x {s['height']} cells at {s['resolution']} m, "
