@@ -176,3 +176,17 @@ def test_stale_temp_files_of_dead_writers_are_removed(tmp_path: Path) -> None:
     assert target.read_bytes() == b"data"
     assert not stale.exists() and not stale_dir.exists()
     assert alive.exists() and other_host.exists() and other_file.exists()
+
+
+def test_map_written_before_the_door_rule_keeps_plain_table_one(room_map: IMacMap,
+                                                              tmp_path: Path) -> None:
+    src = tmp_path / "new.npz"
+    room_map.save(src)
+    cfg = json.loads(str(np.load(src, allow_pickle=False)["config"]))
+    del cfg["door_occupancy"]  # what a map file of the first session holds
+    old = tmp_path / "old.npz"
+    _rewrite(src, old, config=np.array(json.dumps(cfg)))
+    loaded = IMacMap.load(old)
+    assert loaded.config.door_occupancy == 1.0
+    assert loaded.config.replace(door_occupancy=room_map.config.door_occupancy) == \
+        room_map.config

@@ -21,6 +21,7 @@ config              str scalar                    the :class:`MapConfig` as JSON
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import shutil
@@ -127,6 +128,23 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
         raise
 
 
+#: config fields added after format version 1 was fixed, with the value that reproduces what
+#: a map written before them meant (``door_occupancy`` 1.0: plain Table I, no door rule)
+_FIELDS_ADDED_LATER: dict[str, Any] = {"door_occupancy": 1.0}
+
+
+def _config_of_file(text: str) -> MapConfig:
+    """The config stored in a map file; fields it predates take their old meaning."""
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"config is not valid JSON: {exc}") from None
+    if isinstance(data, dict):
+        for name, value in _FIELDS_ADDED_LATER.items():
+            data.setdefault(name, value)
+    return MapConfig.from_dict(data)
+
+
 def fsync_dir(folder: str | os.PathLike[str]) -> None:
     """Make a rename in ``folder`` durable (best effort: some filesystems refuse)."""
     with contextlib.suppress(OSError):
@@ -221,7 +239,7 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     if data["config"].shape != () or data["config"].dtype.kind != "U":
         raise MapFileError(f"{p}: config must be a JSON string")
     try:
-        config = MapConfig.from_json(str(data["config"]))
+        config = _config_of_file(str(data["config"]))
     except ConfigError as exc:
         raise MapFileError(f"{p}: bad config in map file: {exc}") from None
     if not np.isclose(config.resolution, resolution, rtol=0, atol=1e-12):
