@@ -182,12 +182,14 @@ class IMacMap:
             range_min, range_max: ``(K,)`` per-scan sensor limits (m).
         """
         cfg = self.config
-        poses = np.ascontiguousarray(poses, np.float64)
-        offsets = np.ascontiguousarray(offsets, np.int64)
-        angles = np.ascontiguousarray(angles, np.float64)
-        ranges = np.ascontiguousarray(ranges, np.float64)
-        range_min = np.ascontiguousarray(range_min, np.float64)
-        limit = np.minimum(np.ascontiguousarray(range_max, np.float64), cfg.max_range)
+        poses = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
+        offsets = np.ascontiguousarray(offsets, np.int64).reshape(-1)
+        angles = np.ascontiguousarray(angles, np.float64).reshape(-1)
+        ranges = np.ascontiguousarray(ranges, np.float64).reshape(-1)
+        range_min = np.ascontiguousarray(range_min, np.float64).reshape(-1)
+        range_max = np.ascontiguousarray(range_max, np.float64).reshape(-1)
+        self._check_batch(poses, offsets, angles, ranges, range_min, range_max)
+        limit = np.minimum(range_max, cfg.max_range)
         k = poses.shape[0]
         if k == 0:
             return
@@ -229,6 +231,30 @@ class IMacMap:
             cfg.effective_exits_only,
         )
         self.n_scans += k
+
+    def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                     ranges: np.ndarray, range_min: np.ndarray, range_max: np.ndarray) -> None:
+        """Refuse a packed batch the kernel could not integrate safely (it does no bounds
+        checks): inconsistent lengths or offsets, non-finite angles, NaN or negative limits."""
+        k = poses.shape[0]
+        if offsets.shape != (k + 1,) or range_min.shape != (k,) or range_max.shape != (k,):
+            raise ValueError(f"batch of {k} poses needs {k + 1} offsets and {k} range_min / "
+                             f"range_max, got {offsets.size}, {range_min.size}, "
+                             f"{range_max.size}")
+        if angles.shape != ranges.shape:
+            raise ValueError(f"batch has {angles.size} angles but {ranges.size} ranges")
+        if offsets[0] != 0 or offsets[-1] != ranges.size or np.any(np.diff(offsets) < 0):
+            raise ValueError(f"batch offsets must rise from 0 to the {ranges.size} beams")
+        bad = ~np.isfinite(angles)
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
+            s = int(np.searchsorted(offsets, b, side="right")) - 1
+            raise ValueError(f"scan {self.n_scans + s}: beam angles must be finite")
+        bad = np.isnan(range_min) | np.isnan(range_max) | (range_max < 0)
+        if bad.any():
+            s = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"scan {self.n_scans + s}: range_min {range_min[s]} / range_max "
+                             f"{range_max[s]}: NaN or a negative maximum")
 
     def _ensure_window(self, imin: int, imax: int, jmin: int, jmax: int, *batch: np.ndarray
                        ) -> None:

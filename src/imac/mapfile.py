@@ -341,8 +341,13 @@ def _scalar(p: Path, data: dict[str, np.ndarray], key: str, kind: type) -> Any:
 def _check_values(p: Path, data: dict[str, np.ndarray]) -> None:
     for name in COUNTER_NAMES:
         arr = data[name]
-        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-            raise MapFileError(f"{p}: {name} holds non-finite or non-positive counts")
+        # an alpha may underflow to 0 under recency with a tiny n_limit (it shrinks by
+        # n_limit / (n_limit + 1) per capped update, SPEC 4); a beta never falls below 1
+        bad = arr < 0 if name.startswith("alpha") else arr <= 0
+        if not np.all(np.isfinite(arr)) or np.any(bad):
+            raise MapFileError(f"{p}: {name} holds non-finite or "
+                               f"{'negative' if name.startswith('alpha') else 'non-positive'} "
+                               "counts")
     last = data["last_state"]
     if np.any((last < -1) | (last > 1)):
         raise MapFileError(f"{p}: last_state holds values outside -1, 0, 1")

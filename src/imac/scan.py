@@ -38,6 +38,11 @@ class Scan:
     range_max: float = math.inf
 
     def __post_init__(self) -> None:
+        try:
+            t = float(self.time)
+        except (TypeError, ValueError):
+            raise ValueError(f"scan time must be a number, got {self.time!r}") from None
+        object.__setattr__(self, "time", t)
         angles = np.ascontiguousarray(self.angles, dtype=np.float64).reshape(-1)
         ranges = np.ascontiguousarray(self.ranges, dtype=np.float64).reshape(-1)
         if angles.shape != ranges.shape:
@@ -52,11 +57,16 @@ class Scan:
             raise ValueError(f"scan at t={self.time}: pose {self.pose} is not finite")
         if not np.all(np.isfinite(angles)):
             raise ValueError(f"scan at t={self.time}: beam angles must be finite")
-        rmin = float(self.range_min)
-        rmax = float(self.range_max)
+        try:
+            rmin = float(self.range_min)
+            rmax = float(self.range_max)
+        except (TypeError, ValueError):
+            raise ValueError(f"scan at t={self.time}: range_min/range_max must be numbers, got "
+                             f"{self.range_min!r}/{self.range_max!r}") from None
         if math.isnan(rmin) or math.isnan(rmax):
             raise ValueError(f"scan at t={self.time}: range_min/range_max must not be NaN")
-        object.__setattr__(self, "time", float(self.time))
+        if rmax < 0.0:
+            raise ValueError(f"scan at t={self.time}: range_max {rmax} is negative")
         object.__setattr__(self, "pose", (x, y, theta))
         object.__setattr__(self, "angles", angles)
         object.__setattr__(self, "ranges", ranges)

@@ -75,7 +75,10 @@ EDITS: dict[str, tuple[Edit, str]] = {
     "counter_3d": (lambda d: d.update(alpha_entry=d["alpha_entry"][None]), "2-D"),
     "shape_mismatch": (lambda d: d.update(log_odds=d["log_odds"][:-1]), "shape"),
     "nan_counter": (lambda d: d["beta_entry"].__setitem__((0, 0), np.nan), "non-finite"),
-    "zero_counter": (lambda d: d["alpha_entry"].__setitem__((0, 0), 0.0), "non-positive"),
+    # an alpha may underflow to 0 (recency with a tiny n_limit); a zero beta or a negative
+    # alpha is never a count
+    "zero_beta": (lambda d: d["beta_exit"].__setitem__((0, 0), 0.0), "non-positive"),
+    "negative_alpha": (lambda d: d["alpha_entry"].__setitem__((0, 0), -1.0), "negative"),
     "bad_last_state": (lambda d: d["last_state"].__setitem__((0, 0), 7), "last_state"),
     "state_unobserved": (lambda d: (d["observations"].__setitem__((1, 1), 0),
                                     d["last_state"].__setitem__((1, 1), 1)), "observation"),
