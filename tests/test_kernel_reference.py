@@ -197,3 +197,19 @@ def test_deferred_free_observations_match_reference(name: str) -> None:
     assert_same(m, ref)
     assert int(m.state.observations.max()) >= 390
     assert set(np.unique(m.state.last_state)) <= {-1, 0, 1}
+
+
+def test_exact_corner_ties_step_in_y_first() -> None:
+    """At an exact corner the y step comes first, as in Amanatides and Woo's pseudo-code and
+    OctoMap's computeRayKeys (``if tMax[0] < tMax[1]: x else: y``)."""
+    res = 0.5  # binary-exact coordinates: every crossing is an exact tie
+    want = [(0, 0), (0, 1), (1, 1), (1, 2), (2, 2)]
+    assert reference_beam_cells(0.25, 0.25, 1.25, 1.25, res) == want
+    buf = np.empty(16, np.int64)
+    n = trace_beam(0.25, 0.25, 1.25, 1.25, res, 0, 0, 10, buf, 0)
+    assert [(int(c) % 10, int(c) // 10) for c in buf[:n]] == want
+    # and the other diagonal directions
+    assert reference_beam_cells(1.25, 1.25, 0.25, 0.25, res) == [(2, 2), (2, 1), (1, 1),
+                                                                  (1, 0), (0, 0)]
+    assert reference_beam_cells(0.25, 1.25, 1.25, 0.25, res) == [(0, 2), (0, 1), (1, 1),
+                                                                  (1, 0), (2, 0)]

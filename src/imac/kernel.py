@@ -125,8 +125,10 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
 
     Exact 2-D grid traversal in lattice coordinates ``u = x / resolution``: the sensor's cell
     first, the endpoint's cell last, each step to a 4-neighbour. Where the segment passes
-    exactly through a cell corner the x step is taken first. The number of steps is fixed by the
-    two end cells, so the walk always ends in the endpoint's cell whatever the rounding.
+    exactly through a cell corner (a tie of the two crossing parameters) the y step is taken
+    first, as in Amanatides and Woo's pseudo-code and OctoMap's ``computeRayKeys``. The number
+    of steps is fixed by the two end cells, so the walk always ends in the endpoint's cell
+    whatever the rounding.
 
     Args:
         x0, y0, x1, y1: segment ends in metres (the window must hold both end cells).
@@ -176,7 +178,7 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
     out[n] = idx
     n += 1
     for _ in range(rx + ry):
-        if rx > 0 and (ry == 0 or tmx <= tmy):
+        if rx > 0 and (ry == 0 or tmx < tmy):
             idx += sx
             tmx += tdx
             rx -= 1

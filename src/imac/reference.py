@@ -43,7 +43,7 @@ def reference_beam_cells(x0: float, y0: float, x1: float, y1: float,
         sy, tmy, tdy = 0, math.inf, math.inf
     cells = [(ci, cj)]
     for _ in range(rx + ry):
-        if rx > 0 and (ry == 0 or tmx <= tmy):
+        if rx > 0 and (ry == 0 or tmx < tmy):
             ci += sx
             tmx += tdx
             rx -= 1

@@ -254,7 +254,7 @@ def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_ba
             _visit(i, j, i0, j0, w, h, kk, buf)
             n = abs(ie - i) + abs(je - j)
             for _ in range(n):
-                if tmx <= tmy:
+                if tmx < tmy:
                     if i == ie:
                         j += sy
                         tmy += tdy
