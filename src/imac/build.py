@@ -7,6 +7,7 @@ Ctrl-C (:mod:`imac.checkpoint`), resumes from a checkpoint, and saves the (cropp
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -136,6 +137,9 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     echo(f"read {stats['scans']:,} scans from {len(paths)} file(s) in {dt:.1f} s "
          f"({m.n_scans / max(dt, 1e-9):,.0f} scans/s); {stats['skipped']:,} bad lines/messages "
          f"skipped{f' ({why})' if why else ''}; {stats['ignored']:,} other messages ignored")
+    if math.isfinite(stats["nohit_range"]):
+        echo(f"no-hit cut-off {stats['nohit_range']:g} m: readings at or beyond it are no "
+             "returns (--nohit-range to change it)")
     echo(f"map {cols} x {rows} cells at {out.resolution} m ({observed:,} observed), "
          f"extent x {out.extent[0]:.2f}..{out.extent[1]:.2f} m, "
          f"y {out.extent[2]:.2f}..{out.extent[3]:.2f} m -> {output}")
@@ -177,4 +181,4 @@ def _source_stats(source: Any) -> dict[str, Any]:
            if k not in benign and not (k.isupper() and k.isalnum())}
     ignored = int(sum(st.skipped.values())) - sum(bad.values())
     return {"scans": int(st.scans), "skipped": sum(bad.values()), "reasons": bad,
-            "ignored": ignored}
+            "ignored": ignored, "nohit_range": float(getattr(st, "nohit_range", math.inf))}

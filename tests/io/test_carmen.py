@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from imac import InputError
+from imac import IMacMap, InputError, MapConfig
 from imac.io import CarmenReader, ReaderWarning, detect_nohit_range
 from imac.io.carmen import _scan_numbers
 
@@ -65,7 +65,7 @@ def test_intel_warns_once_about_time(laser_data: Path) -> None:
 def test_malformed_lines_skipped_and_counted(tmp_path: Path) -> None:
     good = _flaser(["1.0", "2.0", "3.0"])
     bad = [
-        "FLASER 3 1.0 2.0 1 2 0.5 1 2 0.5 10 host 10\n",  # too few tokens
+        "FLASER 3 1.0 2.0 1 2 0.5 1 2\n",  # too few tokens
         _flaser(["1.0", "x", "3.0"]),  # not a number
         "FLASER -3 1 2 3 1 2 0.5 1 2 0.5 10 host 10\n",
         "FLASER 200000 1 2 3\n",
@@ -177,6 +177,9 @@ def test_geometry_options(tmp_path: Path) -> None:
                  + _flaser(["1", "2", "3", "4"], pose="1 2 1.5707963267948966"))
     s = next(iter(CarmenReader(p)))
     assert s.pose == (1.0, 2.0, math.pi / 2)
+    # CARMEN's readlog.c guess for 4 beams: pi / (n - 1)
+    np.testing.assert_allclose(s.angles, -math.pi / 2 + np.arange(4) * math.pi / 3)
+    s = next(iter(CarmenReader(p, fov=math.pi)))  # an explicit fov: start + i * fov / n
     np.testing.assert_allclose(s.angles, -math.pi / 2 + np.arange(4) * math.pi / 4)
     s = next(iter(CarmenReader(p, linspace=True, fov=1.0, start=-0.5)))
     np.testing.assert_allclose(s.angles, np.linspace(-0.5, 0.5, 4))
@@ -208,3 +211,62 @@ def test_compiled_parser_is_bit_identical(values: list[float], fmt: str) -> None
         t = tokens[nnum].lstrip("+-").lower()
         digits = len(t.split("e")[0].replace(".", "").lstrip("0"))
         assert digits > 15 or "e" in t or len(t) > 17
+
+
+@pytest.mark.parametrize("n, inc", [(180, 1.0), (181, 1.0), (360, 0.5), (361, 0.5),
+                                    (400, 0.25), (401, 0.25), (541, 180 / 540), (90, 180 / 89)])
+def test_old_style_angles_follow_carmen_readlog(tmp_path: Path, n: int, inc: float) -> None:
+    """FLASER lines carry no angles: CARMEN's reader starts at -90 degrees and guesses the
+    increment from the beam count (carmen_laser_guess_angle_increment)."""
+    p = tmp_path / "a.log"
+    p.write_text(_flaser(["1.0"] * n))
+    s = next(iter(CarmenReader(p, nohit_range=math.inf)))
+    np.testing.assert_allclose(np.degrees(s.angles), -90.0 + np.arange(n) * inc, atol=1e-9)
+    if n in (180, 360):  # the shared Freiburg / Intel logs: the first session's rule, exactly
+        np.testing.assert_array_equal(s.angles, -math.pi / 2 + np.arange(n) * (math.pi / n))
+
+
+def test_flaser_lines_without_their_times(tmp_path: Path) -> None:
+    p = tmp_path / "t.log"
+    p.write_text("FLASER 3 1 2 3 1 2 0.5 1 2 0.5\n"          # n + 8: no times at all
+                 "FLASER 3 1 2 3 1 2 0.5 1 2 0.5 7.5\n"      # n + 9: ipc time only
+                 "FLASER 3 1 2 3 1 2 0.5 1 2 0.5 8.5 host\n")  # n + 10: no logger time
+    scans = list(CarmenReader(p, nohit_range=math.inf))
+    assert [s.pose for s in scans] == [(1.0, 2.0, 0.5)] * 3
+    assert math.isnan(scans[0].time) and [s.time for s in scans[1:]] == [7.5, 8.5]
+
+
+def test_zero_readings_are_dropped(tmp_path: Path) -> None:
+    p = tmp_path / "z.log"
+    p.write_text(_flaser(["0", "0.0", "2.5"]))
+    s = next(iter(CarmenReader(p, nohit_range=math.inf)))
+    assert np.isnan(s.ranges[:2]).all() or s.range_min > 0
+    m = IMacMap(MapConfig(resolution=0.1))
+    m.integrate(s)
+    only = IMacMap(MapConfig(resolution=0.1))  # the 2.5 m beam alone
+    only.integrate_arrays(np.array([s.pose]), np.array([0, 1]), s.angles[2:], s.ranges[2:],
+                          np.zeros(1), np.full(1, np.inf))
+    np.testing.assert_array_equal(m.layer("last_state"), only.layer("last_state"))
+    assert int((m.layer("last_state") == 1).sum()) == 1  # the hit, not the sensor's cell
+
+
+def test_all_rejected_names_the_first_bad_line(tmp_path: Path) -> None:
+    p = tmp_path / "bad.log"
+    p.write_text("FLASER 3 1 2 0.5\nFLASER 3 1 2 0.5\n")
+    with pytest.raises(InputError, match=r"bad\.log:1: 5 tokens for 3 beams"):
+        list(CarmenReader(p))
+
+
+@pytest.mark.parametrize("values, want", [
+    ([3.0] * 400, math.inf),                                     # everything at 3 m: a wall
+    ([8.19] * 300 + [8.18] * 200 + list(np.linspace(0.5, 8.0, 500)), 8.18),  # two codes
+    ([8.19] * 300 + [12.34] + list(np.linspace(0.5, 8.0, 500)), 8.19),       # a stray value
+    ([81.91] * 300 + list(np.linspace(0.5, 30.0, 2000)), 81.91),
+    # a static scene without noise: the farthest wall repeats as often as the others
+    (list(np.round(np.linspace(5.0, 9.87, 50), 2)) * 40, math.inf),
+])
+def test_nohit_detection(values: list[float], want: float) -> None:
+    rng = np.random.default_rng(0)
+    arr = np.array(values)
+    rng.shuffle(arr)
+    assert detect_nohit_range(np.array_split(arr, 10)) == want

@@ -3,11 +3,16 @@
 Messages read (one per line, tokens separated by white space, ``#`` comments):
 
 ``FLASER`` / ``RLASER`` ``n r1..rn x y theta odom_x odom_y odom_theta ts host lts``
-    ``n + 11`` tokens, or ``n + 9`` (older logs without ``host lts``). The first pose is the
-    laser's pose (where the beams start). The old format carries no
-    angles: beam ``i`` lies at ``start + i * fov / n`` (default ``-pi/2 + i*pi/n``, which fits
-    the Freiburg/Intel corrected logs best), or at ``linspace(start, start + fov, n)`` with
-    ``linspace=True``. ``laser_offset`` (default 0) is composed onto this pose, for logs
+    ``n + 11`` tokens, or ``n + 10`` / ``n + 9`` / ``n + 8`` (logs without ``lts``, without
+    ``host lts``, without any time: the time is then NaN). The first pose is the laser's pose
+    (where the beams start). The old format carries no angles: as CARMEN's own reader
+    (``readlog.c``: start ``-pi/2``, ``carmen_laser_guess_angle_increment``), beam ``i`` lies
+    at ``-pi/2 + i * inc`` with ``inc`` = 1 degree for 180/181 beams, 0.5 degree for 360/361,
+    0.25 degree for 400/401 (a 100-degree SICK mode) and ``pi / (n - 1)`` otherwise. For 180
+    and 360 beams this is ``-pi/2 + i*pi/n``, which fits the Freiburg/Intel corrected logs
+    best. ``fov=`` gives ``start + i * fov / n`` instead, ``linspace=True``
+    ``linspace(start, start + fov, n)``. ``laser_offset`` (default 0) is composed onto this
+    pose, for logs
     whose first pose is really the robot's; the Freiburg 079 corrected log says
     ``robot_frontlaser_offset -0.04`` in a PARAM line, yet its poses fit offset 0 best, so
     the PARAM value is used only when asked for (``laser_offset="param"``).
@@ -62,7 +67,8 @@ from .sources import (
     TimeOrderCheck,
 )
 
-__all__ = ["LASER_MESSAGES", "MAX_BEAMS", "CarmenReader", "detect_nohit_range"]
+__all__ = ["LASER_MESSAGES", "MAX_BEAMS", "CarmenReader", "carmen_angle_increment",
+           "detect_nohit_range"]
 
 LASER_MESSAGES = ("FLASER", "RLASER", "ROBOTLASER1", "ROBOTLASER2")
 """Laser message types this reader understands."""
@@ -97,17 +103,19 @@ class CarmenReader:
         path: the log file; gzip is recognised by its magic bytes, not by its name.
         nohit_range: readings at or beyond this (m) become +inf; None detects it from the
             data (see the module docstring); ``math.inf`` disables it.
-        fov: field of view of FLASER/RLASER scans (rad).
+        fov: field of view of FLASER/RLASER scans (rad); None (default): CARMEN's guess of
+            the angle increment from the beam count (see the module docstring).
         start: bearing of the first FLASER/RLASER beam (rad, CCW, 0 = forward).
-        linspace: FLASER/RLASER beams at ``linspace(start, start + fov, n)`` instead of
-            ``start + i * fov / n``.
+        linspace: FLASER/RLASER beams at ``linspace(start, start + fov, n)`` (``fov``
+            default pi).
         laser_offset: pose of the laser in the frame of an FLASER/RLASER line's first pose:
             a forward offset in m, ``(x m, y m, theta rad)``, or ``"param"`` to read
             ``robot_frontlaser_offset`` / ``robot_rearlaser_offset`` from PARAM lines.
             Default 0: the first pose is taken to be the laser's own.
         strict: raise :class:`imac.InputError` on the first malformed laser line.
         messages: laser message types to read (any of :data:`LASER_MESSAGES`).
-        range_min: readings below this (m) are dropped by the map (:attr:`Scan.range_min`).
+        range_min: readings below this (m) are dropped by the map (:attr:`Scan.range_min`);
+            the default 1 mm drops CARMEN's 0 readings, an error code, not an obstacle.
         detect_scans: scans read to detect the no-hit cut-off.
 
     Attributes:
@@ -116,10 +124,11 @@ class CarmenReader:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, nohit_range: float | None = None,
-                 fov: float = math.pi, start: float = -math.pi / 2, linspace: bool = False,
+                 fov: float | None = None, start: float = -math.pi / 2,
+                 linspace: bool = False,
                  laser_offset: float | Sequence[float] | str = 0.0, strict: bool = False,
-                 messages: Sequence[str] = ("FLASER", "RLASER", "ROBOTLASER1"),
-                 range_min: float = 0.0, detect_scans: int = 2000) -> None:
+                 messages: Sequence[str] = LASER_MESSAGES,
+                 range_min: float = 1e-3, detect_scans: int = 2000) -> None:
         self.path = Path(path)
         if not self.path.exists():
             raise InputError(f"{self.path}: no such file")
@@ -127,7 +136,7 @@ class CarmenReader:
             raise InputError(f"{self.path}: is a folder, not a CARMEN log")
         if nohit_range is not None and not (float(nohit_range) > 0):
             raise InputError(f"nohit_range must be > 0 m or None, got {nohit_range}")
-        if not (math.isfinite(fov) and fov > 0 and math.isfinite(start)):
+        if (fov is not None and not (math.isfinite(fov) and fov > 0)) or not math.isfinite(start):
             raise InputError(f"fov must be finite and > 0 and start finite (rad), got "
                              f"fov={fov}, start={start}")
         unknown = [m for m in messages if m not in LASER_MESSAGES]
@@ -135,7 +144,7 @@ class CarmenReader:
             raise InputError(f"messages must be among {', '.join(LASER_MESSAGES)}, "
                              f"got {list(messages)}")
         self.nohit_range = None if nohit_range is None else float(nohit_range)
-        self.fov = float(fov)
+        self.fov = None if fov is None else float(fov)
         self.start = float(start)
         self.linspace = bool(linspace)
         self.strict = bool(strict)
@@ -217,7 +226,8 @@ class CarmenReader:
             yield rec
         stats.complete = True
         if stats.scans == 0:
-            raise InputError(f"{path}: no usable laser scan ({_describe_skips(stats)})")
+            first = f"; first: {self._first_bad}" if self._first_bad else ""
+            raise InputError(f"{path}: no usable laser scan ({_describe_skips(stats)}){first}")
         self._warn_malformed(stats)
         times.finish()
 
@@ -367,9 +377,11 @@ class CarmenReader:
         angles = self._angle_cache.get(key)
         if angles is None:
             if self.linspace:
-                angles = np.linspace(self.start, self.start + self.fov, n)
-            else:
+                angles = np.linspace(self.start, self.start + (self.fov or math.pi), n)
+            elif self.fov is not None:
                 angles = self.start + np.arange(n) * (self.fov / n)
+            else:
+                angles = self.start + np.arange(n) * carmen_angle_increment(n)
             angles.flags.writeable = False
             self._angle_cache[key] = angles
         return angles
@@ -400,12 +412,12 @@ class CarmenReader:
 
     def _old_style(self, kind: str, tok: list[str], lineno: int) -> _Record:
         n = _beam_count(tok[1] if len(tok) > 1 else "")
-        if len(tok) not in (n + 9, n + 11):
+        if len(tok) not in (n + 8, n + 9, n + 10, n + 11):
             raise _Malformed("token count", f"{len(tok)} tokens for {n} beams "
-                             f"(expected {n + 11})")
+                             f"(expected {n + 11}, or {n + 8}-{n + 10} without the times)")
         try:
             vals = np.array(tok[2:n + 8], dtype=np.float64)
-            t = float(tok[n + 8])
+            t = float(tok[n + 8]) if len(tok) > n + 8 else math.nan
         except ValueError:
             raise _Malformed("not a number", "a reading, pose or time is not a number"
                              ) from None
@@ -449,32 +461,61 @@ class CarmenReader:
         return _Record(lineno, t, (x, y, th), angles, ranges, rmax)
 
 
-def detect_nohit_range(scans_ranges: Sequence[np.ndarray]) -> float:
-    """The no-hit value of a log: its largest finite reading, if that value repeats.
+def carmen_angle_increment(n: int) -> float:
+    """CARMEN's guess of the angle between beams of an old-style laser line of ``n`` beams
+    (``carmen_laser_guess_angle_increment`` in CARMEN's ``readlog.c``), in radians."""
+    if n in (180, 181):
+        return math.pi / 180.0
+    if n in (360, 361):
+        return math.pi / 360.0
+    if n in (400, 401):
+        return math.pi / 720.0
+    return math.pi / (n - 1) if n > 1 else 0.0
 
-    Args:
-        scans_ranges: raw readings (m) of some scans (a prefix of the log is enough).
+
+#: no laser saturates below this range (m); a repeated maximum below it is a real surface
+NOHIT_MIN_RANGE = 4.0
+
+
+def detect_nohit_range(scans_ranges: Sequence[np.ndarray]) -> float:
+    """The no-hit value of a log: the saturation code its laser writes for "no return".
+
+    A saturation code is a value that repeats far more often than the readings just below it
+    (a spike at the top of the range distribution), at 4 m or more. Taken from the readings
+    of a prefix of the log:
+
+    1. the candidates are the values that occur at least ``max(2, min(0.001 * readings,
+       100))`` times; the largest of them is ``M`` (so a single stray reading above the code
+       does not hide it);
+    2. repeated values within 1 % below ``M`` are codes too (SICK lasers write 8.18 and 8.19
+       in 8 m mode), and the cut-off is the lowest of them;
+    3. the codes must make a spike: together at least three times as frequent as the most
+       frequent single value in the 10 % below the cut-off. A log of a static scene without
+       noise repeats its farthest wall as often as any other wall and has no spike.
 
     Returns:
-        The largest finite reading ``M`` (m) when it occurs at least
-        ``max(2, min(0.001 * readings, 100))`` times; ``inf`` (no cut-off) otherwise.
+        The cut-off (m): readings at or beyond it are no-hits; ``inf`` when there is none.
     """
-    best = -math.inf
-    count = 0
-    total = 0
-    for r in scans_ranges:
-        total += r.size
-        fin = r if np.isfinite(r).all() else r[np.isfinite(r)]
-        if fin.size == 0:
-            continue
-        m = float(fin.max())
-        if m > best:
-            best, count = m, int(np.count_nonzero(fin == m))
-        elif m == best:
-            count += int(np.count_nonzero(fin == m))
-    if best > 0 and count >= max(2.0, min(0.001 * total, 100.0)):
-        return best
-    return math.inf
+    parts = [np.asarray(r, np.float64).reshape(-1) for r in scans_ranges]
+    allr = np.concatenate(parts) if parts else np.empty(0)
+    total = allr.size
+    fin = allr[np.isfinite(allr) & (allr > 0)]
+    if fin.size == 0:
+        return math.inf
+    vals, counts = np.unique(fin, return_counts=True)
+    need = max(2.0, min(0.001 * total, 100.0))
+    repeated = vals[counts >= need]
+    if repeated.size == 0:
+        return math.inf
+    top = float(repeated.max())
+    if top < NOHIT_MIN_RANGE:
+        return math.inf
+    codes = (vals >= 0.99 * top) & (vals <= top) & (counts >= need)
+    cut = float(vals[codes].min())
+    near = (vals >= 0.9 * cut) & (vals < cut)
+    if near.any() and int(counts[codes].sum()) < 3 * int(counts[near].max()):
+        return math.inf
+    return cut
 
 
 def _beam_count(text: str, allow_zero: bool = False) -> int:
