@@ -330,6 +330,7 @@ class RosbagReader:
         self.tf_tolerance_ns = round(tf_tolerance * 1e9)
         self.stamp = stamp
         self.strict = bool(strict)
+        self._first_skip = ""
         self.stats = ReaderStats(path=str(self.path))
         with self._reader() as reader:
             topics = {c.topic: c.msgtype for c in reader.connections}
@@ -339,7 +340,8 @@ class RosbagReader:
         if topic is None:
             if len(scans) != 1:
                 what = "no LaserScan topic" if not scans else "several LaserScan topics"
-                raise InputError(f"{self.path}: {what}; pass topic=... (topics: {listing})")
+                raise InputError(f"{self.path}: {what}; choose one with --scan-topic "
+                                 f"(Python: topic=...) (topics: {listing})")
             topic = scans[0]
         elif topic not in scans:
             raise InputError(f"{self.path}: {topic!r} is not a LaserScan topic of this bag "
@@ -402,6 +404,8 @@ class RosbagReader:
         if self.strict:
             raise InputError(f"{self.path}: {detail}")
         stats.skipped[reason] += 1
+        if not self._first_skip:
+            self._first_skip = detail
 
     def _gather(self, reader: Any, stats: ReaderStats) -> tuple[TfTree, _Series | None, str]:
         tree = TfTree()
@@ -471,7 +475,8 @@ class RosbagReader:
                     if t is None:
                         raise InputError(
                             f"{self.path}: no static transform {odom_child} -> {frame} in "
-                            "/tf_static; pass laser_offset=(x, y, theta)")
+                            "/tf_static; give the laser's mounting with "
+                            "laser_offset=(x, y, theta) (Python)")
                     cache[frame] = t
                 return cache[frame]
 
@@ -487,7 +492,8 @@ class RosbagReader:
             fixed_frame = "map" if "map" in frames else "odom" if "odom" in frames else None
             if fixed_frame is None:
                 raise InputError(f"{self.path}: TF has neither a 'map' nor an 'odom' frame; "
-                                 f"pass fixed_frame=... (frames: {', '.join(sorted(frames))})")
+                                 "choose one with --fixed-frame (Python: fixed_frame=...) "
+                                 f"(frames: {', '.join(sorted(frames))})")
         self.used_fixed_frame = fixed_frame
         checked: set[str] = set()
 
@@ -551,8 +557,9 @@ class RosbagReader:
         stats.complete = True
         if stats.scans == 0:
             parts = ", ".join(f"{k}: {v}" for k, v in Counter(stats.skipped).most_common())
+            first = f"; first: {self._first_skip}" if self._first_skip else ""
             raise InputError(f"{self.path}: no usable scan on {self.topic} "
-                             f"({stats.lines} message(s); skipped {parts or 'none'})")
+                             f"({stats.lines} message(s); skipped {parts or 'none'}){first}")
         times.finish()
 
     def batches(self, max_beams: int = DEFAULT_BATCH_BEAMS) -> Iterator[Batch]:

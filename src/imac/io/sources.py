@@ -237,7 +237,8 @@ def detect_format(path: str | os.PathLike[str]) -> str:
         return "carmen"
     raise InputError(
         f"{p}: cannot tell the format from the name (expected .log/.clf[.gz] for CARMEN, "
-        ".bag/.mcap/.db3 or a ROS2 bag folder); pass format='carmen' or format='rosbag'")
+        ".bag/.mcap/.db3 or a ROS2 bag folder); choose with --format carmen|rosbag "
+        "(Python: format=...)")
 
 
 _CARMEN_OPTIONS = frozenset({
