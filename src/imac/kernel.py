@@ -191,7 +191,6 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
     return n
 
 
-
 @nb.njit(**_JIT)
 def _sum_is_exact(b, p, recency, n_limit, forget_every_update):
     """Whether ``p`` free observations may be applied to ``beta_entry = b`` as one sum ``b + p``.
@@ -206,7 +205,7 @@ def _sum_is_exact(b, p, recency, n_limit, forget_every_update):
 
 @nb.njit(**_JIT)
 def _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit, observations, log_odds,
-                recency, n_limit, eta, forget_every_update, lo_miss, lo_min, lo_max):
+                recency, n_limit, eta, forget_every_update, lo_miss, lo_min):
     """Apply ``p`` deferred free observations of a cell in the free state, exactly in order.
 
     Each of them is the update of SPEC 3 for ``s = o = free`` (``observations + 1``, a log-odds
@@ -316,13 +315,13 @@ def integrate_prepared(
                     continue
                 _flush_free(c, s, alpha_entry, beta_entry, alpha_exit, beta_exit, observations,
                             log_odds, recency, n_limit, eta, forget_every_update, lo_miss,
-                            lo_min, lo_max)
+                            lo_min)
                 last_state[c] = 0
                 continue
             if s >= 2:
                 _flush_free(c, s - 1, alpha_entry, beta_entry, alpha_exit, beta_exit,
                             observations, log_odds, recency, n_limit, eta, forget_every_update,
-                            lo_miss, lo_min, lo_max)
+                            lo_miss, lo_min)
                 s = 0
                 last_state[c] = 0
             observations[c] += 1
@@ -401,7 +400,7 @@ def integrate_prepared(
                 else:
                     _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit,
                                 observations, log_odds, recency, n_limit, eta, forget_every_update,
-                                lo_miss, lo_min, lo_max)
+                                lo_miss, lo_min)
                 last_state[c] = 0
     return total
 
