@@ -62,16 +62,18 @@ def temp_prefix(target: Path) -> str:
     Naming the host and process lets a later write remove what a killed one left behind
     (:func:`remove_stale_temps`) without touching a write still in progress elsewhere.
     """
-    host = socket.gethostname().replace(".", "_") or "host"
-    return f".{target.name}.{host}.{os.getpid()}."
+    return f".{target.name}.{_host()}.{os.getpid()}."
+
+
+def _host() -> str:
+    return socket.gethostname().replace(".", "_") or "host"
 
 
 def remove_stale_temps(target: Path) -> int:
     """Remove temporary files or folders beside ``target`` that a killed process of this host
     left (its pid no longer runs); return how many. Best effort: errors are ignored."""
     folder = target.parent if str(target.parent) else Path(".")
-    host = socket.gethostname().replace(".", "_") or "host"
-    lead = f".{target.name}.{host}."
+    lead = f".{target.name}.{_host()}."
     removed = 0
     with contextlib.suppress(OSError):
         for entry in os.scandir(folder):
