@@ -270,3 +270,10 @@ def test_nohit_detection(values: list[float], want: float) -> None:
     arr = np.array(values)
     rng.shuffle(arr)
     assert detect_nohit_range(np.array_split(arr, 10)) == want
+
+
+def test_byte_order_mark_on_the_first_line(tmp_path: Path) -> None:
+    p = tmp_path / "bom.log"
+    p.write_bytes(b"\xef\xbb\xbf" + _flaser(["1.0", "2.0", "3.0"]).encode()
+                  + _flaser(["1.0", "2.0", "3.0"], t="11.5").encode())
+    assert len(_scans(CarmenReader(p, nohit_range=math.inf))) == 2

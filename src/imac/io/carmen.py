@@ -287,6 +287,8 @@ class CarmenReader:
                     raise InputError(f"{self.path}:{lineno + 1}: corrupt or truncated gzip "
                                      f"data ({e})") from None
                 lineno += 1
+                if lineno == 1 and line.startswith(b"\xef\xbb\xbf"):
+                    line = line[3:]  # a UTF-8 byte order mark
                 parts = line.split(None, 1)
                 if not parts:
                     skipped["blank"] += 1

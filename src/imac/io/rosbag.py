@@ -380,7 +380,8 @@ class RosbagReader:
                                default_typestore=get_typestore(Stores.ROS2_HUMBLE))
             reader.open()
         except Exception as e:  # rosbags raises several unrelated types
-            raise InputError(f"{self.path}: not a readable ROS bag ({e})") from None
+            why = "binary data that is not a bag" if isinstance(e, UnicodeDecodeError) else e
+            raise InputError(f"{self.path}: not a readable ROS bag ({why})") from None
         try:
             yield reader
         finally:
