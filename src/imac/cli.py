@@ -85,13 +85,13 @@ def _progress_enabled() -> bool:
     return sys.stderr.isatty() and not os.environ.get("CI")
 
 
-def _parse_pose(text: str | None) -> tuple[float, float, float] | None:
+def _parse_pose(text: str | None, flag: str = "--pose") -> tuple[float, float, float] | None:
     if text is None:
         return None
     try:
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
-        raise CliError(f"--pose must be X,Y,THETA (m, m, rad), got {text!r}") from None
+        raise CliError(f"{flag} must be X,Y,THETA (m, m, rad), got {text!r}") from None
     return (x, y, th)
 
 
@@ -217,7 +217,7 @@ def _split_for_bag_options(paths: Sequence[Path], fmt: str | None, opts: dict[st
     from .io import detect_format
 
     kinds = {fmt or detect_format(p) for p in paths}
-    bag_only = {"pose", "topic", "fixed_frame", "odom_topic"}
+    bag_only = {"pose", "topic", "fixed_frame", "odom_topic", "tf_tolerance", "stamp"}
     log_only = {"nohit_range"}
     if kinds == {"carmen"}:
         bad = sorted(bag_only & set(opts))
@@ -314,6 +314,18 @@ def _build_command(
     nohit_range: Optional[float] = typer.Option(None, "--nohit-range",  # noqa: UP045
                                                 help="CARMEN: readings at or above this are "
                                                 "no-hits [m] (default: detect)"),
+    laser_offset: Optional[str] = typer.Option(None, "--laser-offset",  # noqa: UP045
+                                               help="pose X,Y,THETA of the laser on the robot "
+                                               "[m, m, rad] (bags without a base->laser "
+                                               "transform; CARMEN FLASER lines whose pose is "
+                                               "the robot's)"),
+    tf_tolerance: Optional[float] = typer.Option(None, "--tf-tolerance",  # noqa: UP045
+                                                 help="bags: accept scans up to this far "
+                                                 "outside the TF time range [s]"),
+    stamp: Optional[str] = typer.Option(None, "--stamp",  # noqa: UP045
+                                        help="bags: time a scan by its 'header' stamp "
+                                        "(default) or when it was 'receive'd (for header "
+                                        "stamps of 0)"),
     strict: bool = typer.Option(False, "--strict", help="malformed lines are errors"),
     snapshots: Optional[str] = typer.Option(None, "--snapshots",  # noqa: UP045
                                             help="also save the map after these scan counts, "
@@ -350,6 +362,12 @@ def _build_command(
         config = _effective_config(preset, config_file, overrides)
         opts = _reader_options(pose, scan_topic, fixed_frame, odom_topic, nohit_range, strict,
                                fmt)
+        if laser_offset is not None:
+            opts["laser_offset"] = _parse_pose(laser_offset, "--laser-offset")
+        if tf_tolerance is not None:
+            opts["tf_tolerance"] = tf_tolerance
+        if stamp is not None:
+            opts["stamp"] = stamp
         opts = _split_for_bag_options(logs, fmt, opts)
         if output.suffix != ".npz":
             raise CliError(f"output {output} must end in .npz")

@@ -147,3 +147,26 @@ def test_negative_increment(ros2: SimpleNamespace, tmp_path: Path) -> None:
     assert s.angles[0] == -1.0
     np.testing.assert_allclose(np.diff(s.angles), -0.05, atol=1e-7)
 
+
+
+def test_cli_reader_options(ros2: SimpleNamespace, tmp_path: Path) -> None:
+    """--tf-tolerance, --stamp and --laser-offset reach the bag reader from `imac build`."""
+    from imac.cli import main
+
+    gt = ros2.write(tmp_path / "bag")
+    out = tmp_path / "m.npz"
+    assert main(["build", str(gt.path), "-o", str(out), "-q", "--tf-tolerance", "1.0"]) == 0
+    assert IMacMap.load(out).n_scans == 51
+    assert main(["build", str(gt.path), "-o", str(out), "-q"]) == 0
+    assert IMacMap.load(out).n_scans == 50  # the late scan has no pose without tolerance
+    assert main(["build", str(gt.path), "-o", str(out), "-q", "--stamp", "receive"]) == 0
+    assert IMacMap.load(out).n_scans >= 50
+    # a fixed robot pose composed with the laser's mounting = the laser's pose
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    assert main(["build", str(gt.path), "-o", str(a), "-q", "--pose", "1,2,0.5",
+                 "--laser-offset", "0.2,0,0"]) == 0
+    x, y = 1 + 0.2 * math.cos(0.5), 2 + 0.2 * math.sin(0.5)
+    assert main(["build", str(gt.path), "-o", str(b), "-q", "--pose", f"{x!r},{y!r},0.5"]) == 0
+    _maps_equal(IMacMap.load(a), IMacMap.load(b))
+    assert main(["build", str(gt.path), "-o", str(out), "-q", "--stamp", "bogus"]) == 1
+    assert main(["build", str(gt.path), "-o", str(out), "-q", "--laser-offset", "1,2"]) == 1

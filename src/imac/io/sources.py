@@ -261,9 +261,10 @@ def open_scans(path: str | os.PathLike[str], *, format: str | None = None,
 
             CARMEN (:class:`imac.io.carmen.CarmenReader`): ``nohit_range`` (m, None =
             detect from the data, ``inf`` = none), ``fov`` and ``start`` (rad, FLASER beam
-            geometry, default pi and -pi/2), ``linspace`` (bool), ``laser_offset`` (m or
-            ``(x, y, theta)`` or ``"param"``), ``strict`` (bool), ``messages`` (laser
-            message types to read), ``range_min`` (m), ``detect_scans`` (int).
+            geometry, default CARMEN's guess from the beam count and -pi/2), ``linspace``
+            (bool), ``laser_offset`` (m or ``(x, y, theta)`` or ``"param"``), ``strict``
+            (bool), ``messages`` (laser message types to read), ``range_min`` (m, default
+            1 mm), ``detect_scans`` (int).
 
             Bags (:class:`imac.io.rosbag.RosbagReader`): ``topic`` (LaserScan topic),
             ``pose`` (fixed sensor pose ``(x, y, theta)``), ``fixed_frame`` (TF frame, default
