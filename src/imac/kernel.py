@@ -306,12 +306,12 @@ def integrate_prepared(
             c = touched[t]
             o = mark[c] - 1
             s = last_state[c]
-            cmin = min(cmin, c)
-            cmax = max(cmax, c)
             if defer and o == 0 and s != 1 and s >= 0:
                 # free seen in the free state: defer it (a last_state v >= 2 holds v - 1 pending)
                 if s < 126:
                     last_state[c] = s + 2 if s == 0 else s + 1
+                    cmin = min(cmin, c)  # the flat range the final flush scans
+                    cmax = max(cmax, c)
                     continue
                 _flush_free(c, s, alpha_entry, beta_entry, alpha_exit, beta_exit, observations,
                             log_odds, recency, n_limit, eta, forget_every_update, lo_miss,
