@@ -25,7 +25,6 @@ numba cache, and peak RSS of a 100-million-cell map. Prints compact tables.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import statistics
 import subprocess
@@ -90,7 +89,7 @@ def traverse_timer(m: IMacMap, args) -> tuple[Callable[[], float], int]:
     ex, ey, kind = np.empty(nb), np.empty(nb), np.empty(nb, np.int8)
     w = m.window
     touched = np.zeros(w.n_cells, np.uint8)
-    beam = np.empty(2 * math.ceil(float(limit.max()) / cfg.resolution) + 4, np.int64)
+    live = np.empty(int(np.diff(offsets).max()), np.int64)
     count = [0]
 
     def run() -> float:
@@ -98,7 +97,7 @@ def traverse_timer(m: IMacMap, args) -> tuple[Callable[[], float], int]:
         # the ceiling pays for the beam rules too, as integrate_arrays does
         kernel.prepare_beams(poses, offsets, angles, ranges, rmin, limit, cfg.resolution, ex,
                              ey, kind)
-        count[0] = kernel.traverse_only(touched, beam, w.i0, w.j0, w.width, cfg.resolution,
+        count[0] = kernel.traverse_only(touched, live, w.i0, w.j0, w.width, cfg.resolution,
                                         poses, offsets, ex, ey, kind)
         return time.perf_counter() - t
 
@@ -195,7 +194,7 @@ def section_memory(m: IMacMap) -> list[str]:
     n = st.window.n_cells
     state_bytes = sum(a.nbytes for a in st.arrays().values())
     scratch = m._mark.nbytes  # per-cell scratch of the integrator
-    per_scan = m._touched.nbytes + m._beam_cells.nbytes  # sized by a scan, not by the map
+    per_scan = m._touched.nbytes + m._live.nbytes  # sized by a scan, not by the map
     return [f"bytes per cell: state {state_bytes / n:.2f} + per-cell scratch {scratch / n:.2f} "
             f"= {(state_bytes + scratch) / n:.2f}  (per-scan scratch {per_scan / 1e6:.2f} MB, "
             f"independent of the map size; window {m.shape})"]

@@ -97,6 +97,45 @@ def test_traversal_matches_reference_on_awkward_segments() -> None:
         assert len(got) == abs(ei - ci) + abs(ej - cj) + 1
 
 
+def test_paired_walks_observe_what_single_traces_do() -> None:
+    # the integrator and the ceiling walk two beams at a time; they must see exactly the cells
+    # trace_beam lists, each once, endpoints of hits occupied (also for corner ties, zero
+    # length beams and a beam passed twice)
+    from imac.kernel import _observe_pair, _touch_pair
+
+    rng = np.random.default_rng(21)
+    res, i0, j0, width = 0.1, -100, -100, 200
+    buf = np.empty(4096, np.int64)
+    for trial in range(300):
+        x0, y0 = (0.0, 0.0) if trial % 3 == 0 else tuple(rng.uniform(-2, 2, 2))
+        ends = [tuple(rng.uniform(-2, 2, 2)) for _ in range(2)]
+        if trial % 3 == 0:  # through lattice corners and along grid lines
+            ends = [(0.5, 0.5), (float(rng.integers(-9, 10)) / 10, 0.0)]
+        if trial % 7 == 0:
+            ends[1] = ends[0]
+        hit = rng.random(2) < 0.6
+        want: dict[int, int] = {}
+        lengths = []
+        for (x1, y1), h in zip(ends, hit, strict=True):
+            n = trace_beam(x0, y0, x1, y1, res, i0, j0, width, buf, 0)
+            lengths.append(n)
+            for c in buf[:n - 1].tolist():
+                want[c] = max(want.get(c, 0), 1)
+            want[int(buf[n - 1])] = max(want.get(int(buf[n - 1]), 0), 2 if h else 1)
+        mark = np.zeros(width * width, np.uint8)
+        touched = np.empty(sum(lengths) + 1, np.int64)
+        o = [np.uint8(2) if h else np.uint8(1) for h in hit]
+        n = _observe_pair(x0, y0, ends[0][0], ends[0][1], ends[1][0], ends[1][1], res, i0, j0,
+                          width, mark, touched, 0, o[0], o[1])
+        assert sorted(touched[:n].tolist()) == sorted(want)  # each observed cell listed once
+        assert {c: int(mark[c]) for c in want} == want
+        assert int(np.count_nonzero(mark)) == len(want)
+        tb = np.zeros(width * width, np.uint8)
+        assert _touch_pair(x0, y0, ends[0][0], ends[0][1], ends[1][0], ends[1][1], res, i0, j0,
+                           width, tb) == sum(lengths)
+        assert set(np.flatnonzero(tb).tolist()) == set(want)
+
+
 def test_traversal_visits_cells_the_segment_crosses() -> None:
     # every cell listed must intersect the segment (checked by dense sampling of the segment)
     rng = np.random.default_rng(9)

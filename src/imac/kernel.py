@@ -10,7 +10,11 @@ Three steps, all serial and compiled once (``cache=True``):
 3. :func:`integrate_prepared` traverses every beam of a scan, de-duplicates the scan's
    observations (one per cell, occupied wins) in a scratch byte array, then applies the update
    rule, recency weighting and effective events to each observed cell, writing the update inline
-   (a helper taking the count arrays in the inner loop was measured 5-7x slower).
+   (a helper taking the count arrays in the inner loop was measured 5-7x slower). The beams
+   are walked two at a time in lock step (:func:`_observe_pair`, the same steps as
+   :func:`trace_beam` through :func:`_dda_start` / :func:`_dda_step`), de-duplicating as they
+   go: two independent dependency chains that the processor overlaps (1.08-1.21x). Which
+   cells a scan observes, and how, does not depend on the order the beams are walked in.
 
 The common observation, a free cell seen free again, is *deferred*: instead of touching
 ``observations``, ``log_odds`` and ``beta_entry`` it only counts itself in ``last_state``
@@ -119,24 +123,13 @@ def prepare_beams(poses, offsets, angles, ranges, range_min, limit, resolution, 
     return imin, imax, jmin, jmax, max_steps
 
 
-@nb.njit(**_JIT)
-def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
-    """Append the flat indices of the cells the segment ``(x0, y0) -> (x1, y1)`` passes through.
+@nb.njit(inline="always")
+def _dda_start(x0, y0, x1, y1, resolution, i0, j0, width):
+    """Start of the exact traversal of ``(x0, y0) -> (x1, y1)`` (see :func:`trace_beam`).
 
-    Exact 2-D grid traversal in lattice coordinates ``u = x / resolution``: the sensor's cell
-    first, the endpoint's cell last, each step to a 4-neighbour. Where the segment passes
-    exactly through a cell corner (a tie of the two crossing parameters) the y step is taken
-    first, as in Amanatides and Woo's pseudo-code and OctoMap's ``computeRayKeys``. The number
-    of steps is fixed by the two end cells, so the walk always ends in the endpoint's cell
-    whatever the rounding.
-
-    Args:
-        x0, y0, x1, y1: segment ends in metres (the window must hold both end cells).
-        resolution: cell size (m); ``i0, j0``: the window's origin cell; ``width``: its columns.
-        out: int64 buffer; indices are written from position ``n``.
-
-    Returns:
-        The new fill position of ``out``.
+    Returns ``(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy)``: the flat index of the sensor's
+    cell, the x and y steps left, the flat increments of an x and a y step, the parameters of
+    the next x and y cell boundaries and their increments (lattice units).
     """
     u0 = x0 / resolution
     v0 = y0 / resolution
@@ -175,20 +168,132 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
         tmy = math.inf
         tdy = math.inf
     idx = (cj - j0) * width + (ci - i0)
+    return idx, rx, ry, sx, sy * width, tmx, tmy, tdx, tdy
+
+
+@nb.njit(inline="always")
+def _dda_step(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy):
+    """One step of the traversal: to the x neighbour if its boundary comes first, else to the
+    y neighbour (y first on a tie). Returns ``(idx, rx, ry, tmx, tmy)``."""
+    if rx > 0 and (ry == 0 or tmx < tmy):
+        return idx + sx, rx - 1, ry, tmx + tdx, tmy
+    return idx + syw, rx, ry - 1, tmx, tmy + tdy
+
+
+@nb.njit(**_JIT)
+def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
+    """Append the flat indices of the cells the segment ``(x0, y0) -> (x1, y1)`` passes through.
+
+    Exact 2-D grid traversal in lattice coordinates ``u = x / resolution``: the sensor's cell
+    first, the endpoint's cell last, each step to a 4-neighbour. Where the segment passes
+    exactly through a cell corner (a tie of the two crossing parameters) the y step is taken
+    first, as in Amanatides and Woo's pseudo-code and OctoMap's ``computeRayKeys``. The number
+    of steps is fixed by the two end cells, so the walk always ends in the endpoint's cell
+    whatever the rounding. :func:`_observe_pair` and :func:`_touch_pair` walk the very same
+    steps (:func:`_dda_start`, :func:`_dda_step`), two beams at a time.
+
+    Args:
+        x0, y0, x1, y1: segment ends in metres (the window must hold both end cells).
+        resolution: cell size (m); ``i0, j0``: the window's origin cell; ``width``: its columns.
+        out: int64 buffer; indices are written from position ``n``.
+
+    Returns:
+        The new fill position of ``out``.
+    """
+    idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy = _dda_start(x0, y0, x1, y1, resolution, i0, j0,
+                                                         width)
     out[n] = idx
     n += 1
     for _ in range(rx + ry):
-        if rx > 0 and (ry == 0 or tmx < tmy):
-            idx += sx
-            tmx += tdx
-            rx -= 1
-        else:
-            idx += sy * width
-            tmy += tdy
-            ry -= 1
+        idx, rx, ry, tmx, tmy = _dda_step(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy)
         out[n] = idx
         n += 1
     return n
+
+
+@nb.njit(**_JIT)
+def _observe_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touched, n, oa, ob):
+    """Traverse two beams of a scan in lock step and record their observations in ``mark``.
+
+    Every traversed cell is marked at least free (1) and appended to ``touched`` if it was
+    unmarked (branch-free: the candidate is always written, the fill position advances only
+    for a new cell); then each endpoint's mark is raised to its beam's observation ``oa`` /
+    ``ob`` (2 occupied for a hit, 1 free for a no-hit), so occupied wins over free. The two
+    walks are independent dependency chains, which the processor overlaps (1.15-1.2x over one
+    beam at a time, docs/PERFORMANCE.md). Passing the same beam twice observes it once.
+
+    Returns:
+        The new fill position of ``touched``.
+    """
+    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(x0, y0, xa, ya, resolution, i0,
+                                                                 j0, width)
+    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
+                                                                 j0, width)
+    one = np.uint8(1)
+    na = rxa + rya
+    nb_ = rxb + ryb
+    v = mark[ia]
+    touched[n] = ia
+    n += v == 0
+    mark[ia] = max(v, one)
+    v = mark[ib]
+    touched[n] = ib
+    n += v == 0
+    mark[ib] = max(v, one)
+    common = min(na, nb_)
+    for _ in range(common):
+        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
+        v = mark[ia]
+        touched[n] = ia
+        n += v == 0
+        mark[ia] = max(v, one)
+        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
+        v = mark[ib]
+        touched[n] = ib
+        n += v == 0
+        mark[ib] = max(v, one)
+    for _ in range(common, na):
+        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
+        v = mark[ia]
+        touched[n] = ia
+        n += v == 0
+        mark[ia] = max(v, one)
+    for _ in range(common, nb_):
+        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
+        v = mark[ib]
+        touched[n] = ib
+        n += v == 0
+        mark[ib] = max(v, one)
+    mark[ia] = max(mark[ia], oa)
+    mark[ib] = max(mark[ib], ob)
+    return n
+
+
+@nb.njit(**_JIT)
+def _touch_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, touched_bytes):
+    """The ceiling's walk: two beams in lock step as in :func:`_observe_pair`, one byte
+    written per traversed cell, nothing else. Returns the cells traversed by the two."""
+    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(x0, y0, xa, ya, resolution, i0,
+                                                                 j0, width)
+    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
+                                                                 j0, width)
+    na = rxa + rya
+    nb_ = rxb + ryb
+    touched_bytes[ia] = 1
+    touched_bytes[ib] = 1
+    common = min(na, nb_)
+    for _ in range(common):
+        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
+        touched_bytes[ia] = 1
+        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
+        touched_bytes[ib] = 1
+    for _ in range(common, na):
+        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
+        touched_bytes[ia] = 1
+    for _ in range(common, nb_):
+        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
+        touched_bytes[ib] = 1
+    return na + nb_ + 2
 
 
 @nb.njit(**_JIT)
@@ -240,7 +345,7 @@ def _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit, observatio
 @nb.njit(**_JIT)
 def integrate_prepared(
     alpha_entry, beta_entry, alpha_exit, beta_exit, last_state, observations, log_odds,
-    mark, touched, beam_cells,
+    mark, touched, live,
     i0, j0, width, height, resolution,
     poses, offsets, ex, ey, kind,
     recency, n_limit, eta, forget_every_update,
@@ -258,8 +363,8 @@ def integrate_prepared(
         log_odds: flat int16, the baseline clamped log-odds grid fed the same observations,
             in fixed point (units of 1/1000 nat; see :data:`imac.state.LOG_ODDS_SCALE`).
         mark: flat uint8 scratch, all zero on entry and on return (1 free, 2 occupied).
-        touched: int64 scratch of at least the largest per-scan step count.
-        beam_cells: int64 scratch of at least the longest beam's cell count.
+        touched: int64 scratch of at least the largest per-scan step count plus one.
+        live: int64 scratch of at least the largest beam count of a scan.
         i0, j0, width, height, resolution: the window.
         poses, offsets, ex, ey, kind: as produced by :func:`prepare_beams`.
         recency, n_limit, eta, forget_every_update: recency weighting (SPEC 4).
@@ -282,25 +387,19 @@ def integrate_prepared(
         sxm = poses[k, 0]
         sym = poses[k, 1]
         n = np.int64(0)
+        # the scan's kept beams, walked two at a time (an odd last one is passed twice)
+        nl = 0
         for b in range(offsets[k], offsets[k + 1]):
-            kb = kind[b]
-            if kb == BEAM_DROP:
-                continue
-            m = trace_beam(sxm, sym, ex[b], ey[b], resolution, i0, j0, width, beam_cells, 0)
-            # branch-free de-duplication: always write the candidate, advance only if new
-            # (whether a cell is new is close to random along a beam: a branch mispredicts)
-            for t in range(m - 1):
-                c = beam_cells[t]
-                v = mark[c]
-                touched[n] = c
-                n += v == 0
-                mark[c] = max(v, np.uint8(1))
-            c = beam_cells[m - 1]
-            o = np.uint8(2) if kb == BEAM_HIT else np.uint8(1)
-            v = mark[c]
-            touched[n] = c
-            n += v == 0
-            mark[c] = max(v, o)
+            if kind[b] != BEAM_DROP:
+                live[nl] = b
+                nl += 1
+        for p in range(0, nl, 2):
+            ba = live[p]
+            bb = live[min(p + 1, nl - 1)]
+            n = _observe_pair(sxm, sym, ex[ba], ey[ba], ex[bb], ey[bb], resolution, i0, j0,
+                              width, mark, touched, n,
+                              np.uint8(2) if kind[ba] == BEAM_HIT else np.uint8(1),
+                              np.uint8(2) if kind[bb] == BEAM_HIT else np.uint8(1))
         total += n
         for t in range(n):
             c = touched[t]
@@ -406,20 +505,26 @@ def integrate_prepared(
 
 
 @nb.njit(**_JIT)
-def traverse_only(touched_bytes, beam_cells, i0, j0, width, resolution, poses, offsets, ex, ey,
-                  kind):
+def traverse_only(touched_bytes, live, i0, j0, width, resolution, poses, offsets, ex, ey, kind):
     """Benchmark ceiling: the same traversal, one byte written per traversed cell, nothing else.
 
-    Returns the number of cells traversed.
+    Beams are walked two at a time as in :func:`integrate_prepared`; ``live`` is int64 scratch
+    of at least the largest beam count of a scan. Returns the number of cells traversed.
     """
     total = np.int64(0)
     for k in range(poses.shape[0]):
+        nl = 0
         for b in range(offsets[k], offsets[k + 1]):
-            if kind[b] == BEAM_DROP:
-                continue
-            m = trace_beam(poses[k, 0], poses[k, 1], ex[b], ey[b], resolution, i0, j0, width,
-                           beam_cells, 0)
-            for t in range(m):
-                touched_bytes[beam_cells[t]] = 1
-            total += m
+            if kind[b] != BEAM_DROP:
+                live[nl] = b
+                nl += 1
+        for p in range(0, nl - 1, 2):
+            ba = live[p]
+            bb = live[p + 1]
+            total += _touch_pair(poses[k, 0], poses[k, 1], ex[ba], ey[ba], ex[bb], ey[bb],
+                                 resolution, i0, j0, width, touched_bytes)
+        if nl % 2 == 1:
+            ba = live[nl - 1]
+            total += (_touch_pair(poses[k, 0], poses[k, 1], ex[ba], ey[ba], ex[ba], ey[ba],
+                                  resolution, i0, j0, width, touched_bytes) // 2)
     return total

@@ -8,7 +8,6 @@ demand, through :meth:`IMacMap.layer`.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 from collections.abc import Iterable
@@ -111,7 +110,7 @@ class IMacMap:
                                       self.config.count_dtype)
         self._mark = np.zeros(0, np.uint8)
         self._touched = np.zeros(0, np.int64)
-        self._beam_cells = np.zeros(0, np.int64)
+        self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
         self.n_scans = 0
 
     # ------------------------------------------------------------------ geometry
@@ -211,18 +210,19 @@ class IMacMap:
         self._ensure_window(imin, imax, jmin, jmax, poses, offsets, angles, ranges, range_min,
                             limit)
         w = self.window
-        need_touched = min(int(max_steps), w.n_cells)
+        # + 1: the branch-free de-duplication writes its candidate one slot ahead
+        need_touched = min(int(max_steps), w.n_cells) + 1
         if self._touched.size < need_touched:
             self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
-        need_beam = 2 * math.ceil(float(limit.max()) / cfg.resolution) + 4
-        if self._beam_cells.size < need_beam:
-            self._beam_cells = np.empty(need_beam, np.int64)
+        need_live = int(np.diff(offsets).max())
+        if self._live.size < need_live:
+            self._live = np.empty(max(need_live, 2 * self._live.size), np.int64)
         st = self._state
         kernel.integrate_prepared(
             st.alpha_entry.reshape(-1), st.beta_entry.reshape(-1),
             st.alpha_exit.reshape(-1), st.beta_exit.reshape(-1),
             st.last_state.reshape(-1), st.observations.reshape(-1), st.log_odds.reshape(-1),
-            self._mark, self._touched, self._beam_cells,
+            self._mark, self._touched, self._live,
             w.i0, w.j0, w.width, w.height, cfg.resolution,
             poses, offsets, ex, ey, kind,
             cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",

@@ -213,6 +213,44 @@ def test_compiled_parser_is_bit_identical(values: list[float], fmt: str) -> None
         assert digits > 15 or "e" in t or len(t) > 17
 
 
+_SPECIAL = ["nan", "-nan", "NaN", "+nan", "inf", "-inf", "Infinity", "-INFINITY", "+Inf"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.one_of(st.sampled_from(_SPECIAL),
+                          st.floats(-1e6, 1e6).map("{:.4f}".format)),
+                min_size=1, max_size=30))
+def test_compiled_parser_reads_nan_and_inf_as_python_does(tokens: list[str]) -> None:
+    line = ("X " + " ".join(tokens) + " host 1").encode()
+    out = np.empty(len(line))
+    nnum, ntok = _scan_numbers(np.frombuffer(line, np.uint8), out)
+    assert (nnum, ntok) == (len(tokens), len(tokens) + 3)
+    want = np.array([float(t) for t in tokens])
+    assert out[:nnum].view(np.int64).tolist() == want.view(np.int64).tolist()  # NaN signs too
+    for bad in ("nana", "infinit", "in", "-", "n4n", "1nan"):  # not numbers: parsing stops
+        nnum, _ = _scan_numbers(np.frombuffer(f"X 1 {bad} 2".encode(), np.uint8), out)
+        assert nnum == 1
+
+
+def test_lines_with_dropouts_take_the_fast_path(tmp_path: Path) -> None:
+    # a dropped-out reading is written as nan: such lines are the common case of a real log
+    ranges = ["1.5", "nan", "2.25", "inf", "-nan", "3.0"]
+    line = ("ROBOTLASER1 0 -1.5 3.0 0.5 15.0 0.01 0 6 " + " ".join(ranges) +
+            " 0 1.0 2.0 0.5 1.0 2.0 0.5 0.0 0.0 0.0 0.0 0.0 12.5 host 12.5\n")
+    p = tmp_path / "d.log"
+    p.write_text(line)
+    r = CarmenReader(p, nohit_range=math.inf)
+    fast = r._fast("ROBOTLASER1", line.encode(), 1)
+    slow = r._robotlaser(line.split(), 1)
+    assert fast is not None
+    assert fast.ranges.view(np.int64).tolist() == slow.ranges.view(np.int64).tolist()
+    assert (fast.time, fast.pose, fast.range_max) == (slow.time, slow.pose, slow.range_max)
+    assert fast.angles.tolist() == slow.angles.tolist()
+    # a non-finite pose still goes to the slow path, which names the problem
+    bad = line.replace(" 1.0 2.0 0.5 1.0 2.0 0.5 ", " nan 2.0 0.5 nan 2.0 0.5 ")
+    assert r._fast("ROBOTLASER1", bad.encode(), 1) is None
+
+
 @pytest.mark.parametrize("n, inc", [(180, 1.0), (181, 1.0), (360, 0.5), (361, 0.5),
                                     (400, 0.25), (401, 0.25), (541, 180 / 540), (90, 180 / 89)])
 def test_old_style_angles_follow_carmen_readlog(tmp_path: Path, n: int, inc: float) -> None:

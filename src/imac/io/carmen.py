@@ -331,7 +331,7 @@ class CarmenReader:
     def _fast(self, kind: str, line: bytes, lineno: int) -> _Record | None:
         """Parse a well-formed laser line with the compiled scanner; None: use the slow path.
 
-        The slow path handles everything unusual (nan/inf tokens, very long mantissas,
+        The slow path handles everything unusual (very long mantissas, non-finite poses,
         malformed lines) and names the problem; both give bit-identical numbers.
         """
         out = np.empty(len(line) // 2 + 2)
@@ -346,6 +346,8 @@ class CarmenReader:
             if nnum < n + 8 or ntok not in (n + 9, n + 11):
                 return None
             x, y, th = float(out[n + 1]), float(out[n + 2]), float(out[n + 3])
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+                return None  # the slow path names the problem
             dx, dy, dth = self._offset[kind]
             if dx or dy or dth:
                 c, s = math.cos(th), math.sin(th)
@@ -367,12 +369,14 @@ class CarmenReader:
         if nnum < p + 12 or ntok not in (n + m + 22, n + m + 24):
             return None
         start, fov, res, max_range = (float(v) for v in out[1:5])
+        x, y, th = float(out[p]), float(out[p + 1]), float(out[p + 2])
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            return None  # the slow path names the problem
         angles = self._res_angles(start, fov, res, n)
         if not math.isfinite(angles[-1]):
-            return None  # the slow path names the problem
-        return _Record(lineno, float(out[p + 11]),
-                       (float(out[p]), float(out[p + 1]), float(out[p + 2])),
-                       angles, out[8:8 + n], max_range if max_range > 0 else math.inf)
+            return None
+        return _Record(lineno, float(out[p + 11]), (x, y, th), angles, out[8:8 + n],
+                       max_range if max_range > 0 else math.inf)
 
     def _old_angles(self, n: int) -> np.ndarray:
         key = (self.start, self.fov, n, self.linspace)
@@ -558,13 +562,36 @@ _POW10 = np.array([10.0**k for k in range(23)])
 
 
 @numba.njit(cache=True, nogil=True)
+def _special_value(buf: np.ndarray, j: int, end: int) -> int:  # pragma: no cover
+    """1 if ``buf[j:end]`` spells ``nan``, 2 if ``inf`` or ``infinity`` (any case), else 0."""
+    n = end - j
+    if n != 3 and n != 8:  # noqa: PLR1714 (numba: no set literal in the hot loop)
+        return 0
+    word = 0  # the lower-cased letters packed into an integer
+    for q in range(j, end):
+        c = buf[q]
+        if 65 <= c <= 90:
+            c += 32
+        if not 97 <= c <= 122:
+            return 0
+        word = word * 256 + c
+    if n == 3:
+        if word == 0x6E616E:  # "nan"
+            return 1
+        return 2 if word == 0x696E66 else 0  # "inf"
+    return 2 if word == 0x696E66696E697479 else 0  # "infinity"
+
+
+@numba.njit(cache=True, nogil=True)
 def _scan_numbers(buf: np.ndarray, out: np.ndarray) -> tuple[int, int]:  # pragma: no cover
     """Parse the plain decimal tokens after the first token of one line.
 
     Tokens are separated by ASCII white space. Parsing stops at the first token that is not
     a plain decimal number ``[+-]digits[.digits][(e|E)[+-]digits]`` with a mantissa below
     2**53 and a decimal exponent within +-22 (so each value is one correctly rounded
-    operation, bit-identical to Python's ``float``); later tokens are only counted.
+    operation, bit-identical to Python's ``float``) or ``[+-]nan`` / ``inf`` / ``infinity``
+    in any case (a dropped-out reading; 2/3 of the lines of a 541-beam log with 0.2 %
+    dropouts hold one); later tokens are only counted.
 
     Args:
         buf: the line's bytes as uint8.
@@ -595,6 +622,16 @@ def _scan_numbers(buf: np.ndarray, out: np.ndarray) -> tuple[int, int]:  # pragm
         if buf[j] == 45 or buf[j] == 43:
             neg = buf[j] == 45
             j += 1
+        # nan / inf / infinity in any case, as Python's float() reads them (no rounding)
+        special = _special_value(buf, j, i)
+        if special != 0:
+            if nnum >= out.size:
+                parsing = False
+                continue
+            v = math.nan if special == 1 else math.inf
+            out[nnum] = -v if neg else v
+            nnum += 1
+            continue
         mant = 0
         digits = 0
         exp10 = 0
