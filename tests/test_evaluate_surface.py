@@ -30,3 +30,20 @@ def test_surface_free_seen_counts_by_predicted_class() -> None:
     assert s[CLASS_NAMES[2]] == 10 and s[CLASS_NAMES[6]] == 2 and s[CLASS_NAMES[1]] == 8
     assert "seen-free surface cells" in res.format_table()
     assert res.to_dict()["surface_free_seen"][CLASS_NAMES[2]] == 10
+
+
+def test_surface_cells_vanish_under_the_overlap_truth() -> None:
+    """Under the default "overlap" truth a face cell is occupied: the diagnostic is ~0."""
+    from imac import IMacMap, MapConfig
+    from imac.evaluate import evaluate
+    from imac.sim import simulate, truth_for_window
+
+    sim = simulate("tiny", 0, n_scans=600)
+    m = IMacMap(MapConfig(resolution=0.05))
+    sim.integrate_into(m)
+    n = {}
+    for occ in ("overlap", "centre"):
+        res = evaluate(m, truth_for_window(sim, m.window, occupancy=occ))
+        n[occ] = sum(res.surface_free_seen.values())
+    assert n["centre"] > 100
+    assert n["overlap"] <= 0.01 * n["centre"]

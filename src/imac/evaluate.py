@@ -19,9 +19,11 @@ Metrics (see docs/EVALUATION.md):
   against the truth's ``classes_seen`` (a dynamic cell needs two entries a perfect sensor
   saw, a slot or door cell one seen change; :func:`imac.sim.truth.seen_classes`);
 - ``surface_free_seen``: a diagnostic, not a score: the gated cells the seen truth calls
-  static free although a perfect sensor saw them change (>= 2 seen entries, hit by true rays)
-  -- surface cells whose centre lies just outside a wall, rack or slot face -- counted by the
-  class the map gives them (most errors of "static occupied" and "sensor noise" are these);
+  static free although a perfect sensor saw them change (>= 2 seen entries, hit by true rays),
+  counted by the class the map gives them. Under the truth's ``"centre"`` occupancy rule these
+  are surface cells whose centre lies just outside a wall, rack or slot face (most errors of
+  "static occupied" and "sensor noise" were these); under the default ``"overlap"`` rule such
+  cells are occupied in the truth and the count is near zero (a check of the truth);
 - current-occupancy accuracy at the end (``occupancy >= 0.5`` vs ``occupied_end``) on gated
   (``occupancy`` defined) observable cells.
 """

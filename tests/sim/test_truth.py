@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from imac.classes import CellClass
 from imac.geometry import GridWindow
@@ -56,13 +57,15 @@ def test_constant_timed_rect_is_static() -> None:
     assert t.classes[15, 45] == CellClass.STATIC_OCCUPIED
 
 
-def test_truth_never_reads_the_laser() -> None:
+@pytest.mark.parametrize("occupancy", ["overlap", "centre"])
+def test_truth_never_reads_the_laser(occupancy: str) -> None:
     a = simulate("tiny", 1, n_scans=400)
     b = simulate("tiny", 1, n_scans=400, laser_range_noise=0.2, laser_dropout_nan=0.3,
                  pose_noise_xy=0.3)
     b.ranges[:] = np.nan  # the measured ranges are not an input
-    ta = truth_for_window(a, resolution=0.1)
-    tb = truth_for_window(b, resolution=0.1)
+    ta = truth_for_window(a, resolution=0.1, occupancy=occupancy)
+    tb = truth_for_window(b, resolution=0.1, occupancy=occupancy)
+    assert ta.occupancy == tb.occupancy == occupancy
     for name in ("classes", "occupied_fraction", "occupied_end", "observable",
                  "observations_possible", "hits_possible", "entries_seen", "exits_seen",
                  "classes_seen"):

@@ -3,12 +3,30 @@
 The truth lives on the map's lattice (SPEC 0): cell ``(i, j)`` covers
 ``[i*res, (i+1)*res) x [j*res, (j+1)*res)``, arrays ``[row, col] = [j - j0, i - i0]``.
 
-A shape *occupies* a cell when the cell's centre lies in the closed shape (for a rectangle
-``[x0, x1]`` the cells ``ceil(x0/res - 1/2) .. floor(x1/res - 1/2)``, by rows likewise; for a
-disc the cells whose centre is within the radius). A cell holding a face is thus occupied when
-most of it is inside the shape; a face cell that is mostly free is free in the truth (the
-map sees such a cell flip between states: grazing beams cross its free part), and the 1-cell
-tolerance of :mod:`imac.evaluate` absorbs the half-cell ambiguity of faces.
+A shape *occupies* a cell according to the occupancy rule (``occupancy=``):
+
+- ``"overlap"`` (the default, the standard occupancy-grid meaning, Elfes; and the sensor
+  model's: a hit is counted in the cell that contains the surface point): the shape covers a
+  part of the cell of positive area. For a rectangle ``[x0, x1] x [y0, y1]`` these are the
+  cells ``floor(x0/res) .. ceil(x1/res) - 1``, by rows likewise (a face on a cell edge
+  occupies only the cells on the shape's side of it); for a disc the cells whose square is at
+  a distance below the radius from its centre. A cell a face passes through is occupied, so
+  every noise-free hit on a face lands in an occupied cell (but for a face exactly on a cell
+  edge, whose hits fall in the cell on the edge's upper side; the presets shift their layout
+  so that faces avoid cell edges).
+- ``"centre"`` (the rule of the first sessions, kept for comparison): the cell's centre lies
+  in the closed shape (for a rectangle the cells ``ceil(x0/res - 1/2) .. floor(x1/res -
+  1/2)``; for a disc the cells whose centre is within the radius). A face cell that is mostly
+  free is then free in the truth although the face's hits land in it (the map sees such a
+  cell flip between states: grazing beams cross its free part).
+
+Exact edges are decided with a margin of ``1e-9`` cells. The rule applies to every shape the
+truth stamps: static boxes, timed rectangles (slots, doors) and agents (people are discs;
+vehicles are rectangles that :meth:`imac.sim.World.agent_shapes` gives axis-aligned, snapped
+to the dominant axis of the heading, and the laser casts the same rectangles, so truth and
+laser agree on them). The rule is stored in the truth file (``occupancy``; a file without
+it was written with ``"centre"``). The 1-cell tolerance of :mod:`imac.evaluate` absorbs
+the remaining half-cell ambiguity of faces for the static map.
 
 Arrays (all ``(H, W)``):
 
@@ -69,6 +87,8 @@ _JIT = {"cache": True, "nogil": True}
 #: become occupied at least this many times (see the module docstring)
 DYNAMIC_MIN_EVENTS = 2
 _EPS = 1e-9
+#: the occupancy rules (see the module docstring); the first is the default
+OCCUPANCY_RULES = ("overlap", "centre")
 
 
 @dataclass(eq=False)
@@ -88,6 +108,8 @@ class Truth:
     exits_seen: np.ndarray | None = None
     classes_seen: np.ndarray | None = None
     dynamic_min_events: int = DYNAMIC_MIN_EVENTS
+    #: the occupancy rule the shapes were stamped with (``"overlap"`` or ``"centre"``)
+    occupancy: str = "overlap"
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -112,6 +134,7 @@ class Truth:
             hits_possible=(self.hits_possible if self.hits_possible is not None
                            else np.zeros(self.shape, np.int64)),
             dynamic_min_events=np.int64(self.dynamic_min_events),
+            occupancy=np.array(self.occupancy),
             **{name: getattr(self, name) for name in ("entries_seen", "exits_seen",
                                                        "classes_seen")
                if getattr(self, name) is not None})
@@ -130,16 +153,30 @@ class Truth:
                        z.get("exits_seen", None),
                        z["classes_seen"].astype(np.uint8) if "classes_seen" in z else None,
                        int(z["dynamic_min_events"]) if "dynamic_min_events" in z
-                       else DYNAMIC_MIN_EVENTS)
+                       else DYNAMIC_MIN_EVENTS,
+                       # files of the first sessions have no rule: they used the centre rule
+                       str(z["occupancy"]) if "occupancy" in z else "centre")
 
 
 # ------------------------------------------------------------------------- kernels
 @nb.njit(**_JIT)
-def _stamp_rect(x0, y0, x1, y1, res, i0, j0, w, h, k, stamp, count, ever):
-    ia = max(int(math.ceil(x0 / res - 0.5 - _EPS)) - i0, 0)
-    ib = min(int(math.floor(x1 / res - 0.5 + _EPS)) - i0, w - 1)
-    ja = max(int(math.ceil(y0 / res - 0.5 - _EPS)) - j0, 0)
-    jb = min(int(math.floor(y1 / res - 0.5 + _EPS)) - j0, h - 1)
+def _rect_range(a0, a1, res, overlap):
+    """First and last cell index (along one axis) a rectangle ``[a0, a1]`` occupies."""
+    if overlap:
+        # cell n covers [n res, (n+1) res): positive-length overlap with [a0, a1]
+        return (int(math.floor(a0 / res + _EPS)), int(math.ceil(a1 / res - _EPS)) - 1)
+    # the cell centre (n + 1/2) res lies in [a0, a1]
+    return (int(math.ceil(a0 / res - 0.5 - _EPS)), int(math.floor(a1 / res - 0.5 + _EPS)))
+
+
+@nb.njit(**_JIT)
+def _stamp_rect(x0, y0, x1, y1, res, i0, j0, w, h, k, stamp, count, ever, overlap):
+    ia, ib = _rect_range(x0, x1, res, overlap)
+    ja, jb = _rect_range(y0, y1, res, overlap)
+    ia = max(ia - i0, 0)
+    ib = min(ib - i0, w - 1)
+    ja = max(ja - j0, 0)
+    jb = min(jb - j0, h - 1)
     for r in range(ja, jb + 1):
         for c in range(ia, ib + 1):
             if stamp[r, c] != k:
@@ -149,31 +186,43 @@ def _stamp_rect(x0, y0, x1, y1, res, i0, j0, w, h, k, stamp, count, ever):
 
 
 @nb.njit(**_JIT)
-def _stamp_disc(cx, cy, rad, res, i0, j0, w, h, k, stamp, count, ever):
+def _disc_in(c, r, cx, cy, rad, res, overlap):
+    """Whether a disc occupies cell ``(c, r)`` (absolute lattice indices)."""
+    if overlap:
+        # distance from the centre to the cell's square below the radius
+        dx = max(c * res - cx, 0.0, cx - (c + 1) * res)
+        dy = max(r * res - cy, 0.0, cy - (r + 1) * res)
+        lim = rad - _EPS * res
+        return lim > 0.0 and dx * dx + dy * dy < lim * lim
+    dx = (c + 0.5) * res - cx
+    dy = (r + 0.5) * res - cy
+    return dx * dx + dy * dy <= rad * rad
+
+
+@nb.njit(**_JIT)
+def _stamp_disc(cx, cy, rad, res, i0, j0, w, h, k, stamp, count, ever, overlap):
     ia = max(int(math.floor((cx - rad) / res + _EPS)) - i0, 0)
     ib = min(int(math.floor((cx + rad) / res + _EPS)) - i0, w - 1)
     ja = max(int(math.floor((cy - rad) / res + _EPS)) - j0, 0)
     jb = min(int(math.floor((cy + rad) / res + _EPS)) - j0, h - 1)
     for r in range(ja, jb + 1):
-        dy = (r + j0 + 0.5) * res - cy
         for c in range(ia, ib + 1):
-            dx = (c + i0 + 0.5) * res - cx
-            if dx * dx + dy * dy <= rad * rad and stamp[r, c] != k:
+            if _disc_in(c + i0, r + j0, cx, cy, rad, res, overlap) and stamp[r, c] != k:
                 stamp[r, c] = k
                 count[r, c] += 1
                 ever[r, c] = 1
 
 
 @nb.njit(**_JIT)
-def _agents_kernel(discs, rects, res, i0, j0, w, h, k_base, stamp, count, ever):
+def _agents_kernel(discs, rects, res, i0, j0, w, h, k_base, stamp, count, ever, overlap):
     for k in range(discs.shape[0]):
         kk = k_base + k
         for q in range(discs.shape[1]):
             _stamp_disc(discs[k, q, 0], discs[k, q, 1], discs[k, q, 2], res, i0, j0, w, h, kk,
-                        stamp, count, ever)
+                        stamp, count, ever, overlap)
         for q in range(rects.shape[1]):
             _stamp_rect(rects[k, q, 0], rects[k, q, 1], rects[k, q, 2], rects[k, q, 3], res, i0,
-                        j0, w, h, kk, stamp, count, ever)
+                        j0, w, h, kk, stamp, count, ever, overlap)
 
 
 @nb.njit(**_JIT)
@@ -271,12 +320,16 @@ def _rays_kernel(poses, cos_a, sin_a, ranges, max_range, res, i0, j0, w, h, k_ba
 
 
 # ------------------------------------------------------------------------- truth
-def _rect_cells(box: np.ndarray, win: GridWindow) -> tuple[slice, slice] | None:
+def _rect_cells(box: np.ndarray, win: GridWindow, overlap: bool = True
+                ) -> tuple[slice, slice] | None:
+    """The window slices of the cells the rectangle ``(x0, y0, x1, y1)`` occupies."""
     res = win.resolution
-    ia = max(math.ceil(box[0] / res - 0.5 - _EPS) - win.i0, 0)
-    ib = min(math.floor(box[2] / res - 0.5 + _EPS) - win.i0, win.width - 1)
-    ja = max(math.ceil(box[1] / res - 0.5 - _EPS) - win.j0, 0)
-    jb = min(math.floor(box[3] / res - 0.5 + _EPS) - win.j0, win.height - 1)
+    ia, ib = _rect_range(float(box[0]), float(box[2]), res, overlap)
+    ja, jb = _rect_range(float(box[1]), float(box[3]), res, overlap)
+    ia = max(ia - win.i0, 0)
+    ib = min(ib - win.i0, win.width - 1)
+    ja = max(ja - win.j0, 0)
+    jb = min(jb - win.j0, win.height - 1)
     if ia > ib or ja > jb:
         return None
     return slice(ja, jb + 1), slice(ia, ib + 1)
@@ -292,7 +345,8 @@ def default_window(world: World, resolution: float, margin: float = 2.0) -> Grid
 def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
                   angles: np.ndarray, max_range: float, window: GridWindow,
                   stride: int = 1, chunk: int = 8192,
-                  dynamic_min_events: int = DYNAMIC_MIN_EVENTS) -> Truth:
+                  dynamic_min_events: int = DYNAMIC_MIN_EVENTS,
+                  occupancy: str = "overlap") -> Truth:
     """Truth on ``window`` from the geometry at the scan ``times`` (s).
 
     Args:
@@ -304,7 +358,13 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
         stride: trace rays for every ``stride``-th scan only (observability).
         dynamic_min_events: entries a perfect sensor must see for ``classes_seen`` to keep a
             truth-dynamic cell dynamic.
+        occupancy: the occupancy rule, ``"overlap"`` (a shape occupies every cell it covers
+            a part of) or ``"centre"`` (the cells whose centre it contains); see the module
+            docstring.
     """
+    if occupancy not in OCCUPANCY_RULES:
+        raise ValueError(f"occupancy must be one of {OCCUPANCY_RULES}, got {occupancy!r}")
+    ov = occupancy == "overlap"
     times = np.asarray(times, np.float64)
     k_all = times.size
     res = window.resolution
@@ -314,7 +374,7 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
     # static
     static = np.zeros((h, w), bool)
     for box in world.static_boxes():
-        sl = _rect_cells(box, window)
+        sl = _rect_cells(box, window, ov)
         if sl is not None:
             static[sl] = True
     # timed rectangles (piecewise constant): exact counts of present scans
@@ -323,7 +383,7 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
     const_occ = np.zeros((h, w), bool)
     end = static.copy()
     for tr in world.timed:
-        sl = _rect_cells(np.asarray(tr.box), window)
+        sl = _rect_cells(np.asarray(tr.box), window, ov)
         if sl is None:
             continue
         pres = tr.present(times)
@@ -341,11 +401,11 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
     for s in range(0, k_all, chunk):
         e = min(s + chunk, k_all)
         discs, rects = world.agent_shapes(times[s:e])
-        _agents_kernel(discs, rects, res, window.i0, window.j0, w, h, s, stamp, count, dyn)
+        _agents_kernel(discs, rects, res, window.i0, window.j0, w, h, s, stamp, count, dyn, ov)
     d_end, r_end = world.agent_shapes(times[-1:])
     end_dyn = np.zeros((h, w), np.uint8)
     _agents_kernel(d_end, r_end, res, window.i0, window.j0, w, h, 0, np.full((h, w), -1, np.int64),
-                   np.zeros((h, w), np.int64), end_dyn)
+                   np.zeros((h, w), np.int64), end_dyn, ov)
     end |= end_dyn.astype(bool)
     frac = np.minimum(count / max(k_all, 1), 1.0).astype(np.float32)
     frac[static] = 1.0
@@ -370,7 +430,7 @@ def compute_truth(world: World, times: np.ndarray, true_laser_poses: np.ndarray,
     del buf
     seen = seen_classes(cls, ent, exi, hits, dynamic_min_events)
     return Truth((window.i0, window.j0), res, cls, frac, end, obs > 0, obs * stride, stride,
-                 hits * stride, ent, exi, seen, int(dynamic_min_events))
+                 hits * stride, ent, exi, seen, int(dynamic_min_events), occupancy)
 
 
 def seen_classes(classes: np.ndarray, entries: np.ndarray, exits: np.ndarray,
@@ -397,7 +457,8 @@ def seen_classes(classes: np.ndarray, entries: np.ndarray, exits: np.ndarray,
 def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int], tuple[int, int]]
                      | None = None, resolution: float | None = None,
                      stride: int | None = None, max_traced: int = 10_000,
-                     dynamic_min_events: int = DYNAMIC_MIN_EVENTS) -> Truth:
+                     dynamic_min_events: int = DYNAMIC_MIN_EVENTS,
+                     occupancy: str = "overlap") -> Truth:
     """Truth of a simulated run on a lattice window.
 
     Args:
@@ -408,7 +469,8 @@ def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int],
         resolution: cell size (m) when ``window`` is not a ``GridWindow``.
         stride: trace every ``stride``-th scan for observability (default: so that at most
             ``max_traced`` scans are traced).
-        dynamic_min_events: see :func:`compute_truth`.
+        dynamic_min_events, occupancy: see :func:`compute_truth` (``occupancy``: the
+            occupancy rule, ``"overlap"`` or ``"centre"``).
     """
     if isinstance(window, GridWindow):
         win = window
@@ -423,4 +485,4 @@ def truth_for_window(sim: SimResult, window: GridWindow | tuple[tuple[int, int],
     if stride is None:
         stride = max(1, math.ceil(sim.n_scans / max_traced))
     return compute_truth(sim.world, sim.times, sim.true_poses, sim.angles, sim.laser.max_range,
-                         win, stride, dynamic_min_events=dynamic_min_events)
+                         win, stride, dynamic_min_events=dynamic_min_events, occupancy=occupancy)
