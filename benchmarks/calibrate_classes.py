@@ -4,7 +4,8 @@ Method (see docs/EVALUATION.md):
 
 1. Simulate the training runs (``--train``, preset:seed), build an :class:`imac.IMacMap` of
    each and compute its truth (:func:`imac.sim.truth_for_window` on the map's window, every
-   scan traced).
+   scan traced; ``--truth``: the occupancy rule, ``overlap`` by default, see
+   :mod:`imac.sim.truth`).
 2. Grid-search the thresholds (entry_static_free, entry_high, exit_low, exit_static_occupied,
    min_events, and the door rule's door_occupancy; :data:`GRID`) to maximise the mean
    macro-F1 over the training maps, against the truth's ``classes_seen`` (``--objective
@@ -16,18 +17,22 @@ Method (see docs/EVALUATION.md):
    scored on a few thousand bins instead of every cell; the winner is re-scored with
    :func:`imac.classes.classify` on the cells as a check.
 3. Evaluate the best thresholds (and the earlier defaults, for comparison) on held-out runs
-   (``--test``) and run the ablations (recency on/off x effective events on/off, without and
-   with pose noise) on ``--ablate``.
+   (``--test``), also against a truth with the other rule (``--compare-truth``, ``centre`` by
+   default: ``eval_alt`` in the report), and run the ablations (recency on/off x effective
+   events on/off, without and with pose noise) on ``--ablate``.
 
 Prints a summary and writes the JSON report to ``--out``. ``--cache DIR`` keeps each run's
-map (:meth:`imac.IMacMap.save`) and truth (:meth:`imac.sim.Truth.save`, both ``.npz``, no
-pickle) so that a second calibration on the same runs skips simulation and mapping.
-Example (the run of docs/EVALUATION.md)::
+map (:meth:`imac.IMacMap.save`) and truths (:meth:`imac.sim.Truth.save`, both ``.npz``, no
+pickle; a truth is keyed by run, window and occupancy rule, so maps built with other settings
+share it) so that a second calibration on the same runs skips simulation and mapping.
+The maps are ``MapConfig()``'s (effective events off) unless ``--map`` says otherwise.
+Example (the ``robust`` preset's run of docs/EVALUATION.md, "Overlap truth (session 3)")::
 
     python benchmarks/calibrate_classes.py \
         --train demo:0,demo:1,warehouse:1,warehouse_b:1,warehouse_busy:1 \
         --test demo:2,demo:3,warehouse_b:0,warehouse_busy:0 --ablate demo:2 \
-        --scans 15000 --beams 271 --pose-noise 0.03 0.005 --workers 1 --out calib.json
+        --scans 15000 --beams 271 --pose-noise 0.03 0.005 --workers 1 \
+        --cache calib_cache --map '{"effective_events": true}' --out calib_robust.json
 """
 
 from __future__ import annotations
@@ -51,9 +56,13 @@ from imac.sim import Truth, simulate, truth_for_window
 GRID: dict[str, list[float]] = {
     "entry_static_free": [0.0, 1e-4, 3e-4, 5e-4, 1e-3, 2e-3, 5e-3],
     "entry_high": [0.003, 0.01, 0.02, 0.03, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.6],
-    "exit_low": [0.01, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.35, 0.45, 0.6],
+    # 0.8, 0.9, 1.0 (and 0.6 for "-> 0") added in session 3: under the overlap truth both
+    # presets' optima sat on the grid's edge (exit_low = exit_static_occupied = 0.45, then
+    # 0.8); lambda_exit <= 1 (exits never outnumber occupied observations), so 1.0 closes it
+    "exit_low": [0.01, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.35, 0.45, 0.6, 0.8, 0.9,
+                 1.0],
     "exit_static_occupied": [1e-3, 3e-3, 1e-2, 3e-2, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2,
-                             0.35, 0.45],
+                             0.35, 0.45, 0.6, 0.8, 0.9, 1.0],
     "min_events": [1.0, 2.0, 3.0, 5.0],
     # door rule (stationary occupancy of Table I's semi-static cells); 1.0 = off (Table I)
     "door_occupancy": [0.5, 0.6, 0.65, 0.68, 0.7, 0.72, 0.75, 0.8, 0.85, 1.0],
@@ -72,6 +81,13 @@ REFERENCE: dict[str, dict[str, float]] = {
     "demo-only, door rule": {"entry_static_free": 0.0, "entry_high": 0.2, "exit_low": 0.12,
                              "exit_static_occupied": 0.12, "min_events": 2.0,
                              "door_occupancy": 0.68},
+    # the two presets' thresholds as calibrated against the centre-rule truth (session 2)
+    "robust, centre-truth calibration": {"entry_static_free": 0.0, "entry_high": 0.3,
+                                         "exit_low": 0.12, "exit_static_occupied": 0.12,
+                                         "min_events": 2.0, "door_occupancy": 1.0},
+    "default, centre-truth calibration": {"entry_static_free": 0.0, "entry_high": 0.3,
+                                          "exit_low": 0.35, "exit_static_occupied": 0.35,
+                                          "min_events": 2.0, "door_occupancy": 0.68},
 }
 
 _COUNTERS = ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit")
@@ -93,36 +109,59 @@ def _summary(e: dict[str, Any]) -> dict[str, Any]:
     out["ghost_baseline"] = e["ghost_rates_baseline"]
     out["class_f1_seen"] = e.get("class_f1_seen")
     out["class_f1"] = e.get("class_f1")
+    out["surface_free_seen"] = e.get("surface_free_seen")
     return out
 
 
-def _cache_paths(job: dict[str, Any]) -> tuple[str, str] | None:
-    """The map and truth files of ``job`` in its cache folder (None: no cache)."""
+def _tag(job: dict[str, Any], extra: dict[str, Any]) -> str:
+    key = json.dumps({**{k: job.get(k) for k in ("preset", "seed", "resolution", "sim")},
+                      **extra}, sort_keys=True)
+    return f"{job['preset']}_{job['seed']}_{hashlib.sha1(key.encode()).hexdigest()[:12]}"
+
+
+def _map_path(job: dict[str, Any]) -> str | None:
+    """The map file of ``job`` in its cache folder (None: no cache)."""
     folder = job.get("cache")
     if not folder:
         return None
-    key = json.dumps({k: job.get(k) for k in ("preset", "seed", "resolution", "sim", "map")},
-                     sort_keys=True)
-    tag = f"{job['preset']}_{job['seed']}_{hashlib.sha1(key.encode()).hexdigest()[:12]}"
-    return os.path.join(folder, f"{tag}_map.npz"), os.path.join(folder, f"{tag}_truth.npz")
+    return os.path.join(folder, f"{_tag(job, {'map': job.get('map')})}_map.npz")
+
+
+def _truth_path(job: dict[str, Any], window: Any, occupancy: str) -> str | None:
+    """The truth file of ``job`` on ``window`` with the occupancy rule (None: no cache).
+
+    The truth does not depend on the map's settings, only on the run and the window, so maps
+    built with other settings (e.g. the two presets) share it.
+    """
+    folder = job.get("cache")
+    if not folder:
+        return None
+    win = [int(window.i0), int(window.j0), int(window.width), int(window.height)]
+    return os.path.join(folder, f"{_tag(job, {'window': win, 'occupancy': occupancy})}"
+                                f"_truth.npz")
 
 
 def run(job: dict[str, Any]) -> dict[str, Any]:
     """Simulate, build, compute truth (or read them from the cache); return the
-    evaluation(s) and, if asked, the arrays."""
+    evaluation(s) and, if asked, the arrays.
+
+    ``job["truth"]`` is the occupancy rule of the truth scored (and searched) on;
+    ``job["compare_truth"]``, if set, a second rule the thresholds are also scored against
+    (``eval_alt``).
+    """
     cfg = MapConfig(resolution=job["resolution"], max_range=15.0, **job.get("map", {}))
-    paths = _cache_paths(job)
+    map_path = _map_path(job)
     t_sim = t_build = 0.0
     m: IMacMap | None = None
-    if paths and all(os.path.exists(p) for p in paths):
-        m = IMacMap.load(paths[0])
+    sim = None
+    if map_path and os.path.exists(map_path):
+        m = IMacMap.load(map_path)
         # the class thresholds do not change the counters: a map cached under other defaults
         # is the same map
         same = {k: v for k, v in m.config.to_dict().items() if k not in GRID} == \
             {k: v for k, v in cfg.to_dict().items() if k not in GRID}
         if same:
             m.config = cfg
-            truth = Truth.load(paths[1])
         else:
             m = None
     if m is None:
@@ -133,19 +172,43 @@ def run(job: dict[str, Any]) -> dict[str, Any]:
         t0 = time.perf_counter()
         sim.integrate_into(m)
         t_build = time.perf_counter() - t0
-        truth = truth_for_window(sim, m.window, stride=1)
-        del sim
-        if paths:
-            os.makedirs(os.path.dirname(paths[0]) or ".", exist_ok=True)
-            m.save(paths[0])
-            truth.save(paths[1])
+        if map_path:
+            os.makedirs(os.path.dirname(map_path) or ".", exist_ok=True)
+            m.save(map_path)
+    rules = [job.get("truth", "overlap")]
+    if job.get("compare_truth"):
+        rules.append(job["compare_truth"])
+    truths: list[Truth] = []
+    for occ in rules:
+        path = _truth_path(job, m.window, occ)
+        t: Truth | None = None
+        if path and os.path.exists(path):
+            t = Truth.load(path)
+            if t.occupancy != occ:
+                t = None
+        if t is None:
+            if sim is None:
+                t0 = time.perf_counter()
+                sim = simulate(job["preset"], job["seed"], **job.get("sim", {}))
+                t_sim += time.perf_counter() - t0
+            t = truth_for_window(sim, m.window, stride=1, occupancy=occ)
+            if path:
+                os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+                t.save(path)
+        truths.append(t)
+    del sim
+    truth = truths[0]
     out: dict[str, Any] = {"job": {k: v for k, v in job.items()
                                    if k not in ("thresholds", "cache")},
                            "n_scans": m.n_scans, "sim_s": t_sim, "build_s": t_build,
-                           "eval": {}}
+                           "truth": rules[0], "eval": {}}
     for name, thr in job.get("thresholds", {"config": None}).items():
         th = ClassThresholds(**thr, min_observations=cfg.min_observations) if thr else None
         out["eval"][name] = _summary(evaluate(m, truth, th).to_dict())
+        if len(truths) > 1:
+            out["compare_truth"] = rules[1]
+            out.setdefault("eval_alt", {})[name] = _summary(
+                evaluate(m, truths[1], th).to_dict())
     if job.get("keep_arrays"):
         st = m.state
         oc = m.origin_cell
@@ -269,25 +332,25 @@ def _f(v: float | None, pct: bool = False) -> str:
     return f"{100 * v:.2f} %" if pct else f"{v:.3f}"
 
 
-def _table(results: list[dict[str, Any]], names: list[str]) -> str:
+def _table(results: list[dict[str, Any]], names: list[str], key: str = "eval") -> str:
     lines = ["| run | " + " | ".join(f"{n}: macro-F1 seen / geometric" for n in names) + " |",
              "|---|" + "---|" * len(names)]
     for r in results:
         j = r["job"]
-        cells = [f"{_f(r['eval'][n]['macro_f1_seen'])} / {_f(r['eval'][n]['macro_f1'])}"
+        cells = [f"{_f(r[key][n]['macro_f1_seen'])} / {_f(r[key][n]['macro_f1'])}"
                  for n in names]
         lines.append(f"| {j['preset']}:{j['seed']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def _class_table(results: list[dict[str, Any]], names: list[str]) -> str:
+def _class_table(results: list[dict[str, Any]], names: list[str], key: str = "eval") -> str:
     short = ("free", "occupied", "dynamic", "semi-static", "door")
     lines = ["| run | thresholds | " + " | ".join(short) + " | static F1 tol | ghost semi (base) |",
              "|---|---|" + "---|" * (len(short) + 2)]
     for r in results:
         j = r["job"]
         for n in names:
-            e = r["eval"][n]
+            e = r[key][n]
             f1 = list(e["class_f1_seen"].values())
             lines.append(f"| {j['preset']}:{j['seed']} | {n} | " + " | ".join(_f(v) for v in f1)
                          + f" | {_f(e['static_f1_tol'])} | {_f(e['ghost']['semi_static'], True)}"
@@ -334,6 +397,11 @@ def main() -> None:
     ap.add_argument("--map", default="{}",
                     help='JSON of MapConfig fields for every map, e.g. \'{"effective_events": '
                          'true}\' (the class thresholds are searched, not taken from here)')
+    ap.add_argument("--truth", choices=("overlap", "centre"), default="overlap",
+                    help="occupancy rule of the truth searched and scored on (imac.sim.truth)")
+    ap.add_argument("--compare-truth", choices=("", "overlap", "centre"), default="centre",
+                    help="also score the held-out runs against a truth with this rule "
+                         "('' for none)")
     ap.add_argument("--out", default="")
     args = ap.parse_args()
     if args.door_grid:
@@ -345,7 +413,7 @@ def main() -> None:
         sim_over["laser_n_beams"] = args.beams
     map_over: dict[str, Any] = json.loads(args.map)
     base = {"resolution": args.resolution, "sim": sim_over, "cache": args.cache,
-            "map": map_over}
+            "map": map_over, "truth": args.truth}
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         train_jobs = [dict(base, preset=p, seed=s, keep_arrays=True,
@@ -359,7 +427,8 @@ def main() -> None:
             "train": [{k: v for k, v in t.items() if k != "arrays"} for t in train]}
         del train
         thr_sets = {**REFERENCE, "calibrated": best}
-        test_jobs = [dict(base, preset=p, seed=s, thresholds=thr_sets)
+        alt = args.compare_truth if args.compare_truth != args.truth else ""
+        test_jobs = [dict(base, preset=p, seed=s, thresholds=thr_sets, compare_truth=alt)
                      for p, s in _parse(args.test)]
         ablations = []
         xy, th = args.pose_noise
@@ -381,13 +450,21 @@ def main() -> None:
         with open(args.out, "w", encoding="utf-8") as f:
             f.write(json.dumps(report, indent=1, sort_keys=True))
     names = [*REFERENCE, "calibrated"]
-    summary = "\n\n".join([
-        f"objective {args.objective}, {n_cand} candidates, best {best}, train {score:.4f}",
+    short = [n for n in names if "centre-truth" in n] + ["calibrated"]
+    parts = [
+        f"objective {args.objective}, truth {args.truth}, {n_cand} candidates, best {best}, "
+        f"train {score:.4f}",
         "train:\n" + _table(report["train"], list(REFERENCE)),
         "held out:\n" + _table(report["test"], names),
-        "held out, per class F1 (seen truth):\n" + _class_table(
-            report["test"], ["previous defaults", "demo-only, door rule", "calibrated"]),
-        "ablations (calibrated thresholds):\n" + _ablation_table(report["ablations"])])
+        "held out, per class F1 (seen truth):\n" + _class_table(report["test"], short)]
+    if alt:
+        parts += [f"held out, {alt} truth:\n" + _table(report["test"], names, "eval_alt"),
+                  f"held out, per class F1 ({alt} seen truth):\n"
+                  + _class_table(report["test"], short, "eval_alt")]
+    if report["ablations"]:
+        parts.append("ablations (calibrated thresholds):\n"
+                     + _ablation_table(report["ablations"]))
+    summary = "\n\n".join(parts)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
             f.write(json.dumps({**report, "summary": summary}, indent=1, sort_keys=True))
