@@ -106,13 +106,13 @@ class MapConfig:
     static_threshold: float = 0.6
     last_state_prior: float = 0.8
     activity_power_of_two: bool = False
-    # calibrated on simulated truth for these defaults (no effective events) over all five
-    # scenario families (docs/EVALUATION.md, "Thresholds of the two presets"); the robust
-    # preset has its own (ROBUST below)
+    # calibrated on simulated truth (the overlap rule) for these defaults (no effective
+    # events) over all five scenario families (docs/EVALUATION.md, "Overlap truth (session
+    # 3)"); the robust preset has its own (ROBUST below)
     entry_static_free: float = 0.0
     entry_high: float = 0.3
-    exit_low: float = 0.35
-    exit_static_occupied: float = 0.35
+    exit_low: float = 0.9
+    exit_static_occupied: float = 0.8
     min_events: float = 2.0
     # the door rule: chosen by the same calibration (off for the robust preset)
     door_occupancy: float = 0.68
@@ -257,15 +257,15 @@ class MapConfig:
 PRESETS = ("default", "basic", "paper", "robust")
 
 #: the ``robust`` preset's changes to the defaults: exits-only effective events and the class
-#: thresholds calibrated on maps built with them (docs/EVALUATION.md, "Door rule and
-#: re-calibration over all scenario families")
+#: thresholds calibrated on maps built with them against the overlap-rule truth
+#: (docs/EVALUATION.md, "Overlap truth (session 3)")
 ROBUST: dict[str, Any] = {
     "effective_events": True,
     "effective_exits_only": True,
     "entry_static_free": 0.0,
     "entry_high": 0.3,
-    "exit_low": 0.12,
-    "exit_static_occupied": 0.12,
+    "exit_low": 0.45,
+    "exit_static_occupied": 0.45,
     "min_events": 2.0,
     "door_occupancy": 1.0,
 }
