@@ -252,3 +252,29 @@ def test_exact_corner_ties_step_in_y_first() -> None:
                                                                   (1, 0), (0, 0)]
     assert reference_beam_cells(0.25, 1.25, 1.25, 0.25, res) == [(0, 2), (0, 1), (1, 1),
                                                                   (1, 0), (2, 0)]
+
+
+def test_replay_of_many_cells_in_chunks_matches_reference() -> None:
+    """Deferred runs that have no closed form (forgetting on every update) are replayed many
+    cells at a time; a robot driving on leaves more such cells pending at the end of the call
+    than one scan observes, so the final replay runs in several chunks."""
+    cfg = MapConfig(resolution=0.1, max_range=3.0, recency=True, n_limit=40.0, eta=0.9,
+                    forgetting="every_update")
+    angles = np.linspace(-math.pi, math.pi, 90, endpoint=False)
+    rng = np.random.default_rng(5)
+    scans = []
+    for k in range(300):  # driving along x, back and forth, walls 1.2 m to the sides
+        x = 0.05 * (k % 150) if k < 150 else 0.05 * (300 - k)
+        y = 0.013 * (k % 7)
+        s = np.sin(angles)
+        with np.errstate(divide="ignore"):
+            r = np.where(s > 0, (1.2 - y) / s, np.where(s < 0, (-1.2 - y) / s, np.inf))
+        r = np.where(rng.random(angles.size) < 0.05, np.nan, r)
+        scans.append(Scan(time=float(k), pose=(x, y, 0.0), angles=angles, ranges=r))
+    m = IMacMap(cfg)
+    ref = ReferenceMap(cfg)
+    m.integrate_many(scans)
+    ref.integrate_many(scans)
+    pending_cells = int(np.count_nonzero(m.state.observations))
+    assert pending_cells > m._touched.size  # the final replay needed more than one chunk
+    assert_same(m, ref)

@@ -24,8 +24,12 @@ before the cell's next event, when the count would overflow, and for every cell 
 each call, so that outside :func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and
 the counters are exactly those of the undeferred update (the reference tests check it bit for
 bit). It halves the arrays the common update touches: 1.4-1.8x on batches of hundreds of
-scans (docs/PERFORMANCE.md). A call with fewer than :data:`DEFER_MIN_SCANS` scans (the online
-case, one scan at a time) does not defer: its cells would all be flushed at once, for nothing.
+scans (docs/PERFORMANCE.md). At recency's limit (cells seen ``n_limit`` times, nearly all of
+them on a long log) a run has no closed form; such runs are replayed step by step by
+:func:`_replay_free`, many cells in lock step so that their chains of dependent operations
+overlap (1.6x on a map whose cells are at the limit). A call with fewer than
+:data:`DEFER_MIN_SCANS` scans (the online case, one scan at a time) does not defer: its cells
+would all be flushed at once, for nothing.
 
 Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
 plain-Python mirror in :mod:`imac.reference` follows the same operation order so that the two
@@ -55,6 +59,8 @@ BEAM_NOHIT = 2
 
 #: calls with fewer scans update every observation at once (no deferral, see the module doc)
 DEFER_MIN_SCANS = 16
+#: cells replayed in lock step by :func:`_replay_free`
+_REPLAY_GROUP = 16
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -343,6 +349,68 @@ def _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit, observatio
 
 
 @nb.njit(**_JIT)
+def _replay_free(cells, counts, m, order, ga, gb, gx, gy, alpha_entry, beta_entry, alpha_exit,
+                 beta_exit, observations, log_odds, recency, n_limit, eta, forget_every_update,
+                 lo_miss, lo_min):
+    """Apply ``counts[i]`` deferred free observations to each of the distinct ``cells[:m]``.
+
+    The very steps of :func:`_flush_free`, for cells whose runs have no exact closed form (at
+    recency's limit every step rescales ``alpha_entry`` and forgets the exit pair: a chain of
+    dependent float operations). One cell at a time, that chain is the cost (about 11 ns a
+    step here); :data:`_REPLAY_GROUP` cells in lock step overlap their chains (about 3.5 ns).
+    Cells are ordered by count (a counting sort) so that a group's runs are of similar length;
+    ``ga .. gy`` hold a group's four counters in the state's dtype, so every step rounds as the
+    one-cell update does.
+    """
+    hist = np.zeros(128, np.int64)
+    for i in range(m):
+        hist[counts[i]] += 1
+    pos = 0
+    for v in range(128):
+        h = hist[v]
+        hist[v] = pos
+        pos += h
+    for i in range(m):
+        order[hist[counts[i]]] = i
+        hist[counts[i]] += 1
+    group = ga.size
+    for g0 in range(0, m, group):
+        k = min(group, m - g0)
+        longest = 0
+        for q in range(k):
+            c = cells[order[g0 + q]]
+            p = counts[order[g0 + q]]
+            observations[c] += p
+            # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (as _flush_free)
+            log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
+            ga[q] = alpha_entry[c]
+            gb[q] = beta_entry[c]
+            gx[q] = alpha_exit[c]
+            gy[q] = beta_exit[c]
+            longest = max(longest, p)
+        for step in range(longest):
+            for q in range(k):
+                if step < counts[order[g0 + q]]:
+                    bn = gb[q] + 1.0
+                    forget = recency and forget_every_update
+                    if recency and bn > n_limit:
+                        an = (ga[q] + 0.0) * n_limit / bn
+                        bn = n_limit
+                        forget = True
+                        ga[q] = an
+                    gb[q] = bn
+                    if forget:
+                        gx[q] = 1.0 + (gx[q] - 1.0) * eta
+                        gy[q] = 1.0 + (gy[q] - 1.0) * eta
+        for q in range(k):
+            c = cells[order[g0 + q]]
+            alpha_entry[c] = ga[q]
+            beta_entry[c] = gb[q]
+            alpha_exit[c] = gx[q]
+            beta_exit[c] = gy[q]
+
+
+@nb.njit(**_JIT)
 def integrate_prepared(
     alpha_entry, beta_entry, alpha_exit, beta_exit, last_state, observations, log_odds,
     mark, touched, live,
@@ -380,6 +448,16 @@ def integrate_prepared(
     defer = poses.shape[0] >= DEFER_MIN_SCANS
     cmin = np.int64(2**62)
     cmax = np.int64(-1)
+    # cells whose deferred observations are replayed step by step (see _replay_free)
+    cap = touched.size if defer else 1
+    rc = np.empty(cap, np.int64)
+    rp = np.empty(cap, np.int64)
+    order = np.empty(cap, np.int64)
+    nr = 0
+    ga = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
+    gb = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
+    gx = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
+    gy = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
     sigma2 = sigma * sigma
     r2max = radius * radius
     res2 = resolution * resolution
@@ -412,10 +490,17 @@ def integrate_prepared(
                     cmin = min(cmin, c)  # the flat range the final flush scans
                     cmax = max(cmax, c)
                     continue
-                _flush_free(c, s, alpha_entry, beta_entry, alpha_exit, beta_exit, observations,
-                            log_odds, recency, n_limit, eta, forget_every_update, lo_miss,
-                            lo_min)
                 last_state[c] = 0
+                if _sum_is_exact(beta_entry[c], 126.0, recency, n_limit, forget_every_update):
+                    _flush_free(c, 126, alpha_entry, beta_entry, alpha_exit, beta_exit,
+                                observations, log_odds, recency, n_limit, eta,
+                                forget_every_update, lo_miss, lo_min)
+                else:
+                    # no closed form (at recency's limit): replayed after this scan's loop,
+                    # with the others (a cell is seen once per scan: the order is kept)
+                    rc[nr] = c
+                    rp[nr] = 126
+                    nr += 1
                 continue
             if s >= 2:
                 _flush_free(c, s - 1, alpha_entry, beta_entry, alpha_exit, beta_exit,
@@ -482,25 +567,41 @@ def integrate_prepared(
                         beta_entry[c] = 1.0 + (beta_entry[c] - 1.0) * eta
             if s != o:
                 last_state[c] = o
+        if nr > 0:
+            _replay_free(rc, rp, nr, order, ga, gb, gx, gy, alpha_entry, beta_entry, alpha_exit,
+                         beta_exit, observations, log_odds, recency, n_limit, eta,
+                         forget_every_update, lo_miss, lo_min)
+            nr = 0
         for t in range(n):
             mark[touched[t]] = 0
     if defer:
-        # apply what is still pending, over the flat range of every cell the call observed
+        # apply what is still pending, over the flat range of every cell the call observed:
+        # the common closed form inline (a call per cell costs more than the update), the
+        # rest (at recency's limit) collected and replayed many cells at a time
         for c in range(cmin, cmax + 1):
             s = last_state[c]
             if s >= 2:
                 p = s - 1
                 b = beta_entry[c]
-                # the common closed form inline (a call per cell costs more than the update)
                 if _sum_is_exact(b, p, recency, n_limit, forget_every_update):
                     observations[c] += p
                     log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
                     beta_entry[c] = b + p
                 else:
-                    _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit,
-                                observations, log_odds, recency, n_limit, eta, forget_every_update,
-                                lo_miss, lo_min)
+                    rc[nr] = c
+                    rp[nr] = p
+                    nr += 1
+                    if nr == rc.size:
+                        _replay_free(rc, rp, nr, order, ga, gb, gx, gy, alpha_entry,
+                                     beta_entry, alpha_exit, beta_exit, observations, log_odds,
+                                     recency, n_limit, eta, forget_every_update, lo_miss,
+                                     lo_min)
+                        nr = 0
                 last_state[c] = 0
+        if nr > 0:
+            _replay_free(rc, rp, nr, order, ga, gb, gx, gy, alpha_entry, beta_entry, alpha_exit,
+                         beta_exit, observations, log_odds, recency, n_limit, eta,
+                         forget_every_update, lo_miss, lo_min)
     return total
 
 
