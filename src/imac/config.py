@@ -203,8 +203,10 @@ class MapConfig:
     @classmethod
     def robust(cls, **overrides: Any) -> MapConfig:
         """The defaults plus exits-only effective events and the class thresholds calibrated
-        on maps built with them (docs/EVALUATION.md): keeps flickering wall faces in the static
-        map (held-out static F1 0.92-0.97 -> 0.975-0.986; 0.49 -> 0.84 under 3 cm pose noise).
+        on maps built with them against the overlap-rule truth (docs/EVALUATION.md, "Overlap
+        truth (session 3)"): keeps flickering wall faces in the static map (held-out static F1
+        with one-cell tolerance at 15k scans 0.835-0.962 -> 0.970-0.986; 0.46 -> 0.85 under
+        3 cm pose noise).
         """
         base: dict[str, Any] = dict(ROBUST)
         base.update(overrides)
