@@ -111,3 +111,15 @@ def test_door_occupancy_flag_in_build_help(capsys) -> None:  # type: ignore[no-u
 
     assert main(["build", "--help"]) == 0
     assert "--door-occupancy" in capsys.readouterr().out
+
+
+def test_revealed_rates_keep_the_prior_below_the_gate() -> None:
+    from imac.classes import revealed_rates
+
+    ae = np.array([3.0, 3.0, 2.0, 1.0])
+    be = np.array([50.0, 101.0, 200.0, 1.0])
+    ax = np.array([2.0, 5.0, 9.0, 1.0])
+    bx = np.array([101.0, 100.0, 300.0, 1.0])
+    le, lx = revealed_rates(ae, be, ax, bx, 100)
+    assert le.tolist() == [1.0, 3.0 / 101.0, 2.0 / 200.0, 1.0]
+    assert lx.tolist() == [2.0 / 101.0, 1.0, 9.0 / 300.0, 1.0]

@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = ["CLASS_COLORS", "CLASS_NAMES", "CellClass", "ClassThresholds", "classify",
-           "door_rule", "table_one"]
+           "door_rule", "revealed_rates", "table_one"]
 
 
 class CellClass(IntEnum):
@@ -110,11 +110,9 @@ def classify(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike, alpha_exit: 
     ax, bx = np.asarray(alpha_exit, np.float64), np.asarray(beta_exit, np.float64)
     obs = np.asarray(observations)
     gate = float(t.min_observations)
-    # an unrevealed state keeps the prior rate 1 ("high")
     free_seen = be - 1.0 >= gate
     occ_seen = bx - 1.0 >= gate
-    le = np.where(free_seen, ae / be, 1.0)
-    lx = np.where(occ_seen, ax / bx, 1.0)
+    le, lx = revealed_rates(ae, be, ax, bx, gate)
     # "-> 0": a small rate, or fewer than min_events (weighted) events in a revealed state, so
     # that a state seen only a few hundred times without any change is not taken for "low"
     entry_zero = free_seen & ((le < t.entry_static_free) | (ae - 1.0 < t.min_events))
@@ -126,6 +124,16 @@ def classify(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike, alpha_exit: 
         door_rule(out, le, lx, t.door_occupancy)
     out[obs < max(gate, 1.0)] = CellClass.UNKNOWN
     return out
+
+
+def revealed_rates(alpha_entry: npt.ArrayLike, beta_entry: npt.ArrayLike,
+                   alpha_exit: npt.ArrayLike, beta_exit: npt.ArrayLike, gate: float
+                   ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """``(lambda_entry, lambda_exit)`` as the classes read them (1/observation): a state
+    observed fewer than ``gate`` times (``beta - 1 < gate``) keeps the prior rate 1 ("high")."""
+    ae, be = np.asarray(alpha_entry, np.float64), np.asarray(beta_entry, np.float64)
+    ax, bx = np.asarray(alpha_exit, np.float64), np.asarray(beta_exit, np.float64)
+    return (np.where(be - 1.0 >= gate, ae / be, 1.0), np.where(bx - 1.0 >= gate, ax / bx, 1.0))
 
 
 def door_rule(classes: np.ndarray, lambda_entry: np.ndarray, lambda_exit: np.ndarray,

@@ -43,7 +43,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
-from .classes import CLASS_COLORS, CLASS_NAMES
+from .classes import CLASS_COLORS, CLASS_NAMES, revealed_rates
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -308,15 +308,20 @@ def _region_boxes(m: IMacMap, lo: float) -> list[tuple[int, tuple[float, float, 
 def fig5_histogram(m: IMacMap, *, bins: int = 60) -> Figure:
     """Fig. 5: 2-D histogram of ``(lambda_entry, lambda_exit)`` with the Table I regions.
 
-    Cells with at least ``config.min_observations`` observations count (a rate of a state
-    never revealed is the prior, near 1). Both axes are logarithmic, counts on a log colour
+    Cells with at least ``config.min_observations`` observations count, at the rates the
+    classes read (:func:`imac.classes.revealed_rates`: a state observed fewer than
+    ``min_observations`` times keeps the prior rate 1, so each cell lies in the box of its
+    class, but for the ``min_events`` rule). Both axes are logarithmic, counts on a log colour
     scale; the regions of the classes, from the config's thresholds (``entry_static_free``,
     ``entry_high``, ``exit_low``, ``exit_static_occupied``), are drawn as labelled boxes (the
     ``min_events`` rule of :func:`imac.classify` is not drawn).
     """
     gate = max(m.config.min_observations, 1)
     use = m.state.observations >= gate
-    le, lx = m.rates()
+    st = m.state
+    # the rates the classes read: an unrevealed state at its prior 1 (top row, right column)
+    le, lx = revealed_rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                            m.config.min_observations)
     le, lx = le[use], lx[use]
     ok = np.isfinite(le) & np.isfinite(lx) & (le > 0) & (lx > 0)
     le, lx = le[ok], lx[ok]
