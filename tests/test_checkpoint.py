@@ -84,3 +84,20 @@ def test_resume_refuses_other_inputs(log: Path, tmp_path: Path,
     assert main(["build", str(log), "-o", str(tmp_path / "b.npz"), "--resume", str(ck),
                  "--resolution", "0.1"]) == 1
     assert "another config" in capsys.readouterr().err
+
+
+def test_one_core_build_reads_inline_and_gives_the_same_map(
+        log: Path, reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # with one usable CPU the reader runs in the main thread (a second thread only adds
+    # switches there); the map is the same file either way
+    import imac.build
+    import imac.io
+
+    def no_thread(items: object) -> None:
+        raise AssertionError("prefetch thread started on one core")
+
+    monkeypatch.setattr(imac.build, "_usable_cpus", lambda: 1)
+    monkeypatch.setattr(imac.io, "prefetch", no_thread)
+    out = tmp_path / "one_core.npz"
+    assert main(["build", str(log), "-o", str(out), "-q", "--max-range", "15"]) == 0
+    assert out.read_bytes() == reference.read_bytes()

@@ -1,6 +1,7 @@
 """The build pipeline: logs and bags in, a saved map out (what ``imac build`` runs).
 
-Reads the inputs through :mod:`imac.io` (a batch ahead, in a thread), integrates them into an
+Reads the inputs through :mod:`imac.io` (a batch ahead, in a thread, when it may use a second
+core), integrates them into an
 :class:`imac.IMacMap`, writes snapshots at given scan counts, checkpoints periodically and on
 Ctrl-C (:mod:`imac.checkpoint`), resumes from a checkpoint, and saves the (cropped) map.
 """
@@ -8,6 +9,7 @@ Ctrl-C (:mod:`imac.checkpoint`), resumes from a checkpoint, and saves the (cropp
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -79,8 +81,10 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            # parsing runs a batch ahead in a thread while the kernel (GIL released) integrates
-            for batch in prefetch(iter_batches(source)):
+            # with a second core, parsing runs a batch ahead in a thread while the kernel (GIL
+            # released) integrates; on one core that thread only adds switches (measured)
+            batches = iter_batches(source)
+            for batch in (prefetch(batches) if _usable_cpus() > 1 else batches):
                 if seen + batch.n_scans <= skip:  # resuming: already in the checkpoint
                     seen += batch.n_scans
                     continue
@@ -148,6 +152,14 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     if pending:
         echo(f"snapshots never reached (only {m.n_scans} scans): {pending}")
     return out
+
+
+def _usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask, e.g. under ``taskset``)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _remove(files: Sequence[Path]) -> None:
