@@ -68,8 +68,7 @@ def main(argv: list[str]) -> None:
     from matplotlib.colors import LogNorm
 
     fig, ax = plt.subplots(figsize=(6, 5))
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad("#d9d9d9")
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="#d9d9d9")
     im = ax.imshow(np.ma.masked_invalid(m.layer("lambda_entry")), origin="lower",
                    extent=m.extent, cmap=cmap, norm=LogNorm(1e-4, 1.0))
     ax.set(xlabel="x [m]", ylabel="y [m]", title="lambda_entry", aspect="equal")
