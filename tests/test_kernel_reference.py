@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from _scenes import random_scans, static_room_scans
 from imac import IMacMap, MapConfig, Scan
@@ -277,4 +279,21 @@ def test_replay_of_many_cells_in_chunks_matches_reference() -> None:
     ref.integrate_many(scans)
     pending_cells = int(np.count_nonzero(m.state.observations))
     assert pending_cells > m._touched.size  # the final replay needed more than one chunk
+    assert_same(m, ref)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.floats(1.0, 60.0), st.floats(0.01, 1.0), st.sampled_from(["at_limit", "every_update"]),
+       st.sampled_from(["float32", "float64"]), st.booleans(), st.integers(0, 2**16))
+def test_deferral_and_replay_match_reference_for_any_recency(
+        n_limit: float, eta: float, forgetting: str, dtype: str, effective: bool,
+        seed: int) -> None:
+    # a room with a door, in one call (deferred runs, replays at the limit, events between)
+    cfg = MapConfig(resolution=0.1, max_range=6.0, recency=True, n_limit=n_limit, eta=eta,
+                    forgetting=forgetting, count_dtype=dtype, effective_events=effective)
+    scans = static_room_scans(160, res=0.1, n_beams=48, door=True, seed=seed)
+    m = IMacMap(cfg)
+    ref = ReferenceMap(cfg)
+    m.integrate_many(scans)
+    ref.integrate_many(scans)
     assert_same(m, ref)
