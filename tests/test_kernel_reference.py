@@ -128,7 +128,7 @@ def test_paired_walks_observe_what_single_traces_do() -> None:
         touched = np.empty(sum(lengths) + 1, np.int64)
         o = [np.uint8(2) if h else np.uint8(1) for h in hit]
         n = _observe_pair(x0, y0, ends[0][0], ends[0][1], ends[1][0], ends[1][1], res, i0, j0,
-                          width, mark, touched, 0, o[0], o[1])
+                          width, mark, touched, 0, np.uint8(1), o[0], o[1])
         assert sorted(touched[:n].tolist()) == sorted(want)  # each observed cell listed once
         assert {c: int(mark[c]) for c in want} == want
         assert int(np.count_nonzero(mark)) == len(want)

@@ -18,14 +18,17 @@ Three steps, all serial and compiled once (``cache=True``):
 
 The common observation, a free cell seen free again, is *deferred*: instead of touching
 ``observations``, ``log_odds`` and ``beta_entry`` it only counts itself in ``last_state``
-(values ``2 .. 126`` mean "free, with ``value - 1`` free observations pending"). The pending
+(values ``2 .. 126`` mean "free, with ``value - 1`` free observations pending"), right in the
+walk (:func:`_observe_pair_deferring`: the scan's hit endpoints are marked first, so a cell the
+walk meets unmarked is free in this scan), so that such cells never enter the list of cells to
+update (1.4-1.5x); scratch marks carry the scan (``gen``) and are cleared by rows. The pending
 observations are applied, in order and with the very same arithmetic, by :func:`_flush_free`
 before the cell's next event, when the count would overflow, and for every cell at the end of
 each call, so that outside :func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and
 the counters are exactly those of the undeferred update (the reference tests check it bit for
-bit). It halves the arrays the common update touches: 1.4-1.8x on batches of hundreds of
-scans (docs/PERFORMANCE.md). At recency's limit (cells seen ``n_limit`` times, nearly all of
-them on a long log) a run has no closed form; such runs are replayed step by step by
+bit). It halves the arrays the common update touches: 1.4-1.8x on batches of hundreds of scans
+(docs/PERFORMANCE.md). At recency's limit (cells seen ``n_limit`` times, nearly all of them on
+a long log) a run has no closed form; such runs are replayed step by step by
 :func:`_replay_free`, many cells in lock step so that their chains of dependent operations
 overlap (1.6x on a map whose cells are at the limit). A call with fewer than
 :data:`DEFER_MIN_SCANS` scans (the online case, one scan at a time) does not defer: its cells
@@ -218,13 +221,16 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
 
 
 @nb.njit(**_JIT)
-def _observe_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touched, n, oa, ob):
+def _observe_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touched, n, fr, oa,
+                  ob):
     """Traverse two beams of a scan in lock step and record their observations in ``mark``.
 
-    Every traversed cell is marked at least free (1) and appended to ``touched`` if it was
-    unmarked (branch-free: the candidate is always written, the fill position advances only
-    for a new cell); then each endpoint's mark is raised to its beam's observation ``oa`` /
-    ``ob`` (2 occupied for a hit, 1 free for a no-hit), so occupied wins over free. The two
+    The scan's marks are ``fr`` (free) and ``fr + 1`` (occupied); a smaller mark is an earlier
+    scan's. Every traversed cell is marked at least free and appended to ``touched`` if it had
+    no mark of this scan (branch-free: the candidate is always written, the fill position
+    advances only for a new cell); then each endpoint's mark is raised to its beam's
+    observation ``oa`` / ``ob`` (``fr + 1`` for a hit, ``fr`` for a no-hit), so occupied wins
+    over free. Used by calls that do not defer (see :func:`_observe_pair_deferring`). The two
     walks are independent dependency chains, which the processor overlaps (1.15-1.2x over one
     beam at a time, docs/PERFORMANCE.md). Passing the same beam twice observes it once.
 
@@ -235,44 +241,132 @@ def _observe_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touch
                                                                  j0, width)
     ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
                                                                  j0, width)
-    one = np.uint8(1)
     na = rxa + rya
     nb_ = rxb + ryb
     v = mark[ia]
     touched[n] = ia
-    n += v == 0
-    mark[ia] = max(v, one)
+    n += v < fr
+    mark[ia] = max(v, fr)
     v = mark[ib]
     touched[n] = ib
-    n += v == 0
-    mark[ib] = max(v, one)
+    n += v < fr
+    mark[ib] = max(v, fr)
     common = min(na, nb_)
     for _ in range(common):
         ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
         v = mark[ia]
         touched[n] = ia
-        n += v == 0
-        mark[ia] = max(v, one)
+        n += v < fr
+        mark[ia] = max(v, fr)
         ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
         v = mark[ib]
         touched[n] = ib
-        n += v == 0
-        mark[ib] = max(v, one)
+        n += v < fr
+        mark[ib] = max(v, fr)
     for _ in range(common, na):
         ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
         v = mark[ia]
         touched[n] = ia
-        n += v == 0
-        mark[ia] = max(v, one)
+        n += v < fr
+        mark[ia] = max(v, fr)
     for _ in range(common, nb_):
         ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
         v = mark[ib]
         touched[n] = ib
-        n += v == 0
-        mark[ib] = max(v, one)
+        n += v < fr
+        mark[ib] = max(v, fr)
     mark[ia] = max(mark[ia], oa)
     mark[ib] = max(mark[ib], ob)
     return n
+
+
+@nb.njit(**_JIT)
+def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touched, n,
+                            fr, last_state):
+    """The walk of :func:`_observe_pair` for calls that defer, deferring as it walks.
+
+    The scan's hit endpoints are already marked occupied (``fr + 1``) and listed, so a cell
+    this walk meets without a mark of this scan is observed free in this scan. If the cell is
+    free with fewer than 126 pending observations, the observation is deferred right here
+    (``last_state`` counts it) and the cell is not listed; otherwise (unknown, occupied, or
+    126 pending) it is listed in ``touched`` for the update. Most cells of a scan never enter
+    the list, which is what makes this walk 1.4-1.5x faster than walking, listing and updating
+    them afterwards. The blocks are written out for both beams (a helper taking the arrays
+    per cell costs more than the work, see the module doc).
+
+    Returns:
+        ``(n, d)``: the new fill position of ``touched`` and the observations deferred.
+    """
+    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(x0, y0, xa, ya, resolution, i0,
+                                                                 j0, width)
+    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
+                                                                 j0, width)
+    na = rxa + rya
+    nb_ = rxb + ryb
+    d = 0
+    if mark[ia] < fr:
+        mark[ia] = fr
+        s = last_state[ia]
+        if s == 0 or 2 <= s < 126:
+            last_state[ia] = s + 2 if s == 0 else s + 1
+            d += 1
+        else:
+            touched[n] = ia
+            n += 1
+    if mark[ib] < fr:
+        mark[ib] = fr
+        s = last_state[ib]
+        if s == 0 or 2 <= s < 126:
+            last_state[ib] = s + 2 if s == 0 else s + 1
+            d += 1
+        else:
+            touched[n] = ib
+            n += 1
+    common = min(na, nb_)
+    for _ in range(common):
+        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
+        if mark[ia] < fr:
+            mark[ia] = fr
+            s = last_state[ia]
+            if s == 0 or 2 <= s < 126:
+                last_state[ia] = s + 2 if s == 0 else s + 1
+                d += 1
+            else:
+                touched[n] = ia
+                n += 1
+        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
+        if mark[ib] < fr:
+            mark[ib] = fr
+            s = last_state[ib]
+            if s == 0 or 2 <= s < 126:
+                last_state[ib] = s + 2 if s == 0 else s + 1
+                d += 1
+            else:
+                touched[n] = ib
+                n += 1
+    for _ in range(common, na):
+        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
+        if mark[ia] < fr:
+            mark[ia] = fr
+            s = last_state[ia]
+            if s == 0 or 2 <= s < 126:
+                last_state[ia] = s + 2 if s == 0 else s + 1
+                d += 1
+            else:
+                touched[n] = ia
+                n += 1
+    for _ in range(common, nb_):
+        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
+        if mark[ib] < fr:
+            mark[ib] = fr
+            s = last_state[ib]
+            if s == 0 or 2 <= s < 126:
+                last_state[ib] = s + 2 if s == 0 else s + 1
+                d += 1
+            else:
+                touched[n] = ib
+                n += 1
+    return n, d
 
 
 @nb.njit(**_JIT)
@@ -461,27 +555,63 @@ def integrate_prepared(
     sigma2 = sigma * sigma
     r2max = radius * radius
     res2 = resolution * resolution
+    # Marks are stamped with the scan: free ``gen``, occupied ``gen + 1``, smaller is an earlier
+    # scan's. Calls that do not defer clear the scan's cells after it (gen stays 2); calls
+    # that defer do not list every cell, so they clear the rows marked since the last clear
+    # when gen would overflow and at the end.
+    gen = np.int64(2)
+    row_lo = np.int64(2**62)
+    row_hi = np.int64(-1)
     for k in range(poses.shape[0]):
         sxm = poses[k, 0]
         sym = poses[k, 1]
         n = np.int64(0)
-        # the scan's kept beams, walked two at a time (an odd last one is passed twice)
+        fr = np.uint8(gen)
+        occ = np.uint8(gen + 1)
+        # the scan's kept beams, walked two at a time (an odd last one is passed twice); a
+        # beam's cells lie between the rows of its two ends
+        srow = np.int64(math.floor(sym / resolution)) - j0
+        row_lo = min(row_lo, srow)
+        row_hi = max(row_hi, srow)
         nl = 0
         for b in range(offsets[k], offsets[k + 1]):
             if kind[b] != BEAM_DROP:
                 live[nl] = b
                 nl += 1
-        for p in range(0, nl, 2):
-            ba = live[p]
-            bb = live[min(p + 1, nl - 1)]
-            n = _observe_pair(sxm, sym, ex[ba], ey[ba], ex[bb], ey[bb], resolution, i0, j0,
-                              width, mark, touched, n,
-                              np.uint8(2) if kind[ba] == BEAM_HIT else np.uint8(1),
-                              np.uint8(2) if kind[bb] == BEAM_HIT else np.uint8(1))
+                erow = np.int64(math.floor(ey[b] / resolution)) - j0
+                row_lo = min(row_lo, erow)
+                row_hi = max(row_hi, erow)
+        if defer:
+            # hits first (occupied wins), so that what the walk meets unmarked is free
+            for p in range(nl):
+                b = live[p]
+                if kind[b] == BEAM_HIT:
+                    # the endpoint's cell, as _dda_start computes it
+                    e = ((np.int64(math.floor(ey[b] / resolution)) - j0) * width
+                         + np.int64(math.floor(ex[b] / resolution)) - i0)
+                    v = mark[e]
+                    touched[n] = e
+                    n += v < fr
+                    mark[e] = occ
+            for p in range(0, nl, 2):
+                ba = live[p]
+                bb = live[min(p + 1, nl - 1)]
+                n, d = _observe_pair_deferring(sxm, sym, ex[ba], ey[ba], ex[bb], ey[bb],
+                                               resolution, i0, j0, width, mark, touched, n, fr,
+                                               last_state)
+                total += d
+        else:
+            for p in range(0, nl, 2):
+                ba = live[p]
+                bb = live[min(p + 1, nl - 1)]
+                n = _observe_pair(sxm, sym, ex[ba], ey[ba], ex[bb], ey[bb], resolution, i0, j0,
+                                  width, mark, touched, n, fr,
+                                  occ if kind[ba] == BEAM_HIT else fr,
+                                  occ if kind[bb] == BEAM_HIT else fr)
         total += n
         for t in range(n):
             c = touched[t]
-            o = mark[c] - 1
+            o = mark[c] - gen
             s = last_state[c]
             if defer and o == 0 and s != 1 and s >= 0:
                 # free seen in the free state: defer it (a last_state v >= 2 holds v - 1 pending)
@@ -517,7 +647,7 @@ def integrate_prepared(
             if s >= 0:
                 w = 1.0
                 if effective and o != s and (s == 1 or not effective_exits_only):
-                    # nearest cell of this scan observed in the state being left (mark s + 1)
+                    # nearest cell of this scan observed in the state being left
                     row = c // width
                     col = c - row * width
                     best = r2max + 1
@@ -530,7 +660,7 @@ def integrate_prepared(
                             d2 = di * di + dj * dj
                             if cc < 0 or cc >= width or d2 == 0 or d2 > r2max:
                                 continue
-                            if mark[rr * width + cc] == s + 1 and d2 < best:
+                            if mark[rr * width + cc] == gen + s and d2 < best:
                                 best = d2
                     if best <= r2max:
                         w = 1.0 - math.exp(-(best * res2) / sigma2)
@@ -572,8 +702,22 @@ def integrate_prepared(
                          beta_exit, observations, log_odds, recency, n_limit, eta,
                          forget_every_update, lo_miss, lo_min)
             nr = 0
-        for t in range(n):
-            mark[touched[t]] = 0
+        if defer:
+            gen += 2
+            if gen > 254:
+                mark[row_lo * width:(row_hi + 1) * width] = 0
+                cmin = min(cmin, row_lo * width)  # the final flush covers these rows
+                cmax = max(cmax, (row_hi + 1) * width - 1)
+                gen = np.int64(2)
+                row_lo = np.int64(2**62)
+                row_hi = np.int64(-1)
+        else:
+            for t in range(n):
+                mark[touched[t]] = 0
+    if defer and row_hi >= 0:
+        mark[row_lo * width:(row_hi + 1) * width] = 0
+        cmin = min(cmin, row_lo * width)
+        cmax = max(cmax, (row_hi + 1) * width - 1)
     if defer:
         # apply what is still pending, over the flat range of every cell the call observed:
         # the common closed form inline (a call per cell costs more than the update), the
