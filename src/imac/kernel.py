@@ -613,13 +613,9 @@ def integrate_prepared(
             c = touched[t]
             o = mark[c] - gen
             s = last_state[c]
-            if defer and o == 0 and s != 1 and s >= 0:
-                # free seen in the free state: defer it (a last_state v >= 2 holds v - 1 pending)
-                if s < 126:
-                    last_state[c] = s + 2 if s == 0 else s + 1
-                    cmin = min(cmin, c)  # the flat range the final flush scans
-                    cmax = max(cmax, c)
-                    continue
+            if defer and o == 0 and s == 126:
+                # free seen with 125 pending (the walk deferred every other free-in-free
+                # observation): the run is full, apply the 126 now
                 last_state[c] = 0
                 if _sum_is_exact(beta_entry[c], 126.0, recency, n_limit, forget_every_update):
                     _flush_free(c, 126, alpha_entry, beta_entry, alpha_exit, beta_exit,
