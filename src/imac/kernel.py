@@ -524,7 +524,8 @@ def integrate_prepared(
         observations: flat uint32, observations per cell (recency does not shrink it).
         log_odds: flat int16, the baseline clamped log-odds grid fed the same observations,
             in fixed point (units of 1/1000 nat; see :data:`imac.state.LOG_ODDS_SCALE`).
-        mark: flat uint8 scratch, all zero on entry and on return (1 free, 2 occupied).
+        mark: flat uint8 scratch, all zero on entry and on return (inside: a scan's marks are
+            ``gen`` free and ``gen + 1`` occupied, see the loop).
         touched: int64 scratch of at least the largest per-scan step count plus one.
         live: int64 scratch of at least the largest beam count of a scan.
         i0, j0, width, height, resolution: the window.
