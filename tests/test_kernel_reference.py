@@ -280,6 +280,7 @@ def test_replay_of_many_cells_in_chunks_matches_reference() -> None:
     pending_cells = int(np.count_nonzero(m.state.observations))
     assert pending_cells > m._touched.size  # the final replay needed more than one chunk
     assert_same(m, ref)
+    assert not m._mark.any()  # the scratch marks are all cleared between calls
 
 
 @settings(max_examples=12, deadline=None)
