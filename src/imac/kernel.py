@@ -22,17 +22,17 @@ The common observation, a free cell seen free again, is *deferred*: instead of t
 walk (:func:`_observe_pair_deferring`: the scan's hit endpoints are marked first, so a cell the
 walk meets unmarked is free in this scan), so that such cells never enter the list of cells to
 update (1.4-1.5x); scratch marks carry the scan (``gen``) and are cleared by rows. The pending
-observations are applied, in order and with the very same arithmetic, by :func:`_flush_free`
-before the cell's next event, when the count would overflow, and for every cell at the end of
-each call, so that outside :func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and
-the counters are exactly those of the undeferred update (the reference tests check it bit for
-bit). It halves the arrays the common update touches: 1.4-1.8x on batches of hundreds of scans
-(docs/PERFORMANCE.md). At recency's limit (cells seen ``n_limit`` times, nearly all of them on
-a long log) a run has no closed form; such runs are replayed step by step by
-:func:`_replay_free`, many cells in lock step so that their chains of dependent operations
-overlap (1.6x on a map whose cells are at the limit). A call with fewer than
-:data:`DEFER_MIN_SCANS` scans (the online case, one scan at a time) does not defer: its cells
-would all be flushed at once, for nothing.
+observations are applied, in order and with the very same arithmetic (:func:`_flush_free` where
+a closed form is exact, else :func:`_replay_free`) before the cell's next event, when the count
+would overflow, and for every cell at the end of each call, so that outside
+:func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and the counters are exactly
+those of the undeferred update (the reference tests check it bit for bit). It halves the arrays
+the common update touches: 1.4-1.8x on batches of hundreds of scans (docs/PERFORMANCE.md). At
+recency's limit (cells seen ``n_limit`` times, nearly all of them on a long log) a run has no
+closed form; such runs are replayed step by step by :func:`_replay_free`, many cells in lock
+step so that their chains of dependent operations overlap (1.6x on a map whose cells are at the
+limit). A call with fewer than :data:`DEFER_MIN_SCANS` scans (the online case, one scan at a
+time) does not defer: its cells would all be flushed at once, for nothing.
 
 Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
 plain-Python mirror in :mod:`imac.reference` follows the same operation order so that the two
@@ -280,6 +280,18 @@ def _observe_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touch
     return n
 
 
+@nb.njit(inline="always")
+def _deferred(s):
+    """``last_state`` after one more deferred free observation of a cell whose ``last_state``
+    is ``s`` (free: 0, or 2..125 with pending ones), or 0 where it cannot be deferred (unknown,
+    occupied, or a full run of 126 that must be applied first)."""
+    if s == 0:
+        return 2
+    if 2 <= s < 126:
+        return s + 1
+    return 0
+
+
 @nb.njit(**_JIT)
 def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touched, n,
                             fr, last_state):
@@ -306,18 +318,18 @@ def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, m
     d = 0
     if mark[ia] < fr:
         mark[ia] = fr
-        s = last_state[ia]
-        if s == 0 or 2 <= s < 126:
-            last_state[ia] = s + 2 if s == 0 else s + 1
+        t = _deferred(last_state[ia])
+        if t:
+            last_state[ia] = t
             d += 1
         else:
             touched[n] = ia
             n += 1
     if mark[ib] < fr:
         mark[ib] = fr
-        s = last_state[ib]
-        if s == 0 or 2 <= s < 126:
-            last_state[ib] = s + 2 if s == 0 else s + 1
+        t = _deferred(last_state[ib])
+        if t:
+            last_state[ib] = t
             d += 1
         else:
             touched[n] = ib
@@ -327,9 +339,9 @@ def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, m
         ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
         if mark[ia] < fr:
             mark[ia] = fr
-            s = last_state[ia]
-            if s == 0 or 2 <= s < 126:
-                last_state[ia] = s + 2 if s == 0 else s + 1
+            t = _deferred(last_state[ia])
+            if t:
+                last_state[ia] = t
                 d += 1
             else:
                 touched[n] = ia
@@ -337,9 +349,9 @@ def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, m
         ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
         if mark[ib] < fr:
             mark[ib] = fr
-            s = last_state[ib]
-            if s == 0 or 2 <= s < 126:
-                last_state[ib] = s + 2 if s == 0 else s + 1
+            t = _deferred(last_state[ib])
+            if t:
+                last_state[ib] = t
                 d += 1
             else:
                 touched[n] = ib
@@ -348,9 +360,9 @@ def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, m
         ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
         if mark[ia] < fr:
             mark[ia] = fr
-            s = last_state[ia]
-            if s == 0 or 2 <= s < 126:
-                last_state[ia] = s + 2 if s == 0 else s + 1
+            t = _deferred(last_state[ia])
+            if t:
+                last_state[ia] = t
                 d += 1
             else:
                 touched[n] = ia
@@ -359,9 +371,9 @@ def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, m
         ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
         if mark[ib] < fr:
             mark[ib] = fr
-            s = last_state[ib]
-            if s == 0 or 2 <= s < 126:
-                last_state[ib] = s + 2 if s == 0 else s + 1
+            t = _deferred(last_state[ib])
+            if t:
+                last_state[ib] = t
                 d += 1
             else:
                 touched[n] = ib
@@ -409,37 +421,24 @@ def _sum_is_exact(b, p, recency, n_limit, forget_every_update):
 
 
 @nb.njit(**_JIT)
-def _flush_free(c, p, alpha_entry, beta_entry, alpha_exit, beta_exit, observations, log_odds,
-                recency, n_limit, eta, forget_every_update, lo_miss, lo_min):
-    """Apply ``p`` deferred free observations of a cell in the free state, exactly in order.
+def _flush_free(c, p, beta_entry, observations, log_odds, recency, n_limit, forget_every_update,
+                lo_miss, lo_min):
+    """Apply ``p`` deferred free observations of a cell in the free state, if a closed form
+    is exact; return whether it did (otherwise nothing is changed, see :func:`_replay_free`).
 
     Each of them is the update of SPEC 3 for ``s = o = free`` (``observations + 1``, a log-odds
-    miss, ``beta_entry + 1`` with recency's limit and forgetting). Closed forms are used where
-    they are exact: the clamped log-odds of ``p`` misses (a negative increment), and
-    ``beta_entry + p`` for an integer count that stays below the limit and below 2**24 (where
-    float32 sums of integers are exact); otherwise the steps are replayed one by one. Called
-    rarely (once per cell per run of up to 126 free observations), so the call overhead of
-    passing the arrays does not matter here.
+    miss, ``beta_entry + 1`` with recency's limit and forgetting). The closed forms: the clamped
+    log-odds of ``p`` misses (a negative increment), and ``beta_entry + p`` for an integer count
+    that stays below the limit and below 2**24 (where float32 sums of integers are exact).
     """
+    b = beta_entry[c]
+    if not _sum_is_exact(b, p, recency, n_limit, forget_every_update):
+        return False
     observations[c] += p
     # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
     log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
-    b = beta_entry[c]
-    if _sum_is_exact(b, p, recency, n_limit, forget_every_update):
-        beta_entry[c] = b + p
-        return
-    for _ in range(p):
-        bn = beta_entry[c] + 1.0
-        forget = recency and forget_every_update
-        if recency and bn > n_limit:
-            an = (alpha_entry[c] + 0.0) * n_limit / bn
-            bn = n_limit
-            forget = True
-            alpha_entry[c] = an
-        beta_entry[c] = bn
-        if forget:
-            alpha_exit[c] = 1.0 + (alpha_exit[c] - 1.0) * eta
-            beta_exit[c] = 1.0 + (beta_exit[c] - 1.0) * eta
+    beta_entry[c] = b + p
+    return True
 
 
 @nb.njit(**_JIT)
@@ -448,13 +447,13 @@ def _replay_free(cells, counts, m, order, ga, gb, gx, gy, alpha_entry, beta_entr
                  lo_miss, lo_min):
     """Apply ``counts[i]`` deferred free observations to each of the distinct ``cells[:m]``.
 
-    The very steps of :func:`_flush_free`, for cells whose runs have no exact closed form (at
-    recency's limit every step rescales ``alpha_entry`` and forgets the exit pair: a chain of
-    dependent float operations). One cell at a time, that chain is the cost (about 11 ns a
-    step here); :data:`_REPLAY_GROUP` cells in lock step overlap their chains (about 3.5 ns).
-    Cells are ordered by count (a counting sort) so that a group's runs are of similar length;
-    ``ga .. gy`` hold a group's four counters in the state's dtype, so every step rounds as the
-    one-cell update does.
+    The steps of SPEC 3 for a free observation of a free cell, one by one, for runs that have
+    no exact closed form (:func:`_flush_free`; at recency's limit every step rescales
+    ``alpha_entry`` and forgets the exit pair: a chain of dependent float operations). One cell
+    at a time, that chain is the cost (about 11 ns a step here); :data:`_REPLAY_GROUP` cells in
+    lock step overlap their chains (about 3.5 ns). Cells are ordered by count (a counting sort)
+    so that a group's runs are of similar length; ``ga .. gy`` hold a group's four counters in
+    the state's dtype, so every step rounds as the one-cell update does.
     """
     hist = np.zeros(128, np.int64)
     for i in range(m):
@@ -553,6 +552,9 @@ def integrate_prepared(
     gb = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
     gx = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
     gy = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
+    one_c = np.empty(1, np.int64)  # a single run replayed at once (before an event)
+    one_p = np.empty(1, np.int64)
+    one_o = np.empty(1, np.int64)
     sigma2 = sigma * sigma
     r2max = radius * radius
     res2 = resolution * resolution
@@ -618,11 +620,8 @@ def integrate_prepared(
                 # free seen with 125 pending (the walk deferred every other free-in-free
                 # observation): the run is full, apply the 126 now
                 last_state[c] = 0
-                if _sum_is_exact(beta_entry[c], 126.0, recency, n_limit, forget_every_update):
-                    _flush_free(c, 126, alpha_entry, beta_entry, alpha_exit, beta_exit,
-                                observations, log_odds, recency, n_limit, eta,
-                                forget_every_update, lo_miss, lo_min)
-                else:
+                if not _flush_free(c, 126, beta_entry, observations, log_odds, recency,
+                                   n_limit, forget_every_update, lo_miss, lo_min):
                     # no closed form (at recency's limit): replayed after this scan's loop,
                     # with the others (a cell is seen once per scan: the order is kept)
                     rc[nr] = c
@@ -630,9 +629,14 @@ def integrate_prepared(
                     nr += 1
                 continue
             if s >= 2:
-                _flush_free(c, s - 1, alpha_entry, beta_entry, alpha_exit, beta_exit,
-                            observations, log_odds, recency, n_limit, eta, forget_every_update,
-                            lo_miss, lo_min)
+                # the pending run goes first (an event, or an observation that was not deferred)
+                if not _flush_free(c, s - 1, beta_entry, observations, log_odds, recency,
+                                   n_limit, forget_every_update, lo_miss, lo_min):
+                    one_c[0] = c
+                    one_p[0] = s - 1
+                    _replay_free(one_c, one_p, 1, one_o, ga, gb, gx, gy, alpha_entry,
+                                 beta_entry, alpha_exit, beta_exit, observations, log_odds,
+                                 recency, n_limit, eta, forget_every_update, lo_miss, lo_min)
                 s = 0
                 last_state[c] = 0
             observations[c] += 1
