@@ -1,9 +1,9 @@
 """The build pipeline: logs and bags in, a saved map out (what ``imac build`` runs).
 
 Reads the inputs through :mod:`imac.io` (a batch ahead, in a thread, when it may use a second
-core), integrates them into an
-:class:`imac.IMacMap`, writes snapshots at given scan counts, checkpoints periodically and on
-Ctrl-C (:mod:`imac.checkpoint`), resumes from a checkpoint, and saves the (cropped) map.
+core), integrates them into an :class:`imac.IMacMap`, writes snapshots at given scan counts,
+checkpoints periodically and on Ctrl-C (:mod:`imac.checkpoint`), resumes from a checkpoint,
+and saves the (cropped) map.
 """
 
 from __future__ import annotations
