@@ -21,6 +21,11 @@ Method (see docs/EVALUATION.md):
    default: ``eval_alt`` in the report), and run the ablations (recency on/off x effective
    events on/off, without and with pose noise) on ``--ablate``.
 
+The held-out summary also gives the semi-static / door / dynamic ghost rates against the
+geometric truth and against the seen truth (``ghost_seen`` in the report; see
+:mod:`imac.evaluate`), and how many geometric ghosts are cells a perfect sensor saw in one state
+only (``ghost_unseen``); ghost rates do not depend on the class thresholds.
+
 Prints a summary and writes the JSON report to ``--out``. ``--cache DIR`` keeps each run's
 map (:meth:`imac.IMacMap.save`) and truths (:meth:`imac.sim.Truth.save`, both ``.npz``, no
 pickle; a truth is keyed by run, window and occupancy rule, so maps built with other settings
@@ -107,6 +112,12 @@ def _summary(e: dict[str, Any]) -> dict[str, Any]:
     out = {k: e.get(k) for k in keys}
     out["ghost"] = e["ghost_rates"]
     out["ghost_baseline"] = e["ghost_rates_baseline"]
+    out["ghost_cells"] = e.get("ghost_cells")
+    # against the truth's classes_seen ({} for a truth without it; imac.evaluate)
+    out["ghost_seen"] = e.get("ghost_rates_seen") or {}
+    out["ghost_baseline_seen"] = e.get("ghost_rates_baseline_seen") or {}
+    out["ghost_cells_seen"] = e.get("ghost_cells_seen") or {}
+    out["ghost_unseen"] = e.get("ghost_unseen") or {}
     out["class_f1_seen"] = e.get("class_f1_seen")
     out["class_f1"] = e.get("class_f1")
     out["surface_free_seen"] = e.get("surface_free_seen")
@@ -358,6 +369,28 @@ def _class_table(results: list[dict[str, Any]], names: list[str], key: str = "ev
     return "\n".join(lines)
 
 
+def _ghost_table(results: list[dict[str, Any]], key: str = "eval") -> str:
+    """Ghost rates against the geometric and the seen truth (they do not depend on the class
+    thresholds: the static map is the occupancy layer's)."""
+    lines = ["| run | class | ghost geometric (base) | cells | ghost seen truth (base) | cells "
+             "| geometric ghosts not seen (base) |", "|---|---|---|---|---|---|---|"]
+    for r in results:
+        j = r["job"]
+        e = r[key]["calibrated"]
+        for k in ("semi_static", "door", "dynamic"):
+            u = e.get("ghost_unseen", {}).get(k, {})
+            seen = (f"{_f(e['ghost_seen'].get(k), True)} "
+                    f"({_f(e['ghost_baseline_seen'].get(k), True)})" if e.get("ghost_seen")
+                    else "n/a")
+            lines.append(
+                f"| {j['preset']}:{j['seed']} | {k} | {_f(e['ghost'][k], True)} "
+                f"({_f(e['ghost_baseline'][k], True)}) | {(e.get('ghost_cells') or {}).get(k)} "
+                f"| {seen} | {e.get('ghost_cells_seen', {}).get(k, 'n/a')} | "
+                f"{u.get('imac', 'n/a')} of {u.get('imac_total', 'n/a')} "
+                f"({u.get('baseline', 'n/a')} of {u.get('baseline_total', 'n/a')}) |")
+    return "\n".join(lines)
+
+
 def _ablation_table(results: list[dict[str, Any]]) -> str:
     lines = ["| pose noise | recency | eff. events | static F1 tol | ghost dyn (base) | "
              "ghost semi (base) | ghost door (base) | macro-F1 seen | macro-F1 |",
@@ -456,11 +489,14 @@ def main() -> None:
         f"train {score:.4f}",
         "train:\n" + _table(report["train"], list(REFERENCE)),
         "held out:\n" + _table(report["test"], names),
-        "held out, per class F1 (seen truth):\n" + _class_table(report["test"], short)]
+        "held out, per class F1 (seen truth):\n" + _class_table(report["test"], short),
+        "held out, ghost rates (geometric and seen truth):\n" + _ghost_table(report["test"])]
     if alt:
         parts += [f"held out, {alt} truth:\n" + _table(report["test"], names, "eval_alt"),
                   f"held out, per class F1 ({alt} seen truth):\n"
-                  + _class_table(report["test"], short, "eval_alt")]
+                  + _class_table(report["test"], short, "eval_alt"),
+                  f"held out, ghost rates ({alt} truth):\n"
+                  + _ghost_table(report["test"], "eval_alt")]
     if report["ablations"]:
         parts.append("ablations (calibrated thresholds):\n"
                      + _ablation_table(report["ablations"]))

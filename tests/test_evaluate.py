@@ -119,3 +119,105 @@ def test_seen_truth_scores() -> None:
     assert res.n_class_cells_seen["dynamic"] == 0
     assert "seen truth" in res.format_table()
     assert json.loads(res.to_json())["macro_f1_seen"] == 1.0
+
+
+def _slot_truth() -> tuple[Truth, np.ndarray]:
+    """Slot / dynamic / door cells in known seen states; returns the truth and a static map.
+
+    Semi-static (class 4), one row each of 10 cells, all observed >= 1 time unless said:
+    row 2 seen changing, marked occupied (a seen ghost); row 4 seen changing, not marked;
+    row 6 only ever seen full (seen truth: static occupied), marked (a geometric ghost only);
+    row 8 never hit (seen truth: static free), not marked; row 10 seen changing and marked but
+    never observed by the map; row 12 seen changing and marked but not observable.
+    Dynamic (class 3): row 14 seen entered twice, 4 of 10 marked; row 16 entered once (seen
+    free), all marked. Door (class 5): row 18 seen changing, 1 marked.
+    """
+    shape = (20, 10)
+    cls = np.ones(shape, np.uint8)
+    cls[2:13:2] = 4
+    cls[14:17:2] = 3
+    cls[18] = 5
+    hits = np.zeros(shape, np.int64)
+    ent = np.zeros(shape, np.int64)
+    hits[[2, 4, 6, 10, 12, 14, 16, 18]] = 40
+    ent[[2, 4, 10, 12, 18]] = 1  # seen to change (entered once; exits below)
+    ent[14], ent[16] = 2, 1
+    exi = ent.copy()
+    from imac.sim.truth import seen_classes
+
+    seen = seen_classes(cls, ent, exi, hits)
+    obs = np.ones(shape, bool)
+    obs[12] = False
+    t = Truth((0, 0), 0.05, cls, np.zeros(shape, np.float32), np.zeros(shape, bool), obs,
+              np.full(shape, 500), 1, hits, ent, exi, seen)
+    static = np.zeros(shape, np.int8)
+    static[[2, 6, 10, 12, 16]] = 100
+    static[14, :4] = 100
+    static[18, 0] = 100
+    return t, static
+
+
+def _layers(t: Truth, static: np.ndarray, baseline: np.ndarray | None = None):
+    obs = np.full(t.shape, 500)
+    obs[10] = 0  # row 10: never observed by the map
+    return evaluate_layers(t, static_map=static,
+                           baseline_map=static if baseline is None else baseline,
+                           classes=t.classes.copy(), occupancy=np.full(t.shape, np.nan),
+                           observations=obs)
+
+
+def test_seen_ghosts_count_only_cells_a_sensor_saw_change() -> None:
+    t, static = _slot_truth()
+    assert (t.classes_seen[6] == 2).all() and (t.classes_seen[8] == 1).all()
+    assert (t.classes_seen[16] == 1).all() and (t.classes_seen[14] == 3).all()
+    base = np.zeros(t.shape, np.int8)
+    base[[4, 6, 8]] = 100
+    res = _layers(t, static, base)
+    # geometric (unchanged meaning): rows 2, 4, 6, 8 (10 not observed, 12 not observable)
+    assert res.ghost_cells == {"dynamic": 20, "semi_static": 40, "door": 10}
+    assert res.ghost_rates["semi_static"] == 20 / 40
+    assert res.ghost_rates_baseline["semi_static"] == 30 / 40
+    # seen: rows 2 and 4 only; the full-only row 6 is not a ghost, the unhit row 8 not a slot
+    assert res.ghost_cells_seen == {"dynamic": 10, "semi_static": 20, "door": 10}
+    assert res.ghost_rates_seen["semi_static"] == 10 / 20
+    assert res.ghost_rates_baseline_seen["semi_static"] == 10 / 20
+    assert res.ghost_rates_seen["dynamic"] == 4 / 10
+    assert res.ghost_rates["dynamic"] == 14 / 20
+    assert res.ghost_rates_seen["door"] == res.ghost_rates["door"] == 1 / 10
+    assert res.ghost_rates_baseline_seen["dynamic"] == 0.0
+    u = res.ghost_unseen
+    assert u["semi_static"] == {"imac": 10, "imac_total": 20, "baseline": 20,
+                                "baseline_total": 30}
+    assert u["dynamic"] == {"imac": 10, "imac_total": 14, "baseline": 0, "baseline_total": 0}
+    assert u["door"]["imac"] == 0 and u["door"]["imac_total"] == 1
+    d = json.loads(res.to_json())
+    assert d["ghost_rates_seen"]["semi_static"] == 0.5
+    assert d["ghost_unseen"]["semi_static"]["imac"] == 10
+    assert d["ghost_rates"]["semi_static"] == 0.5 and d["ghost_cells"]["semi_static"] == 40
+    table = res.format_table()
+    assert "ghost rate semi_static (seen)" in table and "unseen ghosts 10 of 20" in table
+
+
+def test_seen_ghost_marking_a_full_only_slot_does_not_count() -> None:
+    t, static = _slot_truth()
+    static[2] = 0
+    a = _layers(t, static)
+    static[6] = 0  # row 6 was only ever seen full: the seen rate does not move
+    b = _layers(t, static)
+    assert a.ghost_rates_seen == b.ghost_rates_seen
+    assert a.ghost_rates_seen["semi_static"] == 0.0
+    assert a.ghost_rates["semi_static"] > b.ghost_rates["semi_static"] == 0.0
+    static[4, :5] = 100  # a seen slot marked: it counts
+    c = _layers(t, static)
+    assert c.ghost_rates_seen["semi_static"] == 5 / 20
+    assert c.ghost_rates["semi_static"] == 5 / 40
+
+
+def test_seen_ghosts_without_classes_seen_are_empty() -> None:
+    t, static = _slot_truth()
+    t.classes_seen = None
+    res = _layers(t, static)
+    assert res.ghost_rates_seen == {} and res.ghost_cells_seen == {} and res.ghost_unseen == {}
+    assert res.ghost_rates["semi_static"] == 0.5  # the geometric rates are unchanged
+    assert "(seen)" not in res.format_table()
+    json.dumps(res.to_dict())

@@ -11,6 +11,15 @@ Metrics (see docs/EVALUATION.md):
 - ghost rates: the fraction of observable, observed (>= 1 observation) truth-dynamic /
   semi-static / door cells that the static map marks occupied, for iMac and for the baseline
   log-odds grid (``baseline_map``);
+- seen ghost rates (``ghost_rates_seen``, ``ghost_rates_baseline_seen``, ``ghost_cells_seen``):
+  the same, on the cells the truth's ``classes_seen`` gives that class (a slot or door cell a
+  perfect sensor saw change at least once, a dynamic cell it saw entered twice); a slot only
+  ever seen full is static occupied there, not a ghost. The geometric rates stay the headline.
+  ``ghost_unseen`` (a diagnostic): per class, the geometric ghost cells (iMac ``imac_total``,
+  baseline ``baseline_total``) and how many of them are not of that class in the seen truth
+  (``imac``, ``baseline``: cells no sensor could tell from a wall or from free space). A truth
+  without ``classes_seen`` (files of the first session) leaves these three fields and
+  ``ghost_unseen`` empty (``{}``), as it leaves ``class_f1_seen``;
 - class confusion (truth 1..5 vs the map's ``classes``) on observable cells with at least
   ``min_observations`` (100) observations, per-class F1 and their mean (macro-F1); also
   ``macro_f1_visible``: the same without dynamic / semi-static / door cells whose occupied
@@ -42,6 +51,9 @@ from .classes import CLASS_NAMES, ClassThresholds, classify
 __all__ = ["EvaluationResult", "align_to_truth", "evaluate", "evaluate_layers"]
 
 TRUTH_CLASSES = (1, 2, 3, 4, 5)
+#: the ghost-rate keys and the truth class code each one selects
+GHOST_CODES = (("dynamic", 3), ("semi_static", 4), ("door", 5))
+GHOST_KEYS = tuple(k for k, _ in GHOST_CODES)
 
 
 @dataclass
@@ -71,6 +83,10 @@ class EvaluationResult:
     macro_f1_seen: float = float("nan")
     n_class_cells_seen: dict[str, int] = field(default_factory=dict)
     surface_free_seen: dict[str, int] = field(default_factory=dict)
+    ghost_rates_seen: dict[str, float] = field(default_factory=dict)
+    ghost_rates_baseline_seen: dict[str, float] = field(default_factory=dict)
+    ghost_cells_seen: dict[str, int] = field(default_factory=dict)
+    ghost_unseen: dict[str, dict[str, int]] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -95,10 +111,20 @@ class EvaluationResult:
         row("static precision (1-cell tol)", self.static_precision_tol)
         row("static recall (1-cell tol)", self.static_recall_tol)
         row("static F1 (1-cell tol)", self.static_f1_tol)
-        for k in ("dynamic", "semi_static", "door"):
+        for k in GHOST_KEYS:
             lines.append(f"{'ghost rate ' + k:<30}  {_pct(self.ghost_rates[k])}  "
                          f"(baseline {_pct(self.ghost_rates_baseline[k])}, "
                          f"{self.ghost_cells[k]} cells)")
+        for k in GHOST_KEYS:
+            if k not in self.ghost_rates_seen:
+                continue
+            u = self.ghost_unseen.get(k, {})
+            lines.append(f"{'ghost rate ' + k + ' (seen)':<30}  "
+                         f"{_pct(self.ghost_rates_seen[k])}  "
+                         f"(baseline {_pct(self.ghost_rates_baseline_seen[k])}, "
+                         f"{self.ghost_cells_seen[k]} cells; unseen ghosts "
+                         f"{u.get('imac', 0)} of {u.get('imac_total', 0)}, baseline "
+                         f"{u.get('baseline', 0)} of {u.get('baseline_total', 0)})")
         for k, v in self.class_f1.items():
             row(f"F1 {k}", v)
         row("macro-F1 (classes 1-5)", self.macro_f1)
@@ -190,6 +216,22 @@ def class_scores(truth_cls: np.ndarray, pred: np.ndarray
     return conf.tolist(), f1s, float(np.mean(vals)) if vals else float("nan")
 
 
+def _ghosts(seen: np.ndarray, truth_cls: np.ndarray, pred: np.ndarray, base: np.ndarray
+            ) -> tuple[dict[str, float], dict[str, float], dict[str, int]]:
+    """Ghost rates of ``pred`` and ``base`` (static occupied masks) and the cell counts, on
+    the ``seen`` cells of each ghost class of ``truth_cls``."""
+    rates: dict[str, float] = {}
+    rates_b: dict[str, float] = {}
+    cells: dict[str, int] = {}
+    for key, code in GHOST_CODES:
+        sel = seen & (truth_cls == code)
+        n = int(sel.sum())
+        cells[key] = n
+        rates[key] = _ratio(int((sel & pred).sum()), n)
+        rates_b[key] = _ratio(int((sel & base).sum()), n)
+    return rates, rates_b, cells
+
+
 def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray, *,
                     classes: np.ndarray, occupancy: np.ndarray, observations: np.ndarray,
                     min_observations: int = 100) -> EvaluationResult:
@@ -206,15 +248,20 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
     p_tol = _ratio(int((pred_obs & _dilate(true_occ)).sum()), int(pred_obs.sum()))
     r_tol = _ratio(int((true_obs & _dilate(pred)).sum()), int(true_obs.sum()))
     seen = obs_ok & (observations >= 1)
-    ghosts: dict[str, float] = {}
-    ghosts_b: dict[str, float] = {}
-    n_ghost: dict[str, int] = {}
-    for key, code in (("dynamic", 3), ("semi_static", 4), ("door", 5)):
-        sel = seen & (tcls == code)
-        n = int(sel.sum())
-        n_ghost[key] = n
-        ghosts[key] = _ratio(int((sel & pred).sum()), n)
-        ghosts_b[key] = _ratio(int((sel & (baseline_map == 100)).sum()), n)
+    ghosts, ghosts_b, n_ghost = _ghosts(seen, tcls, pred, baseline_map == 100)
+    cs = getattr(truth, "classes_seen", None)
+    ghosts_s: dict[str, float] = {}
+    ghosts_bs: dict[str, float] = {}
+    n_ghost_s: dict[str, int] = {}
+    unseen: dict[str, dict[str, int]] = {}
+    if cs is not None:
+        ghosts_s, ghosts_bs, n_ghost_s = _ghosts(seen, cs, pred, baseline_map == 100)
+        for key, code in GHOST_CODES:
+            geo, not_seen = seen & (tcls == code), seen & (tcls == code) & (cs != code)
+            unseen[key] = {"imac": int((not_seen & pred).sum()),
+                           "imac_total": int((geo & pred).sum()),
+                           "baseline": int((not_seen & (baseline_map == 100)).sum()),
+                           "baseline_total": int((geo & (baseline_map == 100)).sum())}
     gated = obs_ok & (observations >= min_observations) & (tcls >= 1) & (tcls <= 5)
     conf, f1s, macro = class_scores(tcls[gated], classes[gated])
     hp = getattr(truth, "hits_possible", None)
@@ -224,7 +271,6 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
         _, f1v, macro_v = class_scores(tcls[vis], classes[vis])
     else:
         f1v, macro_v = f1s, macro
-    cs = getattr(truth, "classes_seen", None)
     if cs is not None:
         conf_s, f1_s, macro_s = class_scores(cs[gated], classes[gated])
         n_s = {CLASS_NAMES[c]: int((cs[gated] == c).sum()) for c in TRUTH_CLASSES}
@@ -246,7 +292,8 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
         n_observable=int(obs_ok.sum()), n_class_cells=int(gated.sum()),
         n_occupancy_cells=int(occ_ok.sum()), class_f1_visible=f1v, macro_f1_visible=macro_v,
         confusion_seen=conf_s, class_f1_seen=f1_s, macro_f1_seen=macro_s,
-        n_class_cells_seen=n_s, surface_free_seen=surf)
+        n_class_cells_seen=n_s, surface_free_seen=surf, ghost_rates_seen=ghosts_s,
+        ghost_rates_baseline_seen=ghosts_bs, ghost_cells_seen=n_ghost_s, ghost_unseen=unseen)
 
 
 def evaluate(imac_map: Any, truth: Any, thresholds: ClassThresholds | None = None
