@@ -15,7 +15,12 @@ Method (see docs/EVALUATION.md):
    stationary occupancy ``le / (le + lx)`` is replaced by its bin between consecutive grid
    values (a comparison with any grid value depends only on the bin), so each candidate is
    scored on a few thousand bins instead of every cell; the winner is re-scored with
-   :func:`imac.classes.classify` on the cells as a check.
+   :func:`imac.classes.classify` on the cells as a check. Only grid points that classify
+   every Table I archetype (:mod:`imac.sim.archetypes`: a floor, a wall, a coin-flip noise
+   cell, a person pausing 1 or 3 scans, a pallet, a door; each at 1,500 and 6,000
+   observations) as Table I does are candidates (since session 4; ``--no-archetypes`` searches
+   them all, as sessions 1-3 did), so that the optimum cannot learn a quirk of the simulator
+   that contradicts the table.
 3. Evaluate the best thresholds (and the earlier defaults, for comparison) on held-out runs
    (``--test``), also against a truth with the other rule (``--compare-truth``, ``centre`` by
    default: ``eval_alt`` in the report), and run the ablations (recency on/off x effective
@@ -31,12 +36,23 @@ map (:meth:`imac.IMacMap.save`) and truths (:meth:`imac.sim.Truth.save`, both ``
 pickle; a truth is keyed by run, window and occupancy rule, so maps built with other settings
 share it) so that a second calibration on the same runs skips simulation and mapping.
 The maps are ``MapConfig()``'s (effective events off) unless ``--map`` says otherwise.
-Example (the ``robust`` preset's run of docs/EVALUATION.md, "Overlap truth (session 3)")::
+The presets' thresholds since session 4 (docs/EVALUATION.md, "Table I archetypes (session
+4)"), the ``robust`` preset's and ``MapConfig()``'s::
+
+    python benchmarks/calibrate_classes.py \
+        --train demo:0,demo:1,warehouse:1,warehouse_b:1,warehouse_busy:1 \
+        --test demo:2,demo:3,warehouse_b:0,warehouse_busy:0 --ablate '' \
+        --scans 100000 --beams 271 --workers 1 --compare-truth '' --cache calib100k \
+        --map '{"effective_events": true}' --door-grid 1.0 --out calib_robust.json
+    python benchmarks/calibrate_classes.py ... (the same without --map and --door-grid) \
+        --out calib_default.json
+
+Session 3's run (15k scans, every grid point, ablations with pose noise)::
 
     python benchmarks/calibrate_classes.py \
         --train demo:0,demo:1,warehouse:1,warehouse_b:1,warehouse_busy:1 \
         --test demo:2,demo:3,warehouse_b:0,warehouse_busy:0 --ablate demo:2 \
-        --scans 15000 --beams 271 --pose-noise 0.03 0.005 --workers 1 \
+        --scans 15000 --beams 271 --pose-noise 0.03 0.005 --workers 1 --no-archetypes \
         --cache calib_cache --map '{"effective_events": true}' --out calib_robust.json
 """
 
@@ -57,6 +73,7 @@ from imac import IMacMap, MapConfig
 from imac.classes import ClassThresholds, classify, table_one
 from imac.evaluate import align_to_truth, class_scores, evaluate
 from imac.sim import Truth, simulate, truth_for_window
+from imac.sim.archetypes import archetype_counters
 
 GRID: dict[str, list[float]] = {
     "entry_static_free": [0.0, 1e-4, 3e-4, 5e-4, 1e-3, 2e-3, 5e-3],
@@ -64,10 +81,12 @@ GRID: dict[str, list[float]] = {
     # 0.8, 0.9, 1.0 (and 0.6 for "-> 0") added in session 3: under the overlap truth both
     # presets' optima sat on the grid's edge (exit_low = exit_static_occupied = 0.45, then
     # 0.8); lambda_exit <= 1 (exits never outnumber occupied observations), so 1.0 closes it
-    "exit_low": [0.01, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.35, 0.45, 0.6, 0.8, 0.9,
-                 1.0],
+    # 0.25 and 0.3 added in session 4: the Table I archetypes (imac.sim.archetypes) need
+    # exit_low <= 1/3 (a person standing 3 scans leaves quickly) and the grid jumped 0.2 -> 0.35
+    "exit_low": [0.01, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.35, 0.45, 0.6,
+                 0.8, 0.9, 1.0],
     "exit_static_occupied": [1e-3, 3e-3, 1e-2, 3e-2, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2,
-                             0.35, 0.45, 0.6, 0.8, 0.9, 1.0],
+                             0.25, 0.3, 0.35, 0.45, 0.6, 0.8, 0.9, 1.0],
     "min_events": [1.0, 2.0, 3.0, 5.0],
     # door rule (stationary occupancy of Table I's semi-static cells); 1.0 = off (Table I)
     "door_occupancy": [0.5, 0.6, 0.65, 0.68, 0.7, 0.72, 0.75, 0.8, 0.85, 1.0],
@@ -93,6 +112,14 @@ REFERENCE: dict[str, dict[str, float]] = {
     "default, centre-truth calibration": {"entry_static_free": 0.0, "entry_high": 0.3,
                                           "exit_low": 0.35, "exit_static_occupied": 0.35,
                                           "min_events": 2.0, "door_occupancy": 0.68},
+    # session 3's calibrations (overlap truth, every grid point; they misclassify the Table I
+    # archetypes: imac.sim.archetypes)
+    "robust, session 3": {"entry_static_free": 0.0, "entry_high": 0.3, "exit_low": 0.45,
+                          "exit_static_occupied": 0.45, "min_events": 2.0,
+                          "door_occupancy": 1.0},
+    "default, session 3": {"entry_static_free": 0.0, "entry_high": 0.3, "exit_low": 0.9,
+                           "exit_static_occupied": 0.8, "min_events": 2.0,
+                           "door_occupancy": 0.68},
 }
 
 _COUNTERS = ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit")
@@ -310,9 +337,24 @@ def _macro(counts: np.ndarray, pred: np.ndarray) -> float:
     return float(np.mean(f1)) if f1 else float("nan")
 
 
-def search(train: list[dict[str, np.ndarray]], min_obs: int, truth_key: str
+def _archetype_ok(arche: tuple[dict[str, np.ndarray], np.ndarray, np.ndarray] | None,
+                  p: dict[str, float], min_obs: int) -> bool:
+    """Whether thresholds ``p`` classify every Table I archetype as Table I does."""
+    if arche is None:
+        return True
+    counters, obs, expected = arche
+    th = ClassThresholds(**p, min_observations=min_obs)
+    got = classify(*(counters[k] for k in _COUNTERS), obs, th)
+    return bool(expected[np.arange(got.size), got].all())
+
+
+def search(train: list[dict[str, np.ndarray]], min_obs: int, truth_key: str,
+           archetypes: tuple[dict[str, np.ndarray], np.ndarray, np.ndarray] | None = None
            ) -> tuple[dict[str, float], float, int]:
-    """The grid point with the best mean macro-F1 over the training arrays."""
+    """The grid point with the best mean macro-F1 over the training arrays; with
+    ``archetypes`` (``(counters, observations, expected)``, :mod:`imac.sim.archetypes`) only
+    among the grid points that classify every archetype as Table I does. Returns the best
+    thresholds, their score and the number of candidates scored."""
     binned = [_bins(a, min_obs, truth_key) for a in train]
     best: tuple[float, dict[str, float]] = (-1.0, {})
     n = 0
@@ -323,11 +365,15 @@ def search(train: list[dict[str, np.ndarray]], min_obs: int, truth_key: str
             continue
         base = [_classify_bins(u, p) for u, _ in binned]
         for door in GRID["door_occupancy"]:
+            if not _archetype_ok(archetypes, {**p, "door_occupancy": door}, min_obs):
+                continue
             n += 1
             s = float(np.mean([_macro(c, _door_bins(u, b, door))
                                for (u, c), b in zip(binned, base, strict=True)]))
             if s > best[0]:
                 best = (s, {**p, "door_occupancy": door})
+    if not best[1]:
+        raise RuntimeError("no grid point classifies every Table I archetype as Table I does")
     # check the binned score against classify on the cells
     th = ClassThresholds(**best[1], min_observations=min_obs)
     direct = np.mean([class_scores(a[truth_key], classify(
@@ -435,6 +481,9 @@ def main() -> None:
     ap.add_argument("--compare-truth", choices=("", "overlap", "centre"), default="centre",
                     help="also score the held-out runs against a truth with this rule "
                          "('' for none)")
+    ap.add_argument("--no-archetypes", action="store_true",
+                    help="search every grid point (sessions 1-3), not only those that "
+                         "classify the Table I archetypes (imac.sim.archetypes) as Table I does")
     ap.add_argument("--out", default="")
     args = ap.parse_args()
     if args.door_grid:
@@ -453,7 +502,13 @@ def main() -> None:
                            thresholds=dict(REFERENCE)) for p, s in _parse(args.train)]
         train = list(pool.map(run, train_jobs))
         min_obs = MapConfig().min_observations
-        best, score, n_cand = search([t["arrays"] for t in train], min_obs, args.objective)
+        arche = None
+        if not args.no_archetypes:
+            counters, a_obs, a_exp, _ = archetype_counters(
+                MapConfig(resolution=args.resolution, max_range=15.0, **map_over))
+            arche = (counters, a_obs, a_exp)
+        best, score, n_cand = search([t["arrays"] for t in train], min_obs, args.objective,
+                                     arche)
         report: dict[str, Any] = {
             "args": vars(args), "grid": GRID, "n_candidates": n_cand,
             "objective": args.objective, "best_thresholds": best, "train_macro_f1": score,
@@ -483,7 +538,7 @@ def main() -> None:
         with open(args.out, "w", encoding="utf-8") as f:
             f.write(json.dumps(report, indent=1, sort_keys=True))
     names = [*REFERENCE, "calibrated"]
-    short = [n for n in names if "centre-truth" in n] + ["calibrated"]
+    short = [n for n in names if "session 3" in n] + ["calibrated"]
     parts = [
         f"objective {args.objective}, truth {args.truth}, {n_cand} candidates, best {best}, "
         f"train {score:.4f}",

@@ -107,15 +107,16 @@ class MapConfig:
     last_state_prior: float = 0.8
     activity_power_of_two: bool = False
     # calibrated on simulated truth (the overlap rule) for these defaults (no effective
-    # events) over all five scenario families (docs/EVALUATION.md, "Overlap truth (session
-    # 3)"); the robust preset has its own (ROBUST below)
+    # events) over all five scenario families at 100k scans, among the thresholds that
+    # classify Table I's archetypes as Table I does (imac.sim.archetypes; docs/EVALUATION.md,
+    # "Table I archetypes (session 4)"); the robust preset has its own (ROBUST below)
     entry_static_free: float = 0.0
-    entry_high: float = 0.3
-    exit_low: float = 0.9
-    exit_static_occupied: float = 0.8
+    entry_high: float = 0.35
+    exit_low: float = 0.3
+    exit_static_occupied: float = 0.3
     min_events: float = 2.0
     # the door rule: chosen by the same calibration (off for the robust preset)
-    door_occupancy: float = 0.68
+    door_occupancy: float = 0.7
     log_odds_hit: float = 0.85
     log_odds_miss: float = -0.4
     log_odds_min: float = -2.0
@@ -203,10 +204,10 @@ class MapConfig:
     @classmethod
     def robust(cls, **overrides: Any) -> MapConfig:
         """The defaults plus exits-only effective events and the class thresholds calibrated
-        on maps built with them against the overlap-rule truth (docs/EVALUATION.md, "Overlap
-        truth (session 3)"): keeps flickering wall faces in the static map (held-out static F1
-        with one-cell tolerance at 15k scans 0.835-0.962 -> 0.970-0.986; 0.46 -> 0.85 under
-        3 cm pose noise).
+        on maps built with them against the overlap-rule truth, among those that honour
+        Table I's archetypes (docs/EVALUATION.md, "Table I archetypes (session 4)"): keeps
+        flickering wall faces in the static map (held-out static F1 with one-cell tolerance
+        at 15k scans 0.835-0.962 -> 0.970-0.986; 0.46 -> 0.85 under 3 cm pose noise).
         """
         base: dict[str, Any] = dict(ROBUST)
         base.update(overrides)
@@ -259,15 +260,16 @@ class MapConfig:
 PRESETS = ("default", "basic", "paper", "robust")
 
 #: the ``robust`` preset's changes to the defaults: exits-only effective events and the class
-#: thresholds calibrated on maps built with them against the overlap-rule truth
-#: (docs/EVALUATION.md, "Overlap truth (session 3)")
+#: thresholds calibrated on maps built with them against the overlap-rule truth at 100k
+#: scans, among those that honour Table I's archetypes, the door rule off (it turns mostly
+#: full pallet slots into doors; docs/EVALUATION.md, "Table I archetypes (session 4)")
 ROBUST: dict[str, Any] = {
     "effective_events": True,
     "effective_exits_only": True,
     "entry_static_free": 0.0,
     "entry_high": 0.3,
-    "exit_low": 0.45,
-    "exit_static_occupied": 0.45,
+    "exit_low": 0.2,
+    "exit_static_occupied": 0.2,
     "min_events": 2.0,
     "door_occupancy": 1.0,
 }

@@ -7,7 +7,8 @@ Example:
 
 See :mod:`imac.sim.presets` (presets, :func:`simulate`), :mod:`imac.sim.world` (geometry and
 schedules), :mod:`imac.sim.laser` (ray casting), :mod:`imac.sim.truth` (per-cell truth from
-geometry) and :mod:`imac.sim.carmen_writer` (CARMEN ``ROBOTLASER1`` logs).
+geometry), :mod:`imac.sim.carmen_writer` (CARMEN ``ROBOTLASER1`` logs) and
+:mod:`imac.sim.archetypes` (Table I's textbook cells as one-cell observation patterns).
 """
 
 from __future__ import annotations
