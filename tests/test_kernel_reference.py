@@ -240,6 +240,19 @@ def test_deferred_free_observations_match_reference(name: str) -> None:
     assert set(np.unique(m.state.last_state)) <= {-1, 0, 1}
 
 
+def test_deferral_table_is_the_rule() -> None:
+    """kernel._deferred (a table over the byte of last_state) against the rule it encodes:
+    free (0) -> 2, 2..125 pending -> one more, anything else (unknown -1, occupied 1, a full
+    run 126) not deferred (0)."""
+    from imac.kernel import _deferred
+
+    def rule(s: int) -> int:
+        return 2 if s == 0 else (s + 1 if 2 <= s < 126 else 0)
+
+    for s in range(-128, 128):
+        assert int(_deferred(np.int8(s))) == rule(s), s
+
+
 def test_exact_corner_ties_step_in_y_first() -> None:
     """At an exact corner the y step comes first, as in Amanatides and Woo's pseudo-code and
     OctoMap's computeRayKeys (``if tMax[0] < tMax[1]: x else: y``)."""

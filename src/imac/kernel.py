@@ -280,16 +280,19 @@ def _observe_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touch
     return n
 
 
+#: :func:`_deferred` as a table over the byte of ``last_state`` (-1 is 255): one load instead
+#: of a chain of data-dependent branches, 1.06-1.08x on the integration (fourth session)
+_DEFERRED = np.zeros(256, np.int8)
+_DEFERRED[0] = 2
+_DEFERRED[2:126] = np.arange(3, 127)
+
+
 @nb.njit(inline="always")
 def _deferred(s):
     """``last_state`` after one more deferred free observation of a cell whose ``last_state``
     is ``s`` (free: 0, or 2..125 with pending ones), or 0 where it cannot be deferred (unknown,
     occupied, or a full run of 126 that must be applied first)."""
-    if s == 0:
-        return 2
-    if 2 <= s < 126:
-        return s + 1
-    return 0
+    return _DEFERRED[np.uint8(s)]
 
 
 @nb.njit(**_JIT)
