@@ -325,7 +325,8 @@ def test_corridor_person_is_dynamic_and_not_static(config):
 def test_box_moving_between_two_places_is_semi_static(config):
     """Measured: the box faces at A and B (seen in both states 800 scans each) have static
     occupancy ~0.5 (SPEC 6: neither static free nor occupied), are never in static_map, and
-    30 of 35 are class 4 (the other 5 class 1: edge cells barely hit)."""
+    29-30 of 35 are class 4 (the rest class 1, edge cells barely hit, and one dynamic in the
+    basic model; session-4 thresholds)."""
     m = build("box", config)
     walls = scene_box()[1]
     sm = m.layer("static_map")
@@ -354,15 +355,17 @@ def test_door_rates(config):
     assert np.all(le > 0.3)
     assert np.all(lx < 0.15)  # measured 0.028-0.096
     assert (m.layer("static_map")[leaf] == 100).all()
-    # Table I's door row (exit low, entry high) is not what the thresholds give: measured
-    # class 2 (static occupied) on every leaf face cell; assert only that it is not a mover
+    # a flickering surface as much as a door (imac.sim.archetypes leaves it out): measured
+    # class 2 (static occupied) on every leaf face cell with robust, 14 of 18 door-like (5)
+    # and 4 static occupied with MapConfig() / paper; assert only that it is not a mover
     assert classes_of(m, leaf)[[DYNAMIC, NOISE, STATIC_FREE]].sum() == 0
 
 
 @pytest.mark.parametrize("config", ["default", "paper"])
 def test_door_open_longer_is_door_like_with_door_rule(config):
     """Shut 50 of every 60 scans: both rates low, stationary occupancy 0.82 >= door_occupancy
-    0.68 -> class 5 (measured 16 of 18 face cells) and out of static_map (0.54 < 0.6)."""
+    (0.7 since session 4) -> class 5 (measured 16 of 18 face cells) and out of static_map
+    (0.54 < 0.6)."""
     m = build("door_long_open", config)
     walls = scene_door(60, 10)[1]
     leaf = face(m, DOOR_POSE, walls, LEAF)
@@ -373,7 +376,8 @@ def test_door_open_longer_is_door_like_with_door_rule(config):
 @pytest.mark.parametrize("config", list(CONFIGS))
 def test_flicker_fence_rates_and_static_map(config):
     """A fence there with probability 0.5 per scan: both rates ~0.5, static occupancy ~0.5, so
-    not in static_map; the robust preset calls it sensor noise (measured 80 of 80 cells)."""
+    not in static_map; every preset calls it sensor noise (measured 80 of 80 cells; before
+    session 4 MapConfig() and paper called it static occupied)."""
     m = build("flicker", config)
     walls = scene_flicker()[1]
     cells = face(m, FENCE_POSE, walls, FENCE)
@@ -381,8 +385,7 @@ def test_flicker_fence_rates_and_static_map(config):
     le, lx = m.layer("lambda_entry")[cells], m.layer("lambda_exit")[cells]
     assert np.all((le > 0.4) & (le < 0.6) & (lx > 0.4) & (lx < 0.6))
     assert (m.layer("static_map")[cells] == 0).all()
-    if config == "robust":
-        assert classes_of(m, cells)[NOISE] / cells.sum() >= 0.9
+    assert classes_of(m, cells)[NOISE] / cells.sum() >= 0.9
 
 
 def _aligned(maps, name):

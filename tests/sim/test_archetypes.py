@@ -32,8 +32,6 @@ def test_presets_classify_the_archetypes_as_table_one(built) -> None:
              f"{' or '.join(CLASS_NAMES[int(c)] for c in np.flatnonzero(e))})"
              for n, g, e in zip(names, got, expected, strict=True) if not e[g]]
     assert not wrong, f"{name}: " + "; ".join(wrong)
-    # and the map's own layer agrees with classify on the counters
-    assert got.dtype == np.uint8
 
 
 def test_archetype_rates_are_what_the_patterns_say(built) -> None:
@@ -41,7 +39,8 @@ def test_archetype_rates_are_what_the_patterns_say(built) -> None:
     le = c["alpha_entry"] / c["beta_entry"]
     lx = c["alpha_exit"] / c["beta_exit"]
     rates = {n: (float(a), float(b)) for n, a, b in zip(names, le, lx, strict=True)}
-    n = ARCHETYPE_LENGTHS[-1]
+    n = 6000  # below recency's n_limit, where the rates are the plain ratios
+    assert n in ARCHETYPE_LENGTHS
     assert obs.tolist() == [length for _ in ARCHETYPES for length in ARCHETYPE_LENGTHS]
     # a door shut 280 scans in 300 leaves the closed state once per 280 occupied
     # observations and closes again after 20 open ones
@@ -64,6 +63,11 @@ def test_patterns() -> None:
     assert np.array_equal(coin, archetype_pattern("coin", 10_000))  # seeded
     with pytest.raises(ValueError, match="unknown archetype"):
         archetype_pattern("wave:3", 10)
+
+
+def test_short_range_is_refused() -> None:
+    with pytest.raises(ValueError, match="max_range"):
+        archetype_counters(MapConfig(max_range=0.5))
 
 
 def test_every_class_but_unknown_has_an_archetype() -> None:

@@ -3,10 +3,11 @@
 The class thresholds are calibrated on simulated warehouses (``benchmarks/calibrate_classes.py``),
 and a calibration on one simulator can learn its quirks: in session 3 the optimum called any
 cell with a revealed occupied state "low exit", so that a cell observed occupied half the time
-at random came out *static occupied* and a door shut 37 scans in 40 *static occupied* as well.
-These archetypes pin Table I's textbook cases down independently of any simulator, as
-patterns of free / occupied observations of a single cell, each at two log lengths (a class
-must not change because the log got longer):
+at random came out *static occupied*, and a person pausing 3 scans in 30 *semi-static* once
+the log was long enough to reveal its occupied state. These archetypes pin Table I's textbook
+cases down independently of any simulator, as patterns of free / occupied observations of a
+single cell, each at three log lengths (a class must not change because the log got longer;
+the last is beyond recency's default ``n_limit`` of 10,000):
 
 ===================  ==========================================  ===========================
 archetype            pattern (observations of the cell)          class (Table I)
@@ -26,9 +27,15 @@ seconds is a slot that empties for seconds (docs/EVALUATION.md), so either of Ta
 long-stay classes is accepted, and none of the others. A cell shut 37 scans in 40 and open 3
 (lambda_entry 1/3, lambda_exit 1/37) is not a door but a flickering surface, and is left out.
 
-:func:`archetype_counters` builds each pattern through the real map (one beam of a one-cell
-scene, so recency, effective events and the evidence gate act as they do on any map) and
-returns the counters :func:`imac.classes.classify` reads.
+:func:`archetype_counters` builds each pattern through the real map and returns the counters
+:func:`imac.classes.classify` reads. The scene is one beam, so the cell has no occupied
+neighbour: effective events weigh every change 1 and the archetypes are the same counts for
+every preset (only the thresholds differ). Next to a wall they are not: with exits-only
+effective events (the robust preset) an exit beside a cell hit in the same scan is discounted
+(``w = 1 - exp(-d^2 / sigma^2)``, 0.22 at one 5 cm cell and sigma 0.1 m), which is what keeps
+flickering wall faces static; a coin-flip cell or a pausing person *beside a wall* then shows
+lambda_exit 0.11 / 0.075 and comes out static occupied / semi-static. That is the robust
+preset's deliberate trade (docs/EVALUATION.md), and not among these archetypes.
 """
 
 from __future__ import annotations
@@ -44,7 +51,7 @@ __all__ = ["ARCHETYPES", "ARCHETYPE_LENGTHS", "Archetype", "archetype_counters",
            "archetype_pattern"]
 
 #: the log lengths (observations of the cell) every archetype is built at
-ARCHETYPE_LENGTHS: tuple[int, ...] = (1500, 6000)
+ARCHETYPE_LENGTHS: tuple[int, ...] = (1500, 6000, 30000)
 
 
 @dataclass(frozen=True)
@@ -93,8 +100,9 @@ def archetype_counters(config: MapConfig, lengths: tuple[int, ...] = ARCHETYPE_L
                        ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[str]]:
     """Every archetype at every length, through a map built with ``config``.
 
-    One beam along +x from a laser at a cell centre; the cell 1 m ahead is the archetype's:
-    a hit ends the beam in it (occupied), a no-hit at the map's range observes it free.
+    One beam along +x from a laser at a cell centre; the cell 20 cells ahead is the
+    archetype's: a hit ends the beam in it (occupied), a no-hit (cleared to 40 cells, or the
+    map's range if shorter) observes it free. ``config.max_range`` must exceed 20 cells.
 
     Returns:
         ``(counters, observations, expected, names)``: ``counters`` maps ``alpha_entry``,
@@ -106,6 +114,9 @@ def archetype_counters(config: MapConfig, lengths: tuple[int, ...] = ARCHETYPE_L
     from ..map import IMacMap  # deferred: keeps ``imac.sim`` importable without the kernel
 
     res = config.resolution
+    if config.max_range <= 20 * res:
+        raise ValueError(f"archetypes need max_range > 20 cells ({20 * res:g} m), "
+                         f"got {config.max_range:g} m")
     x0 = 0.5 * res  # the laser at a cell centre, the archetype's cell 20 cells ahead
     y = 0.5 * res
     x = x0 + 20 * res
