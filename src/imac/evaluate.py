@@ -248,20 +248,21 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
     p_tol = _ratio(int((pred_obs & _dilate(true_occ)).sum()), int(pred_obs.sum()))
     r_tol = _ratio(int((true_obs & _dilate(pred)).sum()), int(true_obs.sum()))
     seen = obs_ok & (observations >= 1)
-    ghosts, ghosts_b, n_ghost = _ghosts(seen, tcls, pred, baseline_map == 100)
+    base = baseline_map == 100
+    ghosts, ghosts_b, n_ghost = _ghosts(seen, tcls, pred, base)
     cs = getattr(truth, "classes_seen", None)
     ghosts_s: dict[str, float] = {}
     ghosts_bs: dict[str, float] = {}
     n_ghost_s: dict[str, int] = {}
     unseen: dict[str, dict[str, int]] = {}
     if cs is not None:
-        ghosts_s, ghosts_bs, n_ghost_s = _ghosts(seen, cs, pred, baseline_map == 100)
+        ghosts_s, ghosts_bs, n_ghost_s = _ghosts(seen, cs, pred, base)
         for key, code in GHOST_CODES:
             geo, not_seen = seen & (tcls == code), seen & (tcls == code) & (cs != code)
             unseen[key] = {"imac": int((not_seen & pred).sum()),
                            "imac_total": int((geo & pred).sum()),
-                           "baseline": int((not_seen & (baseline_map == 100)).sum()),
-                           "baseline_total": int((geo & (baseline_map == 100)).sum())}
+                           "baseline": int((not_seen & base).sum()),
+                           "baseline_total": int((geo & base).sum())}
     gated = obs_ok & (observations >= min_observations) & (tcls >= 1) & (tcls <= 5)
     conf, f1s, macro = class_scores(tcls[gated], classes[gated])
     hp = getattr(truth, "hits_possible", None)
