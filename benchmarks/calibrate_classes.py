@@ -363,10 +363,12 @@ def search(train: list[dict[str, np.ndarray]], min_obs: int, truth_key: str,
         p = dict(zip(table_keys, combo, strict=True))
         if p["entry_static_free"] > p["entry_high"] or p["exit_static_occupied"] > p["exit_low"]:
             continue
+        doors = [door for door in GRID["door_occupancy"]
+                 if _archetype_ok(archetypes, {**p, "door_occupancy": door}, min_obs)]
+        if not doors:  # no training bins classified for a point the archetypes rule out
+            continue
         base = [_classify_bins(u, p) for u, _ in binned]
-        for door in GRID["door_occupancy"]:
-            if not _archetype_ok(archetypes, {**p, "door_occupancy": door}, min_obs):
-                continue
+        for door in doors:
             n += 1
             s = float(np.mean([_macro(c, _door_bins(u, b, door))
                                for (u, c), b in zip(binned, base, strict=True)]))

@@ -258,7 +258,8 @@ def evaluate_layers(truth: Any, static_map: np.ndarray, baseline_map: np.ndarray
     if cs is not None:
         ghosts_s, ghosts_bs, n_ghost_s = _ghosts(seen, cs, pred, base)
         for key, code in GHOST_CODES:
-            geo, not_seen = seen & (tcls == code), seen & (tcls == code) & (cs != code)
+            geo = seen & (tcls == code)
+            not_seen = geo & (cs != code)
             unseen[key] = {"imac": int((not_seen & pred).sum()),
                            "imac_total": int((geo & pred).sum()),
                            "baseline": int((not_seen & base).sum()),
