@@ -10,8 +10,10 @@ Contenders, timed on the same scans in the same process, interleaved, medians of
   (recency plus effective events on exits: the default config):
   :meth:`imac.IMacMap.integrate_arrays` on a map whose window already holds
   the scans (steady state: the first pass grows the window and is not timed);
-* ``traverse``: :func:`imac.kernel.traverse_only`, the same traversal writing one byte per
-  traversed cell and nothing else (the ceiling);
+* ``traverse``: :func:`imac.kernel.traverse_only`, the same traversal beam by beam, writing
+  one byte per traversed cell and nothing else; ``trav-dda``: the accumulating walk of the
+  earlier sessions doing the same (:mod:`dda_ceiling`, the same cells). The faster of the two
+  is the ceiling;
 * ``reference``: the plain-Python :class:`imac.reference.ReferenceMap` on a few scans;
 * ``octomap``: ``pyoctomap.OcTree(0.05).insertPointCloud`` per scan (2-D points at the voxel
   centre height z = 0.025 m, max range 15 m, lazy inner-node update, one
@@ -34,6 +36,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from dda_ceiling import traverse_dda  # beside this script (its folder is on sys.path)
 
 from imac import IMacMap, MapConfig, kernel
 from imac.reference import ReferenceMap
@@ -81,7 +84,8 @@ def imac_timer(cfg: MapConfig, args) -> tuple[Callable[[], float], IMacMap, int]
     return run, m, obs0  # obs0: distinct cell observations of one pass
 
 
-def traverse_timer(m: IMacMap, args) -> tuple[Callable[[], float], int]:
+def traverse_timer(m: IMacMap, args, walk=kernel.traverse_only
+                   ) -> tuple[Callable[[], float], int]:
     cfg = m.config
     poses, offsets, angles, ranges, rmin, rmax = args
     limit = np.minimum(rmax, cfg.max_range)
@@ -97,8 +101,8 @@ def traverse_timer(m: IMacMap, args) -> tuple[Callable[[], float], int]:
         # the ceiling pays for the beam rules too, as integrate_arrays does
         kernel.prepare_beams(poses, offsets, angles, ranges, rmin, limit, cfg.resolution, ex,
                              ey, kind)
-        count[0] = kernel.traverse_only(touched, live, w.i0, w.j0, w.width, cfg.resolution,
-                                        poses, offsets, ex, ey, kind)
+        count[0] = walk(touched, live, w.i0, w.j0, w.width, cfg.resolution, poses, offsets, ex,
+                        ey, kind)
         return time.perf_counter() - t
 
     run()
@@ -152,6 +156,8 @@ def section_kernel(n_scans: int, reps: int, oct_scans: int, ref_scans: int) -> l
         for name, kw in CONFIGS.items():
             fns[name], maps[name], cells[name] = imac_timer(MapConfig(**kw), args)
         fns["traverse"], cells["traverse"] = traverse_timer(maps["recency"], args)
+        fns["trav-dda"], cells["trav-dda"] = traverse_timer(maps["recency"], args,
+                                                            traverse_dda)
         # the OctoMap subset, with imac on the very same subset
         sub = subset(args, 0, oct_scans)
         clouds = octomap_points(sub)
@@ -160,10 +166,10 @@ def section_kernel(n_scans: int, reps: int, oct_scans: int, ref_scans: int) -> l
         if oct_fn is not None:
             fns["octomap"] = oct_fn
         med = median_time(fns, reps)
-        ceiling = K / med["traverse"]
+        ceiling = K / min(med["traverse"], med["trav-dda"])
         sub_rate = oct_scans / med["recency_sub"]
         oct_rate = oct_scans / med["octomap"] if "octomap" in med else float("nan")
-        for name in (*CONFIGS, "traverse"):
+        for name in (*CONFIGS, "traverse", "trav-dda"):
             rate = K / med[name]
             mcells = cells[name] / med[name] / 1e6
             rows.append(f"{n_beams:>5} {name:<10} {rate:>9.0f} {mcells:>9.1f} "

@@ -83,6 +83,9 @@ def test_traversal_matches_reference_on_awkward_segments() -> None:
         (0.3, 0.3, 0.3, 0.3),    # zero length
         (0.31, 0.22, 0.34, 0.28),  # inside one cell
         (-0.1, -0.1, 0.7, -0.1),
+        (0.0, 0.0, 0.35, -0.1),  # from a corner, leaving its row at once (a clamp)
+        (0.0, 0.0, -0.1, -0.35),
+        (0.2, 0.3, 0.55, 0.2),
     ]
     segments += [tuple(rng.uniform(-2, 2, 4)) for _ in range(300)]
     for x0, y0, x1, y1 in segments:
@@ -99,44 +102,136 @@ def test_traversal_matches_reference_on_awkward_segments() -> None:
         assert len(got) == abs(ei - ci) + abs(ej - cj) + 1
 
 
-def test_paired_walks_observe_what_single_traces_do() -> None:
-    # the integrator and the ceiling walk two beams at a time; they must see exactly the cells
-    # trace_beam lists, each once, endpoints of hits occupied (also for corner ties, zero
-    # length beams and a beam passed twice)
-    from imac.kernel import _observe_pair, _touch_pair
+def _union_of_traces(x0, y0, ends, res, i0, j0, width):
+    buf = np.empty(1 << 16, np.int64)
+    want: set[int] = set()
+    steps = 0
+    for x1, y1 in ends:
+        n = trace_beam(x0, y0, x1, y1, res, i0, j0, width, buf, 0)
+        want.update(buf[:n].tolist())
+        steps += n
+    return want, steps
 
+
+def _intervals(x0, y0, ends, res, i0, j0, width, height):
+    from imac.kernel import _EMPTY_HI, _EMPTY_LO, _scan_intervals
+
+    ex = np.array([e[0] for e in ends], float)
+    ey = np.array([e[1] for e in ends], float)
+    live = np.arange(len(ends), dtype=np.int64)
+    lo_r = np.full(height, _EMPTY_LO, np.int64)
+    hi_r = np.full(height, _EMPTY_HI, np.int64)
+    lo_c = np.full(width, _EMPTY_LO, np.int64)
+    hi_c = np.full(width, _EMPTY_HI, np.int64)
+    cap = sum(len(reference_beam_cells(x0, y0, x1, y1, res)) for x1, y1 in ends) + 1
+    ivb = np.empty(cap, np.int64)
+    ivn = np.empty(cap, np.int64)
+    scratch = (np.empty(len(ends), np.int64), np.empty(len(ends)), np.empty(len(ends), np.int64))
+    nr, nc = _scan_intervals(x0, y0, live, len(ends), ex, ey, res, i0, j0, width, lo_r, hi_r,
+                             lo_c, hi_c, ivb, ivn, *scratch)
+    # the line states are left empty for the next scan
+    for arr, v in ((lo_r, _EMPTY_LO), (hi_r, _EMPTY_HI), (lo_c, _EMPTY_LO), (hi_c, _EMPTY_HI)):
+        assert np.all(arr == v)
+    cells: list[int] = []
+    for q in range(nr):
+        assert ivn[q] >= 1
+        row = ivb[q] // width
+        cells += list(range(ivb[q], ivb[q] + ivn[q]))
+        assert (ivb[q] + ivn[q] - 1) // width == row  # a row interval stays in its row
+    for q in range(cap - nc, cap):
+        assert ivn[q] >= 1
+        cells += [int(ivb[q] + t * width) for t in range(ivn[q])]
+    return cells, nr + nc
+
+
+def _scene(rng, trial):
+    """A sensor and a fan of beams: sorted like a scanner's, shuffled, through lattice
+    corners, along grid lines, zero-length and repeated."""
+    x0, y0 = (0.0, 0.0) if trial % 3 == 0 else tuple(rng.uniform(-2, 2, 2))
+    nb_ = int(rng.integers(1, 60))
+    ang = np.sort(rng.uniform(-math.pi, math.pi, nb_))
+    r = rng.uniform(0, 2.5, nb_)
+    ends = [(x0 + float(rr * math.cos(a)), y0 + float(rr * math.sin(a)))
+            for a, rr in zip(ang, r, strict=True)]
+    if trial % 4 == 1:
+        rng.shuffle(ends)
+    if trial % 5 == 2:  # through lattice corners and along grid lines
+        ends += [(x0 + float(rng.integers(-9, 10)) / 10, y0 + float(rng.integers(-9, 10)) / 10)
+                 for _ in range(5)]
+        ends += [(x0, y0), (x0 + 1.0, y0), (x0, y0 - 1.3)]
+    if trial % 7 == 3:
+        ends += ends[:3]
+    return x0, y0, ends
+
+
+def test_scan_intervals_cover_exactly_the_traced_cells() -> None:
+    """The union of a scan's runs (what the integrator observes) is exactly the union of the
+    cells trace_beam lists for its beams; each interval stays in its line, and there are at
+    most as many intervals as cells."""
     rng = np.random.default_rng(21)
-    res, i0, j0, width = 0.1, -100, -100, 200
-    buf = np.empty(4096, np.int64)
-    for trial in range(300):
-        x0, y0 = (0.0, 0.0) if trial % 3 == 0 else tuple(rng.uniform(-2, 2, 2))
-        ends = [tuple(rng.uniform(-2, 2, 2)) for _ in range(2)]
-        if trial % 3 == 0:  # through lattice corners and along grid lines
-            ends = [(0.5, 0.5), (float(rng.integers(-9, 10)) / 10, 0.0)]
-        if trial % 7 == 0:
-            ends[1] = ends[0]
-        hit = rng.random(2) < 0.6
-        want: dict[int, int] = {}
-        lengths = []
-        for (x1, y1), h in zip(ends, hit, strict=True):
-            n = trace_beam(x0, y0, x1, y1, res, i0, j0, width, buf, 0)
-            lengths.append(n)
-            for c in buf[:n - 1].tolist():
-                want[c] = max(want.get(c, 0), 1)
-            want[int(buf[n - 1])] = max(want.get(int(buf[n - 1]), 0), 2 if h else 1)
-        mark = np.zeros(width * width, np.uint8)
-        touched = np.empty(sum(lengths) + 1, np.int64)
-        o = [np.uint8(2) if h else np.uint8(1) for h in hit]
-        n = _observe_pair(x0, y0, ends[0][0], ends[0][1], ends[1][0], ends[1][1], res, i0, j0,
-                          width, mark, touched, 0, np.uint8(1), o[0], o[1])
-        assert sorted(touched[:n].tolist()) == sorted(want)  # each observed cell listed once
-        assert {c: int(mark[c]) for c in want} == want
-        assert int(np.count_nonzero(mark)) == len(want)
-        tb = np.zeros(width * width, np.uint8)
-        assert _touch_pair(x0, y0, ends[0][0], ends[0][1], ends[1][0], ends[1][1], res, i0, j0,
-                           width, tb) == sum(lengths)
-        assert set(np.flatnonzero(tb).tolist()) == set(want)
+    res, i0, j0, width, height = 0.1, -100, -100, 200, 200
+    for trial in range(400):
+        x0, y0, ends = _scene(rng, trial)
+        want, steps = _union_of_traces(x0, y0, ends, res, i0, j0, width)
+        cells, n_iv = _intervals(x0, y0, ends, res, i0, j0, width, height)
+        assert set(cells) == want
+        assert n_iv <= steps
 
+
+def test_dense_fans_list_most_cells_once() -> None:
+    """A scanner-like fan (sorted, dense) repeats half of its steps; the union lists almost
+    every cell once."""
+    res, i0, j0, width, height = 0.05, -400, -400, 800, 800
+    ang = np.linspace(-2.35, 2.35, 541)
+    ends = [(0.013 + 3.0 * math.cos(a), 0.021 + 3.0 * math.sin(a)) for a in ang]
+    want, steps = _union_of_traces(0.013, 0.021, ends, res, i0, j0, width)
+    cells, _ = _intervals(0.013, 0.021, ends, res, i0, j0, width, height)
+    assert set(cells) == want
+    assert steps > 1.5 * len(want)
+    assert len(cells) < 1.05 * len(want)
+
+
+def test_ceiling_walk_touches_what_traces_list() -> None:
+    from imac.kernel import _touch_beam
+
+    rng = np.random.default_rng(8)
+    res, i0, j0, width = 0.1, -100, -100, 200
+    for trial in range(200):
+        x0, y0, ends = _scene(rng, trial)
+        tb = np.zeros(width * width, np.uint8)
+        total = sum(_touch_beam(x0, y0, x1, y1, res, i0, j0, width, tb) for x1, y1 in ends)
+        want, steps = _union_of_traces(x0, y0, ends, res, i0, j0, width)
+        assert total == steps
+        assert set(np.flatnonzero(tb).tolist()) == want
+
+
+def test_traversal_does_not_depend_on_the_window() -> None:
+    """Crossings are computed in absolute lattice coordinates: moving the window's origin
+    moves the flat indices, never the cells."""
+    rng = np.random.default_rng(4)
+    buf = np.empty(4096, np.int64)
+    for _ in range(500):
+        x0, y0, x1, y1 = rng.uniform(-3, 3, 4)
+        res = float(rng.choice([0.05, 0.1, 0.3]))
+        cells = None
+        for i0, j0 in ((-200, -200), (-1000, -333), (-257, -1999)):
+            width = 4000
+            n = trace_beam(x0, y0, x1, y1, res, i0, j0, width, buf, 0)
+            got = [(int(v % width) + i0, int(v // width) + j0) for v in buf[:n]]
+            assert cells is None or got == cells
+            cells = got
+        assert cells == reference_beam_cells(x0, y0, x1, y1, res)
+
+
+def test_corner_ties_hold_where_accumulation_rounded_them_away() -> None:
+    """A segment ending exactly on a cell corner (binary-exact coordinates): the y step comes
+    first. Accumulating 1/7 step by step (the earlier walk) rounded this tie to an x step."""
+    res = 0.5
+    cells = reference_beam_cells(-2.0, -0.75, 1.5, 0.5, res)
+    assert cells[-3:] == [(2, 0), (2, 1), (3, 1)]
+    buf = np.empty(64, np.int64)
+    n = trace_beam(-2.0, -0.75, 1.5, 0.5, res, -10, -10, 30, buf, 0)
+    assert [(int(c) % 30 - 10, int(c) // 30 - 10) for c in buf[:n]] == cells
 
 def test_traversal_visits_cells_the_segment_crosses() -> None:
     # every cell listed must intersect the segment (checked by dense sampling of the segment)
@@ -241,16 +336,17 @@ def test_deferred_free_observations_match_reference(name: str) -> None:
 
 
 def test_deferral_table_is_the_rule() -> None:
-    """kernel._deferred (a table over the byte of last_state) against the rule it encodes:
+    """kernel._DEFERRED (a table over the byte of last_state) against the rule it encodes:
     free (0) -> 2, 2..125 pending -> one more, anything else (unknown -1, occupied 1, a full
-    run 126) not deferred (0)."""
-    from imac.kernel import _deferred
+    run 126) not deferred (0); the table of calls that do not defer defers nothing."""
+    from imac.kernel import _DEFERRED, _NOT_DEFERRED
 
     def rule(s: int) -> int:
         return 2 if s == 0 else (s + 1 if 2 <= s < 126 else 0)
 
     for s in range(-128, 128):
-        assert int(_deferred(np.int8(s))) == rule(s), s
+        assert int(_DEFERRED[np.uint8(np.int8(s))]) == rule(s), s
+        assert int(_NOT_DEFERRED[np.uint8(np.int8(s))]) == 0
 
 
 def test_exact_corner_ties_step_in_y_first() -> None:

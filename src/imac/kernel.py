@@ -5,23 +5,29 @@ Three steps, all serial and compiled once (``cache=True``):
 1. :func:`prepare_beams` applies the beam rules of SPEC 3 (drop / hit / no-hit, cut at the
    limit) and computes every endpoint and the cell bounding box a batch of scans touches, so
    the caller can grow the window before anything is written.
-2. :func:`trace_beam` is the one exact grid traversal (Amanatides and Woo, 2-D): it lists the
-   flat indices of the cells a segment passes through, sensor cell first, endpoint cell last.
-3. :func:`integrate_prepared` traverses every beam of a scan, de-duplicates the scan's
-   observations (one per cell, occupied wins) in a scratch byte array, then applies the update
-   rule, recency weighting and effective events to each observed cell, writing the update inline
-   (a helper taking the count arrays in the inner loop was measured 5-7x slower). The beams
-   are walked two at a time in lock step (:func:`_observe_pair`, the same steps as
-   :func:`trace_beam` through :func:`_dda_start` / :func:`_dda_step`), de-duplicating as they
-   go: two independent dependency chains that the processor overlaps (1.08-1.21x). Which
-   cells a scan observes, and how, does not depend on the order the beams are walked in.
+2. :func:`trace_beam` is the one exact grid traversal (the cells of Amanatides and Woo's
+   2-D walk, y first at an exact corner): it lists the flat indices of the cells a segment
+   passes through, sensor cell first, endpoint cell last. Along the segment's minor axis its
+   cells are one run per lattice line (rows for an x-major segment, columns otherwise), and
+   every line crossing is computed from the segment itself (:func:`_beam_frame`), in absolute
+   lattice coordinates so that a cell never depends on the window.
+3. :func:`integrate_prepared` observes, per scan, the union of its beams' cells (one
+   observation per cell, occupied wins), then applies the update rule, recency weighting and
+   effective events to each observed cell, writing the update inline (a helper taking the count
+   arrays in the inner loop was measured 5-7x slower). The hit endpoints are marked occupied
+   first; :func:`_scan_intervals` then merges the runs of all beams line by line into
+   intervals (beams close in angle cross the same lines with overlapping runs: about half of
+   the 67,000 cells 541 beams pass repeat a cell), and every interval cell without a mark of
+   this scan is observed free. A scratch byte per cell (``mark``) records the scan's
+   observations. Which cells a scan observes, and how, does not depend on the order of its
+   beams or of the intervals.
 
 The common observation, a free cell seen free again, is *deferred*: instead of touching
 ``observations``, ``log_odds`` and ``beta_entry`` it only counts itself in ``last_state``
-(values ``2 .. 126`` mean "free, with ``value - 1`` free observations pending"), right in the
-walk (:func:`_observe_pair_deferring`: the scan's hit endpoints are marked first, so a cell the
-walk meets unmarked is free in this scan), so that such cells never enter the list of cells to
-update (1.4-1.5x); scratch marks carry the scan (``gen``) and are cleared by rows. The pending
+(values ``2 .. 126`` mean "free, with ``value - 1`` free observations pending"), right where
+the interval's cell is marked (the table :data:`_DEFERRED`), so that such cells never enter the
+list of cells to update (1.4-1.5x); scratch marks carry the scan (``gen``) and are cleared by
+rows. The pending
 observations are applied, in order and with the very same arithmetic (:func:`_flush_free` where
 a closed form is exact, else :func:`_replay_free`) before the cell's next event, when the count
 would overflow, and for every cell at the end of each call, so that outside
@@ -32,7 +38,8 @@ recency's limit (cells seen ``n_limit`` times, nearly all of them on a long log)
 closed form; such runs are replayed step by step by :func:`_replay_free`, many cells in lock
 step so that their chains of dependent operations overlap (1.6x on a map whose cells are at the
 limit). A call with fewer than :data:`DEFER_MIN_SCANS` scans (the online case, one scan at a
-time) does not defer: its cells would all be flushed at once, for nothing.
+time) does not defer (:data:`_NOT_DEFERRED`): its cells would all be flushed at once, for
+nothing.
 
 Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
 plain-Python mirror in :mod:`imac.reference` follows the same operation order so that the two
@@ -133,73 +140,88 @@ def prepare_beams(poses, offsets, angles, ranges, range_min, limit, resolution, 
 
 
 @nb.njit(inline="always")
-def _dda_start(x0, y0, x1, y1, resolution, i0, j0, width):
-    """Start of the exact traversal of ``(x0, y0) -> (x1, y1)`` (see :func:`trace_beam`).
+def _beam_frame(u0, v0, u1, v1, i0, j0):
+    """A segment in lattice coordinates ``(u0, v0) -> (u1, v1)`` in the frame of its runs.
 
-    Returns ``(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy)``: the flat index of the sensor's
-    cell, the x and y steps left, the flat increments of an x and a y step, the parameters of
-    the next x and y cell boundaries and their increments (lattice units).
+    The segment's cells are, along its minor axis, one run per lattice line it crosses: a row
+    for an *x-major* segment (``|du| >= |dv|``), a column otherwise. Between the sensor's
+    line and the endpoint's it crosses ``nq`` line boundaries; at boundary ``m`` (lattice
+    coordinate ``qb + m * sq``) the run of one line ends and the next begins in the cell
+    ``c = floor(Pz + (qb + m * sq - Q0) * k) * fs + fo`` along the major axis (window index).
+    ``Pz, Q0, qb`` are absolute lattice coordinates, so a cell never depends on the window.
+    ``fs = -1`` turns ``floor`` into ``ceil(P) - 1`` where a corner tie must resolve towards
+    the lower cell: a corner is crossed y first (see :func:`trace_beam`).
+
+    Returns ``(xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp)``: the
+    sensor's and the endpoint's major index and the sensor's minor index (window), the
+    crossing parameters, and the bounds of ``floor`` that keep every crossing within the
+    segment's box; ``clamp`` says whether any crossing needs them (rounding at a box corner;
+    the crossings are monotone in ``m``, so the first and the last decide).
     """
-    u0 = x0 / resolution
-    v0 = y0 / resolution
-    u1 = x1 / resolution
-    v1 = y1 / resolution
     ci = np.int64(math.floor(u0))
     cj = np.int64(math.floor(v0))
     ei = np.int64(math.floor(u1))
     ej = np.int64(math.floor(v1))
-    rx = abs(ei - ci)
-    ry = abs(ej - cj)
-    dx = u1 - u0
-    dy = v1 - v0
-    if dx > 0.0:
-        sx = 1
-        tmx = ((ci + 1) - u0) / dx
-        tdx = 1.0 / dx
-    elif dx < 0.0:
-        sx = -1
-        tmx = (ci - u0) / dx
-        tdx = -1.0 / dx
+    du = u1 - u0
+    dv = v1 - v0
+    xmajor = abs(du) >= abs(dv)
+    if xmajor:
+        cP, eP, cQ, eQ, poff, qoff = ci, ei, cj, ej, i0, j0
+        Pz, Q0, dP, dQ = u0, v0, du, dv
+        # a corner crossed y first leaves the row in the column left of it, going right
+        neg = du > 0.0
     else:
-        sx = 0
-        tmx = math.inf
-        tdx = math.inf
-    if dy > 0.0:
-        sy = 1
-        tmy = ((cj + 1) - v0) / dy
-        tdy = 1.0 / dy
-    elif dy < 0.0:
-        sy = -1
-        tmy = (cj - v0) / dy
-        tdy = -1.0 / dy
-    else:
-        sy = 0
-        tmy = math.inf
-        tdy = math.inf
-    idx = (cj - j0) * width + (ci - i0)
-    return idx, rx, ry, sx, sy * width, tmx, tmy, tdx, tdy
+        cP, eP, cQ, eQ, poff, qoff = cj, ej, ci, ei, j0, i0
+        Pz, Q0, dP, dQ = v0, u0, dv, du
+        # ... and enters the next column in the row below it, going down
+        neg = dv < 0.0
+    nq = abs(eQ - cQ)
+    sq = 1 if eQ > cQ else -1
+    qb = float(cQ + (1 if sq > 0 else 0))
+    k = dP / dQ if nq > 0 else 0.0
+    if not abs(k) < 1e300:  # a line crossed by a segment shorter than 1e-300 cells
+        k = 1e300 if k > 0.0 else -1e300
+    # ceil(P) - 1 = -floor(-P) - 1
+    fs = np.int64(-1) if neg else np.int64(1)
+    fo = (np.int64(-1) if neg else np.int64(0)) - poff
+    if neg:
+        Pz = -Pz
+        k = -k
+    lo = float(min(cP, eP) - poff - fo) * fs
+    hi = float(max(cP, eP) - poff - fo) * fs
+    Flo = min(lo, hi)
+    Fhi = max(lo, hi)
+    clamp = False
+    if nq > 0:
+        f1 = math.floor(Pz + (qb - Q0) * k)
+        f2 = math.floor(Pz + ((qb + (nq - 1) * sq) - Q0) * k)
+        clamp = not (Flo <= f1 <= Fhi and Flo <= f2 <= Fhi)
+    return (xmajor, cP - poff, eP - poff, cQ - qoff, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi,
+            clamp)
 
 
 @nb.njit(inline="always")
-def _dda_step(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy):
-    """One step of the traversal: to the x neighbour if its boundary comes first, else to the
-    y neighbour (y first on a tie). Returns ``(idx, rx, ry, tmx, tmy)``."""
-    if rx > 0 and (ry == 0 or tmx < tmy):
-        return idx + sx, rx - 1, ry, tmx + tdx, tmy
-    return idx + syw, rx, ry - 1, tmx, tmy + tdy
+def _crossing(Pz, qb, Q0, k, fs, fo, Flo, Fhi, clamp):
+    """The major index (window) where a segment crosses the line boundary ``qb``."""
+    f = math.floor(Pz + (qb - Q0) * k)
+    if clamp:
+        f = min(max(f, Flo), Fhi)
+    return np.int64(f) * fs + fo
 
 
 @nb.njit(**_JIT)
 def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
     """Append the flat indices of the cells the segment ``(x0, y0) -> (x1, y1)`` passes through.
 
-    Exact 2-D grid traversal in lattice coordinates ``u = x / resolution``: the sensor's cell
-    first, the endpoint's cell last, each step to a 4-neighbour. Where the segment passes
-    exactly through a cell corner (a tie of the two crossing parameters) the y step is taken
-    first, as in Amanatides and Woo's pseudo-code and OctoMap's ``computeRayKeys``. The number
-    of steps is fixed by the two end cells, so the walk always ends in the endpoint's cell
-    whatever the rounding. :func:`_observe_pair` and :func:`_touch_pair` walk the very same
-    steps (:func:`_dda_start`, :func:`_dda_step`), two beams at a time.
+    Exact 2-D grid traversal in lattice coordinates ``u = x / resolution``: the cells of
+    Amanatides and Woo's walk, sensor's cell first, endpoint's cell last, each step to a
+    4-neighbour. Where the segment passes exactly through a cell corner the y step is taken
+    first (as in their pseudo-code and OctoMap's ``computeRayKeys``). Rather than
+    accumulating the crossing parameters step by step, each line crossing is computed from
+    the segment directly (:func:`_beam_frame`): the same cells wherever rounding does not
+    decide a corner tie, and the tie rule kept where an accumulating walk's rounding would
+    break it. The number of cells is fixed by the two end cells
+    (``|ei - ci| + |ej - cj| + 1``), so the walk always ends in the endpoint's cell.
 
     Args:
         x0, y0, x1, y1: segment ends in metres (the window must hold both end cells).
@@ -209,206 +231,248 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
     Returns:
         The new fill position of ``out``.
     """
-    idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy = _dda_start(x0, y0, x1, y1, resolution, i0, j0,
-                                                         width)
-    out[n] = idx
-    n += 1
-    for _ in range(rx + ry):
-        idx, rx, ry, tmx, tmy = _dda_step(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy)
-        out[n] = idx
-        n += 1
+    xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
+        x0 / resolution, y0 / resolution, x1 / resolution, y1 / resolution, i0, j0)
+    lw = width if xmajor else 1  # flat step of a line and of a major step
+    cw = 1 if xmajor else width
+    start = cP
+    q = cQ
+    for m in range(nq + 1):
+        c = eP if m == nq else _crossing(Pz, qb + m * sq, Q0, k, fs, fo, Flo, Fhi, clamp)
+        step = 1 if c >= start else -1
+        for p in range(start, c + step, step):
+            out[n] = q * lw + p * cw
+            n += 1
+        start = c
+        q += sq
     return n
 
 
-@nb.njit(**_JIT)
-def _observe_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touched, n, fr, oa,
-                  ob):
-    """Traverse two beams of a scan in lock step and record their observations in ``mark``.
-
-    The scan's marks are ``fr`` (free) and ``fr + 1`` (occupied); a smaller mark is an earlier
-    scan's. Every traversed cell is marked at least free and appended to ``touched`` if it had
-    no mark of this scan (branch-free: the candidate is always written, the fill position
-    advances only for a new cell); then each endpoint's mark is raised to its beam's
-    observation ``oa`` / ``ob`` (``fr + 1`` for a hit, ``fr`` for a no-hit), so occupied wins
-    over free. Used by calls that do not defer (see :func:`_observe_pair_deferring`). The two
-    walks are independent dependency chains, which the processor overlaps (1.15-1.2x over one
-    beam at a time, docs/PERFORMANCE.md). Passing the same beam twice observes it once.
-
-    Returns:
-        The new fill position of ``touched``.
-    """
-    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(x0, y0, xa, ya, resolution, i0,
-                                                                 j0, width)
-    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
-                                                                 j0, width)
-    na = rxa + rya
-    nb_ = rxb + ryb
-    v = mark[ia]
-    touched[n] = ia
-    n += v < fr
-    mark[ia] = max(v, fr)
-    v = mark[ib]
-    touched[n] = ib
-    n += v < fr
-    mark[ib] = max(v, fr)
-    common = min(na, nb_)
-    for _ in range(common):
-        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
-        v = mark[ia]
-        touched[n] = ia
-        n += v < fr
-        mark[ia] = max(v, fr)
-        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
-        v = mark[ib]
-        touched[n] = ib
-        n += v < fr
-        mark[ib] = max(v, fr)
-    for _ in range(common, na):
-        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
-        v = mark[ia]
-        touched[n] = ia
-        n += v < fr
-        mark[ia] = max(v, fr)
-    for _ in range(common, nb_):
-        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
-        v = mark[ib]
-        touched[n] = ib
-        n += v < fr
-        mark[ib] = max(v, fr)
-    mark[ia] = max(mark[ia], oa)
-    mark[ib] = max(mark[ib], ob)
-    return n
-
-
-#: :func:`_deferred` as a table over the byte of ``last_state`` (-1 is 255): one load instead
-#: of a chain of data-dependent branches, 1.06-1.08x on the integration (fourth session)
+#: The deferral rule as a table over the byte of ``last_state`` (-1 is 255): the value after
+#: one more deferred free observation of a cell whose ``last_state`` is ``s`` (free: 0, or
+#: 2..125 with pending ones), or 0 where it cannot be deferred (unknown, occupied, or a full
+#: run of 126 that must be applied first). One load instead of a chain of data-dependent
+#: branches, 1.06-1.08x on the integration (fourth session).
 _DEFERRED = np.zeros(256, np.int8)
 _DEFERRED[0] = 2
 _DEFERRED[2:126] = np.arange(3, 127)
 
+#: a table like :data:`_DEFERRED` that defers nothing (calls of few scans)
+_NOT_DEFERRED = np.zeros(256, np.int8)
+
+#: an empty line of :func:`_scan_intervals` (no run yet)
+_EMPTY_LO = np.int64(1) << 40
+_EMPTY_HI = -(np.int64(1) << 40)
+
 
 @nb.njit(inline="always")
-def _deferred(s):
-    """``last_state`` after one more deferred free observation of a cell whose ``last_state``
-    is ``s`` (free: 0, or 2..125 with pending ones), or 0 where it cannot be deferred (unknown,
-    occupied, or a full run of 126 that must be applied first)."""
-    return _DEFERRED[np.uint8(s)]
+def _covered_lines(ka, kb, kc, sq, nb_, na, nc, t0, Pz):
+    """How many of beam b's lines, from the sensor's on, lie in the union of the runs of the
+    beams a and c (same frame, crossings ``floor(Pz + (qb_m - Q0) * k)``, ``t0 = qb_0 - Q0``).
+
+    If ``k_b`` lies between ``k_a`` and ``k_c``, b's crossing at every boundary lies between
+    theirs (rounding is monotone, and the three share ``Pz`` and the boundaries), so b's run in
+    a line lies within the hull of theirs, and within their union where their runs touch. In
+    the sensor's line every run starts in the sensor's cell. In line ``m >= 1`` they touch if
+    the two crossings bounding the gap between them differ by less than one, which holds for
+    ``|t_(m-1)| * |k_c - k_a| < 1 + min(|k_a|, |k_c|)`` (``|t_(m-1)| = |t0| + m - 1``), with
+    a margin ``eps`` for the rounding of the float crossings. Only lines before the last of
+    each of the three count (the last run ends at the endpoint, not at a crossing). Returns 0
+    when nothing is covered.
+    """
+    a = ka * sq
+    b = kb * sq
+    c = kc * sq
+    if not (min(a, c) <= b <= max(a, c)):
+        return 0
+    m_end = min(nb_, na, nc)  # lines 0 .. m_end - 1 end at a crossing for all three
+    kmin = min(abs(a), abs(c))
+    dk = abs(c - a)
+    eps = 1e-15 * (16.0 * ((abs(t0) + max(nb_, na, nc)) * max(abs(a), abs(c)) + abs(Pz))
+                   + 16.0)
+    num = 1.0 - eps + kmin
+    if dk * (m_end + 2.0) <= num:
+        return m_end
+    x = 1.0 + num / dk - abs(t0)  # lines m < x are covered
+    x -= 1e-9 * (1.0 + abs(x))
+    return max(min(np.int64(math.ceil(x)), m_end), 1)
 
 
 @nb.njit(**_JIT)
-def _observe_pair_deferring(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, mark, touched, n,
-                            fr, last_state):
-    """The walk of :func:`_observe_pair` for calls that defer, deferring as it walks.
+def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, hi_r, lo_c,
+                    hi_c, ivb, ivn, bkey, bk, bnq):
+    """The cells the scan's beams pass through, as row and column intervals.
 
-    The scan's hit endpoints are already marked occupied (``fr + 1``) and listed, so a cell
-    this walk meets without a mark of this scan is observed free in this scan. If the cell is
-    free with fewer than 126 pending observations, the observation is deferred right here
-    (``last_state`` counts it) and the cell is not listed; otherwise (unknown, occupied, or
-    126 pending) it is listed in ``touched`` for the update. Most cells of a scan never enter
-    the list, which is what makes this walk 1.4-1.5x faster than walking, listing and updating
-    them afterwards. The blocks are written out for both beams (a helper taking the arrays
-    per cell costs more than the work, see the module doc).
+    Each beam's cells are runs along its minor axis (:func:`_beam_frame`): rows of x-major
+    beams, columns of the others. Beams close in angle run over the same lines with
+    overlapping runs, so each line keeps one open interval (``lo_* / hi_*``, window indices)
+    that grows while the next run touches it and is written out when one does not. Most of a
+    scan's cells are passed by several beams (about half of the 67,000 steps of 541 beams
+    repeat a cell); the union lists most of them once. A cell can still appear twice (in a row
+    and a column interval, or where runs arrive out of order): the caller's marks decide.
+
+    Near the sensor most runs need not even be computed (:func:`_covered_lines`): a beam
+    between two others of the same frame whose runs touch in a line passes only cells of
+    theirs there. Beam ``p`` is bracketed by ``p - h`` and ``p + h``, ``h`` the lowest set bit
+    of ``p``, so every bracket is a beam of a coarser level and the union is that of all runs.
+
+    Args:
+        x0, y0: the sensor (m); ``live[:nl]``: the scan's kept beams, ``ex, ey`` their ends.
+        lo_r, hi_r, lo_c, hi_c: int64 line states (window rows / columns), all empty
+            (:data:`_EMPTY_LO`, :data:`_EMPTY_HI`) on entry and again on return.
+        ivb, ivn: int64 outputs, first flat cell and cell count of each interval.
+        bkey, bk, bnq: scratch of at least ``nl`` (int64, float64, int64): each beam's frame
+            key, crossing slope and line count, for the brackets.
 
     Returns:
-        ``(n, d)``: the new fill position of ``touched`` and the observations deferred.
+        ``(nr, nc)``: row intervals ``ivb[:nr]`` (step 1) and column intervals
+        ``ivb[cap - nc:]`` (step ``width``), ``cap = ivb.size``.
     """
-    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(x0, y0, xa, ya, resolution, i0,
-                                                                 j0, width)
-    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
-                                                                 j0, width)
-    na = rxa + rya
-    nb_ = rxb + ryb
-    d = 0
-    if mark[ia] < fr:
-        mark[ia] = fr
-        t = _deferred(last_state[ia])
-        if t:
-            last_state[ia] = t
-            d += 1
+    cap = ivb.size
+    nr = 0
+    nc = 0
+    u0 = x0 / resolution
+    v0 = y0 / resolution
+    rmin = rmax = np.int64(math.floor(v0)) - j0
+    cmin = cmax = np.int64(math.floor(u0)) - i0
+    for p in range(nl):
+        bm = live[p]
+        xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
+            u0, v0, ex[bm] / resolution, ey[bm] / resolution, i0, j0)
+        # beams share runs only in the same frame: orientation, both directions, no clamp
+        bkey[p] = -1 if (clamp or nq == 0) else ((2 if xmajor else 0) + (1 if sq > 0 else 0)
+                                                 + (4 if fs < 0 else 0))
+        bk[p] = k
+        bnq[p] = nq
+    for p in range(nl):
+        bm = live[p]
+        xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
+            u0, v0, ex[bm] / resolution, ey[bm] / resolution, i0, j0)
+        eQ = cQ + nq * sq
+        if xmajor:
+            st_lo = lo_r
+            st_hi = hi_r
+            lw = width
+            cw = 1
+            pos = nr
+            dpos = 1
+            rmin = min(rmin, eQ)
+            rmax = max(rmax, eQ)
         else:
-            touched[n] = ia
-            n += 1
-    if mark[ib] < fr:
-        mark[ib] = fr
-        t = _deferred(last_state[ib])
-        if t:
-            last_state[ib] = t
-            d += 1
+            st_lo = lo_c
+            st_hi = hi_c
+            lw = 1
+            cw = width
+            pos = cap - 1 - nc
+            dpos = -1
+            cmin = min(cmin, eQ)
+            cmax = max(cmax, eQ)
+        start = cP
+        q = cQ
+        h = p & -p
+        if p > 0 and p + h < nl and bkey[p] >= 0 and bkey[p - h] == bkey[p] == bkey[p + h]:
+            skip = _covered_lines(bk[p - h], k, bk[p + h], sq, nq, bnq[p - h], bnq[p + h],
+                                  qb - Q0, Pz)
+            if skip > 0:
+                # lines 0 .. skip - 1 are covered: start at the crossing that ends them
+                qb += (skip - 1) * sq
+                start = np.int64(math.floor(Pz + (qb - Q0) * k)) * fs + fo
+                qb += sq
+                q += skip * sq
+                nq -= skip
+                eQ = q + nq * sq
+        # lines 0 .. nq - 1 end at a crossing, line nq at the endpoint. The first loop is
+        # the common case; the rare beam that needs the clamp (and every beam's last line)
+        # takes the second: a clamp test in the first loop costs 1.05x the integration.
+        mfast = 0 if clamp else nq
+        for _ in range(mfast):
+            c = np.int64(math.floor(Pz + (qb - Q0) * k)) * fs + fo
+            qb += sq
+            a = min(start, c)
+            b = max(start, c)
+            lo = st_lo[q]
+            hi = st_hi[q]
+            if (a <= hi + 1) & (b >= lo - 1):
+                st_lo[q] = min(lo, a)
+                st_hi[q] = max(hi, b)
+            else:
+                if hi >= lo:
+                    ivb[pos] = q * lw + lo * cw
+                    ivn[pos] = hi - lo + 1
+                    pos += dpos
+                st_lo[q] = a
+                st_hi[q] = b
+            start = c
+            q += sq
+        for m in range(mfast, nq + 1):
+            if m == nq:
+                c = eP
+            else:
+                c = np.int64(min(max(math.floor(Pz + (qb - Q0) * k), Flo), Fhi)) * fs + fo
+            qb += sq
+            a = min(start, c)
+            b = max(start, c)
+            lo = st_lo[q]
+            hi = st_hi[q]
+            if (a <= hi + 1) & (b >= lo - 1):
+                st_lo[q] = min(lo, a)
+                st_hi[q] = max(hi, b)
+            else:
+                if hi >= lo:
+                    ivb[pos] = q * lw + lo * cw
+                    ivn[pos] = hi - lo + 1
+                    pos += dpos
+                st_lo[q] = a
+                st_hi[q] = b
+            start = c
+            q += sq
+        if xmajor:
+            nr = pos
         else:
-            touched[n] = ib
-            n += 1
-    common = min(na, nb_)
-    for _ in range(common):
-        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
-        if mark[ia] < fr:
-            mark[ia] = fr
-            t = _deferred(last_state[ia])
-            if t:
-                last_state[ia] = t
-                d += 1
-            else:
-                touched[n] = ia
-                n += 1
-        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
-        if mark[ib] < fr:
-            mark[ib] = fr
-            t = _deferred(last_state[ib])
-            if t:
-                last_state[ib] = t
-                d += 1
-            else:
-                touched[n] = ib
-                n += 1
-    for _ in range(common, na):
-        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
-        if mark[ia] < fr:
-            mark[ia] = fr
-            t = _deferred(last_state[ia])
-            if t:
-                last_state[ia] = t
-                d += 1
-            else:
-                touched[n] = ia
-                n += 1
-    for _ in range(common, nb_):
-        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
-        if mark[ib] < fr:
-            mark[ib] = fr
-            t = _deferred(last_state[ib])
-            if t:
-                last_state[ib] = t
-                d += 1
-            else:
-                touched[n] = ib
-                n += 1
-    return n, d
+            nc = cap - 1 - pos
+    for q in range(rmin, rmax + 1):
+        if hi_r[q] >= lo_r[q]:
+            ivb[nr] = q * width + lo_r[q]
+            ivn[nr] = hi_r[q] - lo_r[q] + 1
+            nr += 1
+        lo_r[q] = _EMPTY_LO
+        hi_r[q] = _EMPTY_HI
+    for q in range(cmin, cmax + 1):
+        if hi_c[q] >= lo_c[q]:
+            ivb[cap - 1 - nc] = q + lo_c[q] * width
+            ivn[cap - 1 - nc] = hi_c[q] - lo_c[q] + 1
+            nc += 1
+        lo_c[q] = _EMPTY_LO
+        hi_c[q] = _EMPTY_HI
+    return nr, nc
 
 
 @nb.njit(**_JIT)
-def _touch_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, touched_bytes):
-    """The ceiling's walk: two beams in lock step as in :func:`_observe_pair`, one byte
-    written per traversed cell, nothing else. Returns the cells traversed by the two."""
-    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(x0, y0, xa, ya, resolution, i0,
-                                                                 j0, width)
-    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
-                                                                 j0, width)
-    na = rxa + rya
-    nb_ = rxb + ryb
-    touched_bytes[ia] = 1
-    touched_bytes[ib] = 1
-    common = min(na, nb_)
-    for _ in range(common):
-        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
-        touched_bytes[ia] = 1
-        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
-        touched_bytes[ib] = 1
-    for _ in range(common, na):
-        ia, rxa, rya, tmxa, tmya = _dda_step(ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya)
-        touched_bytes[ia] = 1
-    for _ in range(common, nb_):
-        ib, rxb, ryb, tmxb, tmyb = _dda_step(ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb)
-        touched_bytes[ib] = 1
-    return na + nb_ + 2
+def _touch_beam(x0, y0, x1, y1, resolution, i0, j0, width, touched_bytes):
+    """The ceiling's walk: the cells of :func:`trace_beam`, one byte written per cell,
+    nothing else. Returns the number of cells."""
+    xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
+        x0 / resolution, y0 / resolution, x1 / resolution, y1 / resolution, i0, j0)
+    lw = width if xmajor else 1
+    cw = 1 if xmajor else width
+    start = cP
+    base = cQ * lw
+    for m in range(nq + 1):
+        if m == nq:
+            c = eP
+        elif clamp:
+            c = np.int64(min(max(math.floor(Pz + (qb - Q0) * k), Flo), Fhi)) * fs + fo
+        else:
+            c = np.int64(math.floor(Pz + (qb - Q0) * k)) * fs + fo
+        qb += sq
+        if xmajor:
+            touched_bytes[base + min(start, c):base + max(start, c) + 1] = 1
+        else:
+            for p in range(min(start, c), max(start, c) + 1):
+                touched_bytes[base + p * cw] = 1
+        start = c
+        base += sq * lw
+    return abs(eP - cP) + nq + 1
 
 
 @nb.njit(**_JIT)
@@ -530,6 +594,9 @@ def integrate_prepared(
             ``gen`` free and ``gen + 1`` occupied, see the loop).
         touched: int64 scratch of at least the largest per-scan step count plus one.
         live: int64 scratch of at least the largest beam count of a scan.
+        (Per call, the kernel also allocates the line states of :func:`_scan_intervals`,
+        16 bytes per row and column of the window, and two interval buffers the size of
+        ``touched``.)
         i0, j0, width, height, resolution: the window.
         poses, offsets, ex, ey, kind: as produced by :func:`prepare_beams`.
         recency, n_limit, eta, forget_every_update: recency weighting (SPEC 4).
@@ -565,6 +632,17 @@ def integrate_prepared(
     # scan's. Calls that do not defer clear the scan's cells after it (gen stays 2); calls
     # that defer do not list every cell, so they clear the rows marked since the last clear
     # when gen would overflow and at the end.
+    table = _DEFERRED if defer else _NOT_DEFERRED
+    lo_r = np.full(height, _EMPTY_LO, np.int64)
+    hi_r = np.full(height, _EMPTY_HI, np.int64)
+    lo_c = np.full(width, _EMPTY_LO, np.int64)
+    hi_c = np.full(width, _EMPTY_HI, np.int64)
+    # a scan lists at most one interval per run, runs are at most its cells
+    ivb = np.empty(touched.size, np.int64)
+    ivn = np.empty(touched.size, np.int64)
+    bkey = np.empty(live.size, np.int64)
+    bk = np.empty(live.size, np.float64)
+    bnq = np.empty(live.size, np.int64)
     gen = np.int64(2)
     row_lo = np.int64(2**62)
     row_hi = np.int64(-1)
@@ -574,8 +652,7 @@ def integrate_prepared(
         n = np.int64(0)
         fr = np.uint8(gen)
         occ = np.uint8(gen + 1)
-        # the scan's kept beams, walked two at a time (an odd last one is passed twice); a
-        # beam's cells lie between the rows of its two ends
+        # the scan's kept beams; a beam's cells lie between the rows of its two ends
         srow = np.int64(math.floor(sym / resolution)) - j0
         row_lo = min(row_lo, srow)
         row_hi = max(row_hi, srow)
@@ -587,33 +664,45 @@ def integrate_prepared(
                 erow = np.int64(math.floor(ey[b] / resolution)) - j0
                 row_lo = min(row_lo, erow)
                 row_hi = max(row_hi, erow)
-        if defer:
-            # hits first (occupied wins), so that what the walk meets unmarked is free
-            for p in range(nl):
-                b = live[p]
-                if kind[b] == BEAM_HIT:
-                    # the endpoint's cell, as _dda_start computes it
-                    e = ((np.int64(math.floor(ey[b] / resolution)) - j0) * width
-                         + np.int64(math.floor(ex[b] / resolution)) - i0)
-                    v = mark[e]
-                    touched[n] = e
-                    n += v < fr
-                    mark[e] = occ
-            for p in range(0, nl, 2):
-                ba = live[p]
-                bb = live[min(p + 1, nl - 1)]
-                n, d = _observe_pair_deferring(sxm, sym, ex[ba], ey[ba], ex[bb], ey[bb],
-                                               resolution, i0, j0, width, mark, touched, n, fr,
-                                               last_state)
-                total += d
-        else:
-            for p in range(0, nl, 2):
-                ba = live[p]
-                bb = live[min(p + 1, nl - 1)]
-                n = _observe_pair(sxm, sym, ex[ba], ey[ba], ex[bb], ey[bb], resolution, i0, j0,
-                                  width, mark, touched, n, fr,
-                                  occ if kind[ba] == BEAM_HIT else fr,
-                                  occ if kind[bb] == BEAM_HIT else fr)
+        # hits first (occupied wins), so that a cell the intervals reach unmarked is free
+        for p in range(nl):
+            b = live[p]
+            if kind[b] == BEAM_HIT:
+                # the endpoint's cell, as _beam_frame computes it
+                e = ((np.int64(math.floor(ey[b] / resolution)) - j0) * width
+                     + np.int64(math.floor(ex[b] / resolution)) - i0)
+                v = mark[e]
+                touched[n] = e
+                n += v < fr
+                mark[e] = occ
+        nri, nci = _scan_intervals(sxm, sym, live, nl, ex, ey, resolution, i0, j0, width,
+                                   lo_r, hi_r, lo_c, hi_c, ivb, ivn, bkey, bk, bnq)
+        # every cell of the scan not yet marked is observed free: deferred where the table
+        # says so (the walk's common case), else listed for the update below
+        for q in range(nri):
+            for c in range(ivb[q], ivb[q] + ivn[q]):
+                if mark[c] < fr:
+                    mark[c] = fr
+                    t = table[np.uint8(last_state[c])]
+                    if t:
+                        last_state[c] = t
+                        total += 1
+                    else:
+                        touched[n] = c
+                        n += 1
+        for q in range(ivb.size - nci, ivb.size):
+            c = ivb[q]
+            for _ in range(ivn[q]):
+                if mark[c] < fr:
+                    mark[c] = fr
+                    t = table[np.uint8(last_state[c])]
+                    if t:
+                        last_state[c] = t
+                        total += 1
+                    else:
+                        touched[n] = c
+                        n += 1
+                c += width
         total += n
         for t in range(n):
             c = touched[t]
@@ -767,13 +856,8 @@ def traverse_only(touched_bytes, live, i0, j0, width, resolution, poses, offsets
             if kind[b] != BEAM_DROP:
                 live[nl] = b
                 nl += 1
-        for p in range(0, nl - 1, 2):
-            ba = live[p]
-            bb = live[p + 1]
-            total += _touch_pair(poses[k, 0], poses[k, 1], ex[ba], ey[ba], ex[bb], ey[bb],
-                                 resolution, i0, j0, width, touched_bytes)
-        if nl % 2 == 1:
-            ba = live[nl - 1]
-            total += (_touch_pair(poses[k, 0], poses[k, 1], ex[ba], ey[ba], ex[ba], ey[ba],
-                                  resolution, i0, j0, width, touched_bytes) // 2)
+        for p in range(nl):
+            b = live[p]
+            total += _touch_beam(poses[k, 0], poses[k, 1], ex[b], ey[b], resolution, i0, j0,
+                                 width, touched_bytes)
     return total

@@ -23,35 +23,46 @@ __all__ = ["ReferenceCell", "ReferenceMap", "reference_beam_cells"]
 
 def reference_beam_cells(x0: float, y0: float, x1: float, y1: float,
                          res: float) -> list[tuple[int, int]]:
-    """Lattice cells ``(i, j)`` of the segment, sensor cell first (Amanatides and Woo)."""
+    """Lattice cells ``(i, j)`` of the segment, sensor cell first (Amanatides and Woo's cells,
+    y first at an exact corner).
+
+    Along its minor axis the segment crosses line after line (rows if it is x-major,
+    ``|du| >= |dv|``, else columns); in each line its cells are a run from where it entered
+    to where it leaves, and each leaving point is computed from the segment itself, as
+    :func:`imac.kernel.trace_beam` does, operation for operation.
+    """
     u0, v0, u1, v1 = x0 / res, y0 / res, x1 / res, y1 / res
     ci, cj = math.floor(u0), math.floor(v0)
     ei, ej = math.floor(u1), math.floor(v1)
-    rx, ry = abs(ei - ci), abs(ej - cj)
-    dx, dy = u1 - u0, v1 - v0
-    if dx > 0.0:
-        sx, tmx, tdx = 1, ((ci + 1) - u0) / dx, 1.0 / dx
-    elif dx < 0.0:
-        sx, tmx, tdx = -1, (ci - u0) / dx, -1.0 / dx
+    du, dv = u1 - u0, v1 - v0
+    xmajor = abs(du) >= abs(dv)
+    if xmajor:
+        cp, ep, cq, eq, pz, q0, dp, dq, neg = ci, ei, cj, ej, u0, v0, du, dv, du > 0.0
     else:
-        sx, tmx, tdx = 0, math.inf, math.inf
-    if dy > 0.0:
-        sy, tmy, tdy = 1, ((cj + 1) - v0) / dy, 1.0 / dy
-    elif dy < 0.0:
-        sy, tmy, tdy = -1, (cj - v0) / dy, -1.0 / dy
-    else:
-        sy, tmy, tdy = 0, math.inf, math.inf
-    cells = [(ci, cj)]
-    for _ in range(rx + ry):
-        if rx > 0 and (ry == 0 or tmx < tmy):
-            ci += sx
-            tmx += tdx
-            rx -= 1
+        cp, ep, cq, eq, pz, q0, dp, dq, neg = cj, ej, ci, ei, v0, u0, dv, du, dv < 0.0
+    nq = abs(eq - cq)
+    sq = 1 if eq > cq else -1
+    qb = float(cq + (1 if sq > 0 else 0))
+    k = dp / dq if nq > 0 else 0.0
+    if not abs(k) < 1e300:
+        k = 1e300 if k > 0.0 else -1e300
+    # where a corner is crossed y first, the crossing is ceil(P) - 1 = -floor(-P) - 1
+    fs, fo = (-1, -1) if neg else (1, 0)
+    if neg:
+        pz, k = -pz, -k
+    lo, hi = min(cp, ep), max(cp, ep)
+    cells: list[tuple[int, int]] = []
+    start, q = cp, cq
+    for m in range(nq + 1):
+        if m == nq:
+            c = ep
         else:
-            cj += sy
-            tmy += tdy
-            ry -= 1
-        cells.append((ci, cj))
+            c = min(max(math.floor(pz + ((qb + m * sq) - q0) * k) * fs + fo, lo), hi)
+        step = 1 if c >= start else -1
+        for p in range(start, c + step, step):
+            cells.append((p, q) if xmajor else (q, p))
+        start = c
+        q += sq
     return cells
 
 
