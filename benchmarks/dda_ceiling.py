@@ -23,17 +23,13 @@ _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
 @nb.njit(inline="always")
-def _dda_start(x0, y0, x1, y1, resolution, i0, j0, width):
-    """Start of the exact traversal of ``(x0, y0) -> (x1, y1)`` (see :func:`trace_beam`).
+def _dda_start(u0, v0, u1, v1, i0, j0, width):
+    """Start of the accumulating traversal of the lattice segment ``(u0, v0) -> (u1, v1)``.
 
     Returns ``(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy)``: the flat index of the sensor's
     cell, the x and y steps left, the flat increments of an x and a y step, the parameters of
     the next x and y cell boundaries and their increments (lattice units).
     """
-    u0 = x0 / resolution
-    v0 = y0 / resolution
-    u1 = x1 / resolution
-    v1 = y1 / resolution
     ci = np.int64(math.floor(u0))
     cj = np.int64(math.floor(v0))
     ei = np.int64(math.floor(u1))
@@ -80,13 +76,11 @@ def _dda_step(idx, rx, ry, sx, syw, tmx, tmy, tdx, tdy):
 
 
 @nb.njit(**_JIT)
-def _touch_pair(x0, y0, xa, ya, xb, yb, resolution, i0, j0, width, touched_bytes):
+def _touch_pair(u0, v0, ua, va, ub, vb, i0, j0, width, touched_bytes):
     """The ceiling's walk: two beams in lock step as in :func:`_observe_pair`, one byte
     written per traversed cell, nothing else. Returns the cells traversed by the two."""
-    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(x0, y0, xa, ya, resolution, i0,
-                                                                 j0, width)
-    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(x0, y0, xb, yb, resolution, i0,
-                                                                 j0, width)
+    ia, rxa, rya, sxa, sya, tmxa, tmya, tdxa, tdya = _dda_start(u0, v0, ua, va, i0, j0, width)
+    ib, rxb, ryb, sxb, syb, tmxb, tmyb, tdxb, tdyb = _dda_start(u0, v0, ub, vb, i0, j0, width)
     na = rxa + rya
     nb_ = rxb + ryb
     touched_bytes[ia] = 1
@@ -121,10 +115,10 @@ def traverse_dda(touched_bytes, live, i0, j0, width, resolution, poses, offsets,
         for p in range(0, nl - 1, 2):
             ba = live[p]
             bb = live[p + 1]
-            total += _touch_pair(poses[k, 0], poses[k, 1], ex[ba], ey[ba], ex[bb], ey[bb],
-                                 resolution, i0, j0, width, touched_bytes)
+            total += _touch_pair(poses[k, 0] / resolution, poses[k, 1] / resolution, ex[ba],
+                                 ey[ba], ex[bb], ey[bb], i0, j0, width, touched_bytes)
         if nl % 2 == 1:
             ba = live[nl - 1]
-            total += (_touch_pair(poses[k, 0], poses[k, 1], ex[ba], ey[ba], ex[ba], ey[ba],
-                                  resolution, i0, j0, width, touched_bytes) // 2)
+            total += (_touch_pair(poses[k, 0] / resolution, poses[k, 1] / resolution, ex[ba],
+                                  ey[ba], ex[ba], ey[ba], i0, j0, width, touched_bytes) // 2)
     return total

@@ -17,7 +17,9 @@ Contenders, timed on the same scans in the same process, interleaved, medians of
 * ``reference``: the plain-Python :class:`imac.reference.ReferenceMap` on a few scans;
 * ``octomap``: ``pyoctomap.OcTree(0.05).insertPointCloud`` per scan (2-D points at the voxel
   centre height z = 0.025 m, max range 15 m, lazy inner-node update, one
-  ``updateInnerOccupancy`` at the end), on a subset of the scans.
+  ``updateInnerOccupancy`` at the end), on every 10th scan of the run (OctoMap is slow), with
+  imac timed on the very same scans (``recency*``): the comparison of the issue. The other
+  rows' ratios divide by OctoMap's rate on that sample.
 
 Then: end to end (write a simulated CARMEN log, read it with :mod:`imac.io`, integrate),
 linearity in the number of scans, bytes per cell, first-call time in a fresh process with a warm
@@ -59,6 +61,17 @@ def subset(args, a: int, b: int):
     lo, hi = int(offsets[a]), int(offsets[b])
     return (poses[a:b], offsets[a:b + 1] - lo, angles[lo:hi], ranges[lo:hi], rmin[a:b],
             rmax[a:b])
+
+
+def every(args, step: int):
+    """Every ``step``-th scan of a packed batch, as a packed batch."""
+    poses, offsets, angles, ranges, rmin, rmax = args
+    keep = np.arange(0, poses.shape[0], step)
+    beams = [np.arange(offsets[k], offsets[k + 1]) for k in keep]
+    sizes = np.array([b.size for b in beams], np.int64)
+    idx = np.concatenate(beams)
+    return (poses[keep], np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+            angles[idx], ranges[idx], rmin[keep], rmax[keep])
 
 
 def median_time(fns: dict[str, Callable[[], float]], reps: int) -> dict[str, float]:
@@ -144,7 +157,7 @@ def octomap_timer(clouds) -> Callable[[], float] | None:
 
 
 # --------------------------------------------------------------------------- sections
-def section_kernel(n_scans: int, reps: int, oct_scans: int, ref_scans: int) -> list[str]:
+def section_kernel(n_scans: int, reps: int, oct_step: int, ref_scans: int) -> list[str]:
     rows = []
     hdr = (f"{'beams':>5} {'contender':<10} {'scans/s':>9} {'Mcells/s':>9} "
            f"{'vs ceiling':>10} {'vs octomap':>10}")
@@ -158,8 +171,9 @@ def section_kernel(n_scans: int, reps: int, oct_scans: int, ref_scans: int) -> l
         fns["traverse"], cells["traverse"] = traverse_timer(maps["recency"], args)
         fns["trav-dda"], cells["trav-dda"] = traverse_timer(maps["recency"], args,
                                                             traverse_dda)
-        # the OctoMap subset, with imac on the very same subset
-        sub = subset(args, 0, oct_scans)
+        # the OctoMap sample (every oct_step-th scan), with imac on the very same scans
+        sub = every(args, oct_step)
+        oct_scans = sub[0].shape[0]
         clouds = octomap_points(sub)
         oct_fn = octomap_timer(clouds)
         fns["recency_sub"], _, _ = imac_timer(MapConfig(), sub)
@@ -190,7 +204,7 @@ def section_kernel(n_scans: int, reps: int, oct_scans: int, ref_scans: int) -> l
         print(f"  {n_beams} beams: {cells['recency'] / K:.0f} distinct cells / scan, "
               f"{cells['traverse'] / K:.0f} traversed / scan, window {maps['recency'].shape}",
               flush=True)
-    rows.append("(* = on the first scans only: the OctoMap subset; reference on "
+    rows.append(f"(* = on every {oct_step}th scan only: the OctoMap sample; reference on "
                 f"{ref_scans} scans, once)")
     return rows
 
@@ -328,7 +342,7 @@ def main() -> None:
           f"{'quick' if q else 'full'} run", flush=True)
     print("kernel (steady state, medians of interleaved repetitions):", flush=True)
     rows = section_kernel(n_scans=600 if q else 1500, reps=3 if q else 5,
-                          oct_scans=20 if q else 60, ref_scans=2 if q else 4)
+                          oct_step=30 if q else 10, ref_scans=2 if q else 4)
     print("\n".join(rows), flush=True)
     m = IMacMap(MapConfig())
     _, args = packed_sim(200, 541)

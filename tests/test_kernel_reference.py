@@ -116,8 +116,8 @@ def _union_of_traces(x0, y0, ends, res, i0, j0, width):
 def _intervals(x0, y0, ends, res, i0, j0, width, height):
     from imac.kernel import _EMPTY_HI, _EMPTY_LO, _scan_intervals
 
-    ex = np.array([e[0] for e in ends], float)
-    ey = np.array([e[1] for e in ends], float)
+    ex = np.array([e[0] for e in ends], float) / res  # lattice units, as prepare_beams
+    ey = np.array([e[1] for e in ends], float) / res
     live = np.arange(len(ends), dtype=np.int64)
     lo_r = np.full(height, _EMPTY_LO, np.int64)
     hi_r = np.full(height, _EMPTY_HI, np.int64)
@@ -199,7 +199,8 @@ def test_ceiling_walk_touches_what_traces_list() -> None:
     for trial in range(200):
         x0, y0, ends = _scene(rng, trial)
         tb = np.zeros(width * width, np.uint8)
-        total = sum(_touch_beam(x0, y0, x1, y1, res, i0, j0, width, tb) for x1, y1 in ends)
+        total = sum(_touch_beam(x0, y0, x1 / res, y1 / res, res, i0, j0, width, tb)
+                    for x1, y1 in ends)
         want, steps = _union_of_traces(x0, y0, ends, res, i0, j0, width)
         assert total == steps
         assert set(np.flatnonzero(tb).tolist()) == want

@@ -85,7 +85,8 @@ def prepare_beams(poses, offsets, angles, ranges, range_min, limit, resolution, 
         angles, ranges: ``(B,)`` beam bearings (rad, sensor frame) and ranges (m).
         range_min, limit: ``(K,)`` per-scan minimum range and no-hit limit (m).
         resolution: cell size (m).
-        ex, ey, kind: ``(B,)`` outputs: endpoint (m) and BEAM_DROP / BEAM_HIT / BEAM_NOHIT.
+        ex, ey, kind: ``(B,)`` outputs: endpoint in lattice coordinates (``x / resolution``,
+            so the kernels never divide again) and BEAM_DROP / BEAM_HIT / BEAM_NOHIT.
 
     Returns:
         ``(imin, imax, jmin, jmax, max_steps)``: the inclusive lattice box of every sensor cell
@@ -109,8 +110,8 @@ def prepare_beams(poses, offsets, angles, ranges, range_min, limit, resolution, 
             r = ranges[b]
             if not (r >= range_min[k]) or r < 0.0:
                 kind[b] = BEAM_DROP
-                ex[b] = x
-                ey[b] = y
+                ex[b] = x / resolution
+                ey[b] = y / resolution
                 continue
             if r >= limit[k]:
                 r = limit[k]
@@ -118,12 +119,12 @@ def prepare_beams(poses, offsets, angles, ranges, range_min, limit, resolution, 
             else:
                 kind[b] = BEAM_HIT
             a = th + angles[b]
-            px = x + r * math.cos(a)
-            py = y + r * math.sin(a)
-            ex[b] = px
-            ey[b] = py
-            ei = np.int64(math.floor(px / resolution))
-            ej = np.int64(math.floor(py / resolution))
+            eu = (x + r * math.cos(a)) / resolution
+            ev = (y + r * math.sin(a)) / resolution
+            ex[b] = eu
+            ey[b] = ev
+            ei = np.int64(math.floor(eu))
+            ej = np.int64(math.floor(ev))
             imin = min(imin, ei)
             imax = max(imax, ei)
             jmin = min(jmin, ej)
@@ -317,7 +318,8 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
     of ``p``, so every bracket is a beam of a coarser level and the union is that of all runs.
 
     Args:
-        x0, y0: the sensor (m); ``live[:nl]``: the scan's kept beams, ``ex, ey`` their ends.
+        x0, y0: the sensor (m); ``live[:nl]``: the scan's kept beams, ``ex, ey`` their ends
+            in lattice coordinates (:func:`prepare_beams`).
         lo_r, hi_r, lo_c, hi_c: int64 line states (window rows / columns), all empty
             (:data:`_EMPTY_LO`, :data:`_EMPTY_HI`) on entry and again on return.
         ivb, ivn: int64 outputs, first flat cell and cell count of each interval.
@@ -338,7 +340,7 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
     for p in range(nl):
         bm = live[p]
         xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
-            u0, v0, ex[bm] / resolution, ey[bm] / resolution, i0, j0)
+            u0, v0, ex[bm], ey[bm], i0, j0)
         # beams share runs only in the same frame: orientation, both directions, no clamp
         bkey[p] = -1 if (clamp or nq == 0) else ((2 if xmajor else 0) + (1 if sq > 0 else 0)
                                                  + (4 if fs < 0 else 0))
@@ -347,7 +349,7 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
     for p in range(nl):
         bm = live[p]
         xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
-            u0, v0, ex[bm] / resolution, ey[bm] / resolution, i0, j0)
+            u0, v0, ex[bm], ey[bm], i0, j0)
         eQ = cQ + nq * sq
         if xmajor:
             st_lo = lo_r
@@ -448,11 +450,12 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
 
 
 @nb.njit(**_JIT)
-def _touch_beam(x0, y0, x1, y1, resolution, i0, j0, width, touched_bytes):
-    """The ceiling's walk: the cells of :func:`trace_beam`, one byte written per cell,
-    nothing else. Returns the number of cells."""
+def _touch_beam(x0, y0, u1, v1, resolution, i0, j0, width, touched_bytes):
+    """The ceiling's walk: the cells of :func:`trace_beam` from the sensor ``(x0, y0)`` (m) to
+    the lattice point ``(u1, v1)``, one byte written per cell, nothing else. Returns the number
+    of cells."""
     xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
-        x0 / resolution, y0 / resolution, x1 / resolution, y1 / resolution, i0, j0)
+        x0 / resolution, y0 / resolution, u1, v1, i0, j0)
     lw = width if xmajor else 1
     cw = 1 if xmajor else width
     start = cP
@@ -661,7 +664,7 @@ def integrate_prepared(
             if kind[b] != BEAM_DROP:
                 live[nl] = b
                 nl += 1
-                erow = np.int64(math.floor(ey[b] / resolution)) - j0
+                erow = np.int64(math.floor(ey[b])) - j0
                 row_lo = min(row_lo, erow)
                 row_hi = max(row_hi, erow)
         # hits first (occupied wins), so that a cell the intervals reach unmarked is free
@@ -669,8 +672,8 @@ def integrate_prepared(
             b = live[p]
             if kind[b] == BEAM_HIT:
                 # the endpoint's cell, as _beam_frame computes it
-                e = ((np.int64(math.floor(ey[b] / resolution)) - j0) * width
-                     + np.int64(math.floor(ex[b] / resolution)) - i0)
+                e = ((np.int64(math.floor(ey[b])) - j0) * width
+                     + np.int64(math.floor(ex[b])) - i0)
                 v = mark[e]
                 touched[n] = e
                 n += v < fr
