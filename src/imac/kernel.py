@@ -681,7 +681,7 @@ def integrate_prepared(
         nri, nci = _scan_intervals(sxm, sym, live, nl, ex, ey, resolution, i0, j0, width,
                                    lo_r, hi_r, lo_c, hi_c, ivb, ivn, bkey, bk, bnq)
         # every cell of the scan not yet marked is observed free: deferred where the table
-        # says so (the walk's common case), else listed for the update below
+        # says so (the common case), else listed for the update below
         for q in range(nri):
             for c in range(ivb[q], ivb[q] + ivn[q]):
                 if mark[c] < fr:
@@ -712,7 +712,7 @@ def integrate_prepared(
             o = mark[c] - gen
             s = last_state[c]
             if defer and o == 0 and s == 126:
-                # free seen with 125 pending (the walk deferred every other free-in-free
+                # free seen with 125 pending (the intervals deferred every other free-in-free
                 # observation): the run is full, apply the 126 now
                 last_state[c] = 0
                 if not _flush_free(c, 126, beta_entry, observations, log_odds, recency,
@@ -849,8 +849,10 @@ def integrate_prepared(
 def traverse_only(touched_bytes, live, i0, j0, width, resolution, poses, offsets, ex, ey, kind):
     """Benchmark ceiling: the same traversal, one byte written per traversed cell, nothing else.
 
-    Beams are walked two at a time as in :func:`integrate_prepared`; ``live`` is int64 scratch
-    of at least the largest beam count of a scan. Returns the number of cells traversed.
+    Each kept beam is traversed on its own (the integrator takes the union of the runs
+    instead, see :func:`_scan_intervals`); ``live`` is int64 scratch of at least the largest
+    beam count of a scan; ``ex, ey`` in lattice coordinates as :func:`prepare_beams` writes
+    them. Returns the number of cells traversed.
     """
     total = np.int64(0)
     for k in range(poses.shape[0]):
