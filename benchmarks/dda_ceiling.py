@@ -4,7 +4,7 @@ Until the fifth session the integrator walked every beam with this walk, two bea
 step, and the benchmark's ceiling was this walk writing one byte per cell. The integrator now
 takes the union of a scan's runs (:func:`imac.kernel._scan_intervals`), and its own ceiling
 (:func:`imac.kernel.traverse_only`, the same per-line traversal beam by beam) is slower than
-this one (0.83-0.91x, docs/PERFORMANCE.md). The benchmark times both and measures the
+this one (0.74-0.91x, docs/PERFORMANCE.md). The benchmark times both and measures the
 integration against the faster: they pass the same cells (they differ only where rounding
 decides an exact corner tie), so it is the stricter bar. Kept here, not in the package:
 nothing else uses it.

@@ -146,11 +146,21 @@ def _intervals(x0, y0, ends, res, i0, j0, width, height):
 
 def _scene(rng, trial):
     """A sensor and a fan of beams: sorted like a scanner's, shuffled, through lattice
-    corners, along grid lines, zero-length and repeated."""
+    corners, along grid lines, zero-length and repeated; long beams, nearly parallel ones,
+    equal slopes of different lengths, a sensor on a lattice line, near-axis beams."""
     x0, y0 = (0.0, 0.0) if trial % 3 == 0 else tuple(rng.uniform(-2, 2, 2))
+    if trial % 11 == 5:  # on a row line: beams going down start on a boundary (t0 = 0)
+        y0 = 0.3
     nb_ = int(rng.integers(1, 60))
     ang = np.sort(rng.uniform(-math.pi, math.pi, nb_))
     r = rng.uniform(0, 2.5, nb_)
+    if trial % 6 == 4:  # a dense narrow fan of long beams (the bracket rule at work)
+        ang = np.sort(float(rng.uniform(-math.pi, math.pi)) + rng.uniform(0, 1e-3, nb_))
+        r = rng.uniform(5.0, 9.5, nb_)
+    if trial % 13 == 7:  # equal slopes, different lengths; near-axis beams
+        ang = np.repeat(ang, 3)[:nb_]
+        ang[::4] = float(rng.choice([0.0, math.pi / 2, -math.pi])) + 1e-9
+        r = rng.uniform(0, 9.5, nb_)
     ends = [(x0 + float(rr * math.cos(a)), y0 + float(rr * math.sin(a)))
             for a, rr in zip(ang, r, strict=True)]
     if trial % 4 == 1:
@@ -169,13 +179,71 @@ def test_scan_intervals_cover_exactly_the_traced_cells() -> None:
     cells trace_beam lists for its beams; each interval stays in its line, and there are at
     most as many intervals as cells."""
     rng = np.random.default_rng(21)
-    res, i0, j0, width, height = 0.1, -100, -100, 200, 200
-    for trial in range(400):
+    res, i0, j0, width, height = 0.1, -150, -150, 300, 300
+    for trial in range(600):
         x0, y0, ends = _scene(rng, trial)
         want, steps = _union_of_traces(x0, y0, ends, res, i0, j0, width)
         cells, n_iv = _intervals(x0, y0, ends, res, i0, j0, width, height)
         assert set(cells) == want
         assert n_iv <= steps
+
+
+def test_many_beams_out_of_order_on_a_small_window_grow_the_buffers() -> None:
+    """Runs arriving out of order each end an interval, so a scan can have more intervals
+    than the window has cells: the kernel grows its buffers instead of writing past them."""
+    cfg = MapConfig(resolution=0.05, max_range=2.0)
+    ang = np.random.default_rng(3).uniform(-math.pi, math.pi, 4000)  # not sorted
+    scans = [Scan(time=float(k), pose=(0.01, 0.02, 0.0), angles=ang,
+                  ranges=np.full(4000, 1.0 + 0.3 * k)) for k in range(2)]
+    m = IMacMap(cfg)
+    ref = ReferenceMap(cfg)
+    m.integrate_many(scans)
+    ref.integrate_many(scans)
+    assert_same(m, ref)
+    assert m.state.window.n_cells < 4000 * 20  # more runs than cells
+
+
+def test_covered_lines_are_covered() -> None:
+    """_covered_lines against brute force: for random triples of beams of one frame (the
+    middle slope between the others, nearly parallel ones included), every line it skips
+    holds the middle beam's run within the union of the outer two; and it skips often."""
+    from imac.kernel import _beam_frame, _covered_lines
+
+    rng = np.random.default_rng(12)
+    skipped = 0
+    for trial in range(3000):
+        u0, v0 = rng.uniform(-50, 50, 2)
+        if trial % 5 == 0:
+            v0 = float(round(v0))  # on a lattice line
+        if trial % 7 == 0:
+            u0, v0 = u0 + 1e6, v0 - 1e6  # far from the origin
+        base = rng.uniform(-math.pi, math.pi)
+        spread = 10 ** rng.uniform(-7, -1)
+        th = np.sort(base + rng.uniform(0, spread, 3))
+        lengths = rng.uniform(1, 300, 3)
+        frames, cells = [], []
+        for t, r in zip(th, lengths, strict=True):
+            u1, v1 = u0 + r * math.cos(t), v0 + r * math.sin(t)
+            frames.append(_beam_frame.py_func(u0, v0, u1, v1, 0, 0))
+            cells.append(reference_beam_cells(u0, v0, u1, v1, 1.0))
+        key = [(f[0], f[5], f[10]) for f in frames]  # orientation, sq, fs
+        if len(set(key)) != 1 or any(f[14] or f[4] == 0 for f in frames):
+            continue
+        nq = [f[4] for f in frames]
+        k = [f[9] for f in frames]
+        sq, t0, pz = frames[1][5], frames[1][6] - frames[1][7], frames[1][8]
+        skip = _covered_lines.py_func(k[0], k[1], k[2], sq, nq[1], nq[0], nq[2], t0, pz)
+        if skip == 0:
+            continue
+        skipped += skip > 1
+        ax = 1 if frames[1][0] else 0  # the lines: rows of an x-major beam, else columns
+        q0 = cells[1][0][ax]
+        for m in range(skip):
+            q = q0 + m * sq
+            mid = {c for c in cells[1] if c[ax] == q}
+            outer = {c for c in cells[0] + cells[2] if c[ax] == q}
+            assert mid <= outer, (trial, m, skip)
+    assert skipped > 500
 
 
 def test_dense_fans_list_most_cells_once() -> None:
@@ -195,7 +263,7 @@ def test_ceiling_walk_touches_what_traces_list() -> None:
     from imac.kernel import _touch_beam
 
     rng = np.random.default_rng(8)
-    res, i0, j0, width = 0.1, -100, -100, 200
+    res, i0, j0, width = 0.1, -150, -150, 300
     for trial in range(200):
         x0, y0, ends = _scene(rng, trial)
         tb = np.zeros(width * width, np.uint8)

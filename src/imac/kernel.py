@@ -17,29 +17,28 @@ Three steps, all serial and compiled once (``cache=True``):
    arrays in the inner loop was measured 5-7x slower). The hit endpoints are marked occupied
    first; :func:`_scan_intervals` then merges the runs of all beams line by line into
    intervals (beams close in angle cross the same lines with overlapping runs: about half of
-   the 67,000 cells 541 beams pass repeat a cell), and every interval cell without a mark of
-   this scan is observed free. A scratch byte per cell (``mark``) records the scan's
-   observations. Which cells a scan observes, and how, does not depend on the order of its
-   beams or of the intervals.
+   the 67,000-79,000 cells 541 beams of the bench pass repeat a cell), and every interval
+   cell without a mark of this scan is observed free. A scratch byte per cell (``mark``)
+   records the scan's observations. Which cells a scan observes, and how, does not depend
+   on the order of its beams or of the intervals.
 
 The common observation, a free cell seen free again, is *deferred*: instead of touching
 ``observations``, ``log_odds`` and ``beta_entry`` it only counts itself in ``last_state``
 (values ``2 .. 126`` mean "free, with ``value - 1`` free observations pending"), right where
 the interval's cell is marked (the table :data:`_DEFERRED`), so that such cells never enter the
 list of cells to update (1.4-1.5x); scratch marks carry the scan (``gen``) and are cleared by
-rows. The pending
-observations are applied, in order and with the very same arithmetic (:func:`_flush_free` where
-a closed form is exact, else :func:`_replay_free`) before the cell's next event, when the count
-would overflow, and for every cell at the end of each call, so that outside
-:func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and the counters are exactly
-those of the undeferred update (the reference tests check it bit for bit). It halves the arrays
-the common update touches: 1.4-1.8x on batches of hundreds of scans (docs/PERFORMANCE.md). At
-recency's limit (cells seen ``n_limit`` times, nearly all of them on a long log) a run has no
-closed form; such runs are replayed step by step by :func:`_replay_free`, many cells in lock
-step so that their chains of dependent operations overlap (1.6x on a map whose cells are at the
-limit). A call with fewer than :data:`DEFER_MIN_SCANS` scans (the online case, one scan at a
-time) does not defer (:data:`_NOT_DEFERRED`): its cells would all be flushed at once, for
-nothing.
+rows. The pending observations are applied, in order and with the very same arithmetic
+(:func:`_flush_free` where a closed form is exact, else :func:`_replay_free`) before the cell's
+next event, when the count would overflow, and for every cell at the end of each call, so that
+outside :func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and the counters are
+exactly those of the undeferred update (the reference tests check it bit for bit). It halves
+the arrays the common update touches: 1.4-1.8x on batches of hundreds of scans
+(docs/PERFORMANCE.md). At recency's limit (cells seen ``n_limit`` times, nearly all of them on
+a long log) a run has no closed form; such runs are replayed step by step by
+:func:`_replay_free`, many cells in lock step so that their chains of dependent operations
+overlap (1.6x on a map whose cells are at the limit). A call with fewer than
+:data:`DEFER_MIN_SCANS` scans (the online case, one scan at a time) does not defer
+(:data:`_NOT_DEFERRED`): its cells would all be flushed at once, for nothing.
 
 Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
 plain-Python mirror in :mod:`imac.reference` follows the same operation order so that the two
@@ -280,6 +279,10 @@ def _covered_lines(ka, kb, kc, sq, nb_, na, nc, t0, Pz):
     a margin ``eps`` for the rounding of the float crossings. Only lines before the last of
     each of the three count (the last run ends at the endpoint, not at a crossing). Returns 0
     when nothing is covered.
+
+    The bound needs the three slopes of one sign and ``|k| >= 1``: the frame key of
+    :func:`_scan_intervals` (orientation, both directions) guarantees both; with slopes of
+    opposite signs the runs would touch only for a gap below 1 - min(|k|), not 1 + min(|k|).
     """
     a = ka * sq
     b = kb * sq
@@ -308,8 +311,8 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
     beams, columns of the others. Beams close in angle run over the same lines with
     overlapping runs, so each line keeps one open interval (``lo_* / hi_*``, window indices)
     that grows while the next run touches it and is written out when one does not. Most of a
-    scan's cells are passed by several beams (about half of the 67,000 steps of 541 beams
-    repeat a cell); the union lists most of them once. A cell can still appear twice (in a row
+    scan's cells are passed by several beams (about half of the 67,000-79,000 steps of 541
+    beams repeat a cell); the union lists most of them once. A cell can still appear twice (in a row
     and a column interval, or where runs arrive out of order): the caller's marks decide.
 
     Near the sensor most runs need not even be computed (:func:`_covered_lines`): a beam
@@ -328,7 +331,10 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
 
     Returns:
         ``(nr, nc)``: row intervals ``ivb[:nr]`` (step 1) and column intervals
-        ``ivb[cap - nc:]`` (step ``width``), ``cap = ivb.size``.
+        ``ivb[cap - nc:]`` (step ``width``), ``cap = ivb.size``. There are at most as many
+        intervals as runs (each run opens at most one interval); if the scan has more runs
+        than ``cap``, nothing is written and ``(-1, runs)`` is returned, for the caller to
+        call again with larger buffers.
     """
     cap = ivb.size
     nr = 0
@@ -337,6 +343,7 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
     v0 = y0 / resolution
     rmin = rmax = np.int64(math.floor(v0)) - j0
     cmin = cmax = np.int64(math.floor(u0)) - i0
+    runs = 0
     for p in range(nl):
         bm = live[p]
         xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
@@ -346,6 +353,9 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
                                                  + (4 if fs < 0 else 0))
         bk[p] = k
         bnq[p] = nq
+        runs += nq + 1
+    if runs > cap:
+        return np.int64(-1), runs
     for p in range(nl):
         bm = live[p]
         xmajor, cP, eP, cQ, nq, sq, qb, Q0, Pz, k, fs, fo, Flo, Fhi, clamp = _beam_frame(
@@ -599,7 +609,7 @@ def integrate_prepared(
         live: int64 scratch of at least the largest beam count of a scan.
         (Per call, the kernel also allocates the line states of :func:`_scan_intervals`,
         16 bytes per row and column of the window, and two interval buffers the size of
-        ``touched``.)
+        ``touched``, grown for a scan with more runs.)
         i0, j0, width, height, resolution: the window.
         poses, offsets, ex, ey, kind: as produced by :func:`prepare_beams`.
         recency, n_limit, eta, forget_every_update: recency weighting (SPEC 4).
@@ -640,7 +650,8 @@ def integrate_prepared(
     hi_r = np.full(height, _EMPTY_HI, np.int64)
     lo_c = np.full(width, _EMPTY_LO, np.int64)
     hi_c = np.full(width, _EMPTY_HI, np.int64)
-    # a scan lists at most one interval per run, runs are at most its cells
+    # a scan lists at most one interval per run; more runs than this are rare (the buffers
+    # grow, see below)
     ivb = np.empty(touched.size, np.int64)
     ivn = np.empty(touched.size, np.int64)
     bkey = np.empty(live.size, np.int64)
@@ -680,6 +691,12 @@ def integrate_prepared(
                 mark[e] = occ
         nri, nci = _scan_intervals(sxm, sym, live, nl, ex, ey, resolution, i0, j0, width,
                                    lo_r, hi_r, lo_c, hi_c, ivb, ivn, bkey, bk, bnq)
+        if nri < 0:
+            # more runs than the buffers hold (many beams on a small window, out of order)
+            ivb = np.empty(nci, np.int64)
+            ivn = np.empty(nci, np.int64)
+            nri, nci = _scan_intervals(sxm, sym, live, nl, ex, ey, resolution, i0, j0, width,
+                                       lo_r, hi_r, lo_c, hi_c, ivb, ivn, bkey, bk, bnq)
         # every cell of the scan not yet marked is observed free: deferred where the table
         # says so (the common case), else listed for the update below
         for q in range(nri):
