@@ -188,6 +188,26 @@ def test_scan_intervals_cover_exactly_the_traced_cells() -> None:
         assert n_iv <= steps
 
 
+_coord = st.one_of(st.floats(-3.0, 3.0, allow_nan=False, allow_infinity=False),
+                   st.integers(-30, 30).map(lambda v: v / 10.0))  # on lattice lines / corners
+
+
+@settings(max_examples=300, deadline=None)
+@given(x0=_coord, y0=_coord, ends=st.lists(st.tuples(_coord, _coord), min_size=1, max_size=40),
+       order=st.sampled_from(["sorted", "given", "reversed"]))
+def test_union_of_runs_is_the_union_of_traces(x0, y0, ends, order) -> None:
+    """Whatever the beams (any order, repeated, zero length, through corners, along lines),
+    the intervals of a scan hold exactly the cells its beams' traces list."""
+    if order != "given":
+        ends = sorted(ends, key=lambda e: math.atan2(e[1] - y0, e[0] - x0),
+                      reverse=order == "reversed")
+    res, i0, j0, width, height = 0.1, -70, -70, 140, 140
+    want, steps = _union_of_traces(x0, y0, ends, res, i0, j0, width)
+    cells, n_iv = _intervals(x0, y0, ends, res, i0, j0, width, height)
+    assert set(cells) == want
+    assert n_iv <= steps
+
+
 def test_many_beams_out_of_order_on_a_small_window_grow_the_buffers() -> None:
     """Runs arriving out of order each end an interval, so a scan can have more intervals
     than the window has cells: the kernel grows its buffers instead of writing past them."""
