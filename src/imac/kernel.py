@@ -202,7 +202,9 @@ def _beam_frame(u0, v0, u1, v1, i0, j0):
 
 @nb.njit(inline="always")
 def _crossing(Pz, qb, Q0, k, fs, fo, Flo, Fhi, clamp):
-    """The major index (window) where a segment crosses the line boundary ``qb``."""
+    """The major index (window) where a segment crosses the line boundary ``qb``: the one
+    formula of the traversal. Callers pass ``clamp`` as a literal where the loop is hot (a
+    runtime flag in the loop measured 1.05-1.14x slower)."""
     f = math.floor(Pz + (qb - Q0) * k)
     if clamp:
         f = min(max(f, Flo), Fhi)
@@ -389,7 +391,7 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
             if skip > 0:
                 # lines 0 .. skip - 1 are covered: start at the crossing that ends them
                 qb += (skip - 1) * sq
-                start = np.int64(math.floor(Pz + (qb - Q0) * k)) * fs + fo
+                start = _crossing(Pz, qb, Q0, k, fs, fo, Flo, Fhi, False)
                 qb += sq
                 q += skip * sq
                 nq -= skip
@@ -398,7 +400,7 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
         # takes the second: a clamp test in the first loop costs 1.05x the integration.
         mfast = 0 if clamp else nq
         for _ in range(mfast):
-            c = np.int64(math.floor(Pz + (qb - Q0) * k)) * fs + fo
+            c = _crossing(Pz, qb, Q0, k, fs, fo, Flo, Fhi, False)
             qb += sq
             a = min(start, c)
             b = max(start, c)
@@ -420,7 +422,7 @@ def _scan_intervals(x0, y0, live, nl, ex, ey, resolution, i0, j0, width, lo_r, h
             if m == nq:
                 c = eP
             else:
-                c = np.int64(min(max(math.floor(Pz + (qb - Q0) * k), Flo), Fhi)) * fs + fo
+                c = _crossing(Pz, qb, Q0, k, fs, fo, Flo, Fhi, True)
             qb += sq
             a = min(start, c)
             b = max(start, c)
@@ -474,9 +476,9 @@ def _touch_beam(x0, y0, u1, v1, resolution, i0, j0, width, touched_bytes):
         if m == nq:
             c = eP
         elif clamp:
-            c = np.int64(min(max(math.floor(Pz + (qb - Q0) * k), Flo), Fhi)) * fs + fo
+            c = _crossing(Pz, qb, Q0, k, fs, fo, Flo, Fhi, True)
         else:
-            c = np.int64(math.floor(Pz + (qb - Q0) * k)) * fs + fo
+            c = _crossing(Pz, qb, Q0, k, fs, fo, Flo, Fhi, False)
         qb += sq
         if xmajor:
             touched_bytes[base + min(start, c):base + max(start, c) + 1] = 1
