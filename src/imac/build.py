@@ -34,7 +34,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
               progress: Callable[[int], None] | None = None,
               echo: Callable[[str], None] | None = None,
               warn: Callable[[str], None] | None = None, checkpoint: Path | None = None,
-              checkpoint_every: int = 0, resume: Path | None = None) -> IMacMap:
+              checkpoint_every: int = 0, resume: Path | None = None,
+              tile: int | None = None) -> IMacMap:
     """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
 
     With ``checkpoint``, the whole state is saved there every ``checkpoint_every`` scans and
@@ -78,6 +79,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
         old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
     last_ckpt = m.n_scans
     seen = 0
+    last_time = None  # of the last scan integrated (a Zarr store keeps it for --update)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -89,6 +91,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                     seen += batch.n_scans
                     continue
                 part = _split_at(batch, seen, [skip])[-1] if seen < skip else batch
+                if part.n_scans:
+                    last_time = float(part.times[-1])
                 seen += batch.n_scans
                 n0 = m.n_scans
                 marks = sorted({*pending, *(
@@ -132,7 +136,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     if m.n_scans == 0:
         raise ImacError(f"{', '.join(map(str, paths))}: no usable scan")
     out = m.cropped() if crop else m
-    out.save(output)
+    out.last_time = last_time
+    out.save(output, tile=tile)  # a .npz, or a Zarr store (tiles of ``tile`` cells) for .zarr
     dt = time.perf_counter() - t0
     stats = _source_stats(source)
     rows, cols = out.shape

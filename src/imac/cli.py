@@ -292,7 +292,9 @@ class _Progress:
 def _build_command(
     logs: list[Path] = typer.Argument(..., help="CARMEN logs (.log/.clf[.gz]) or ROS bags "
                                       "(.bag, ROS2 folder, .mcap), read in order"),
-    output: Path = typer.Option(..., "-o", "--output", help="map file to write (.npz)"),
+    output: Optional[Path] = typer.Option(None, "-o", "--output",  # noqa: UP045
+                                          help="map to write: a .npz file, or a .zarr map "
+                                          "store"),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset",
                                help="config preset: robust (exits-only effective events, the "
                                "calibrated setting), default (the basic model, as "
@@ -340,6 +342,20 @@ def _build_command(
     resume: Optional[Path] = typer.Option(None, "--resume",  # noqa: UP045
                                           help="continue a build from its checkpoint (same "
                                           "inputs and options)"),
+    engine: str = typer.Option("local", "--engine", help="local (one process, the default) "
+                               "or dask (tile by tile on a Dask cluster; needs -o MAP.zarr)"),
+    workers: Optional[int] = typer.Option(None, "--workers",  # noqa: UP045
+                                          help="dask: start a LocalCluster of N worker "
+                                          "processes (default 2)"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler",  # noqa: UP045
+                                            help="dask: join the running scheduler at this "
+                                            "address (tcp://HOST:PORT)"),
+    tile: Optional[int] = typer.Option(None, "--tile",  # noqa: UP045
+                                       help="tile side in cells of a .zarr store (default "
+                                       "512)"),
+    update: Optional[Path] = typer.Option(None, "--update",  # noqa: UP045
+                                          help="add these logs to an existing MAP.zarr "
+                                          "(their scans must be later than its last)"),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="no summary"),
     **cfg: Any,
 ) -> None:
@@ -356,6 +372,10 @@ def _build_command(
       imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz   # Ctrl-C, then:
 
       imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz --resume long.ckpt.npz
+
+      imac build robot1.log.gz robot2.log.gz -o fleet.zarr --engine dask --workers 2
+
+      imac build day2.log.gz --update fleet.zarr --engine dask --scheduler tcp://127.0.0.1:8786
     """
     with _known_errors():
         overrides = {k[len("cfg_"):]: v for k, v in cfg.items()}
@@ -369,8 +389,31 @@ def _build_command(
         if stamp is not None:
             opts["stamp"] = stamp
         opts = _split_for_bag_options(logs, fmt, opts)
-        if output.suffix != ".npz":
-            raise CliError(f"output {output} must end in .npz")
+        if update is not None:
+            if output is not None and output != update:
+                raise CliError(f"--update {update} writes that store; -o {output} differs")
+            output = update
+        if output is None:
+            raise CliError("give the map to write with -o MAP.npz (or MAP.zarr)")
+        if output.suffix not in (".npz", ".zarr"):
+            raise CliError(f"output {output} must end in .npz or .zarr")
+        if engine not in ("local", "dask"):
+            raise CliError(f"--engine must be local or dask, got {engine!r}")
+        tiled = engine == "dask" or update is not None
+        if engine == "dask" and output.suffix != ".zarr":
+            raise CliError(f"--engine dask writes a Zarr store: -o {output.with_suffix('.zarr')}")
+        if update is not None and update.suffix != ".zarr":
+            raise CliError(f"--update takes a .zarr map store, not {update}")
+        if engine != "dask" and (workers is not None or scheduler is not None):
+            raise CliError("--workers / --scheduler need --engine dask")
+        if tile is not None and output.suffix != ".zarr":
+            raise CliError("--tile applies to a .zarr store")
+        if tiled and (snapshots or checkpoint or resume):
+            raise CliError("--snapshots / --checkpoint / --resume are for the local engine")
+        if tiled:
+            _build_tiled(logs, output, config, opts, fmt, engine, workers, scheduler, tile,
+                         update is not None, quiet)
+            return
         from .build import build_map
         from .checkpoint import input_identity
 
@@ -382,7 +425,7 @@ def _build_command(
             m = build_map(logs, output, config, reader_options=opts, fmt=fmt,
                           snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
                           echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
-                          checkpoint_every=checkpoint_every, resume=resume)
+                          checkpoint_every=checkpoint_every, resume=resume, tile=tile)
         finally:
             bar.close()
         cfg_path = output.with_suffix(".config.json")
@@ -393,6 +436,66 @@ def _build_command(
             fh.write("\n")
 
 
+def _build_tiled(logs: list[Path], output: Path, config: MapConfig, opts: dict[str, Any],
+                 fmt: str | None, engine: str, workers: int | None, scheduler: str | None,
+                 tile: int | None, update: bool, quiet: bool) -> None:
+    """``imac build`` with ``--engine dask`` or ``--update``: the tiled build (imac.fleet)."""
+    from .build import Interrupted
+    from .fleet import DaskExecutor, SerialExecutor, build_tiled
+
+    def stderr(s: str) -> None:
+        typer.echo(s, err=True)
+
+    echo = (lambda s: None) if quiet else stderr
+    executor = (DaskExecutor(workers=workers, scheduler=scheduler) if engine == "dask"
+                else SerialExecutor())
+    bar = _TileProgress(_progress_enabled())
+    try:
+        r = build_tiled(logs, output, config, reader_options=opts, fmt=fmt, tile=tile,
+                        executor=executor, update=update, progress=bar.update, echo=echo,
+                        warn=stderr)
+    except KeyboardInterrupt:
+        raise Interrupted("interrupted; the cluster was stopped and no store written "
+                          f"({output} is unchanged)") from None
+    finally:
+        bar.close()
+    from .mapfile import atomic_write
+
+    with atomic_write(output.with_suffix(".config.json"), "w") as fh:
+        json.dump(config.to_dict(), fh, indent=2, sort_keys=True)
+        fh.write("\n")
+    rate = r.n_scans / max(r.parse_seconds + r.tile_seconds, 1e-9)
+    echo(f"{r.n_scans:,} scans into {r.tiles} tiles ({r.duplication:.2f} tile scans per scan) "
+         f"in {r.parse_seconds + r.tile_seconds:.1f} s ({rate:,.0f} scans/s; parse "
+         f"{r.parse_seconds:.1f} s, tiles {r.tile_seconds:.1f} s) -> {output}")
+
+
+class _TileProgress:
+    """Tiles done, tile scans per second, on stderr (silent when not a TTY)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self._p = None
+        if enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._p = Progress(TextColumn("tiles"), BarColumn(),
+                               TextColumn("{task.completed}/{task.total}"),
+                               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                               console=Console(stderr=True), transient=True)
+            self._task = self._p.add_task("tiles", total=None, rate="")
+            self._p.start()
+
+    def update(self, done: int, total: int, scans: int, seconds: float) -> None:
+        if self._p is not None:
+            self._p.update(self._task, completed=done, total=total,
+                           rate=f"{scans / max(seconds, 1e-9):,.0f} tile scans/s")
+
+    def close(self) -> None:
+        if self._p is not None:
+            self._p.stop()
+
+
 _build_command.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
     [p for p in inspect.signature(_build_command).parameters.values()
      if p.kind is not inspect.Parameter.VAR_KEYWORD] + _config_options())
@@ -401,7 +504,7 @@ app.command("build")(_build_command)
 
 # ----------------------------------------------------------------------------------- info
 @app.command("info")
-def info(map_path: Path = typer.Argument(..., help="map file (.npz)"),
+def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
          as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
     """Size, extent, counts, configuration and class histogram of a map.
 
@@ -441,11 +544,12 @@ def _load(path: Path) -> IMacMap:
 # --------------------------------------------------------------------------------- export
 @app.command("export")
 def export(
-    map_path: Path = typer.Argument(..., help="map file (.npz)"),
+    map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
     layer: str = typer.Option("static_map", "--layer", help="layer name, e.g. static_map, "
                               "occupancy, baseline_map, lambda_entry, activity_32, classes"),
     fmt: str = typer.Option("ros", "--format", help="ros (YAML+PGM), npy (+YAML), png, bag "
-                            "(ROS 2 MCAP, OccupancyGrid), costmap (nav2 filter mask)"),
+                            "(ROS 2 MCAP, OccupancyGrid), costmap (nav2 filter mask), or the "
+                            "whole map as npz / zarr (lossless)"),
     output: Path = typer.Option(..., "-o", "--output", help="output prefix (or path for "
                                 "png/bag)"),
     mode: Optional[str] = typer.Option(None, "--mode",  # noqa: UP045
@@ -468,9 +572,18 @@ def export(
       imac export map.npz --layer lambda_exit --format npy -o layers/lambda_exit
 
       imac export map.npz --layer static_map,occupancy --format bag -o maps/layers_bag
+
+      imac export fleet.zarr --format npz -o fleet.npz   # and back: --format zarr
     """
     with _known_errors():
         m = _load(map_path)
+        if fmt in ("npz", "zarr"):
+            # the whole map, losslessly, in the other file format
+            target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            m.save(target)
+            typer.echo(str(target))
+            return
         names = [n.strip() for n in layer.split(",") if n.strip()]
         if fmt != "bag" and len(names) != 1:
             raise CliError("only --format bag takes several layers")
@@ -488,7 +601,7 @@ def export(
 # -------------------------------------------------------------------------------- figures
 @app.command("figures")
 def figures(
-    map_path: Path = typer.Argument(..., help="map file (.npz)"),
+    map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
     output: Path = typer.Option(..., "-o", "--output", help="folder for the PNGs"),
     snapshot: list[Path] = typer.Option([], "--snapshot", help="maps of the same run at "
                                         "earlier points, for Fig. 4 (repeat)"),

@@ -8,6 +8,7 @@ demand, through :meth:`IMacMap.layer`.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from collections.abc import Iterable
@@ -119,15 +120,26 @@ class IMacMap:
         """The cell state (arrays are live; treat as read-only)."""
         return self._state
 
+    def __getattr__(self, name: str) -> Any:
+        # a map loaded from a Zarr store reads its cells on first use (see load)
+        if name == "_state" and "_store" in self.__dict__:
+            st = self.__dict__["_store"].read_state()
+            self._state = st
+            self._mark = np.zeros(st.window.n_cells, np.uint8)
+            return st
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     @property
     def window(self) -> GridWindow:
         """The window of the lattice the map holds."""
+        if "_state" not in self.__dict__ and "_store" in self.__dict__:
+            return self.__dict__["_store"].loaded_window()
         return self._state.window
 
     @property
     def shape(self) -> tuple[int, int]:
         """Grid shape ``(rows, cols)``."""
-        return self._state.window.shape
+        return self.window.shape
 
     @property
     def resolution(self) -> float:
@@ -326,15 +338,20 @@ class IMacMap:
         st = self._state
         return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
 
-    def layer(self, name: str) -> np.ndarray:
+    def layer(self, name: str, window: tuple[float, float, float, float] | None = None
+              ) -> np.ndarray:
         """A grid-shaped layer by name (see :data:`LAYER_NAMES`); unknown float cells are NaN.
 
         Rates and probabilities are per scan and dimensionless; ``static_map`` and
         ``baseline_map`` are int8 0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes
         of :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
         0..100 (how dynamic a cell is, -1 unknown).
+
+        ``window=(x0, y0, x1, y1)`` (m, world frame) gives the layer over the cells covering
+        that rectangle instead (row 0 at ``y0``; cells outside the map are never observed);
+        for a map loaded from a Zarr store only those cells are read (maps bigger than memory).
         """
-        st = self._state
+        st = self._state if window is None else self._window_state(window)
         cfg = self.config
         seen = st.observations > 0
         gated = st.observations >= max(cfg.min_observations, 1)
@@ -360,7 +377,7 @@ class IMacMap:
         if name == "classes":
             return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
                             st.observations, ClassThresholds.from_config(cfg))
-        le, lx = self.rates()
+        le, lx = queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
         if name == "lambda_entry":
             return masked(le)
         if name == "lambda_exit":
@@ -378,7 +395,7 @@ class IMacMap:
             cur = queries.current_occupancy(st.last_state, le, lx, cfg.last_state_prior)
             return masked(cur, gated)
         if name == "dynamics_cost":
-            return self._dynamics_cost(le, lx, gated)
+            return self._dynamics_cost(le, lx, gated, st)
         match = _ACTIVITY.match(name)
         if match:
             n = int(match.group(1))
@@ -386,14 +403,30 @@ class IMacMap:
             return masked(queries.activity(le, lx, steps))
         raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
 
-    def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
+    def _window_state(self, window: tuple[float, float, float, float]) -> CellState:
+        """The cells covering the world rectangle ``(x0, y0, x1, y1)`` (m)."""
+        x0, y0, x1, y1 = (float(v) for v in window)
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"window {window}: need x0 < x1 and y0 < y1 (m)")
+        res = self.config.resolution
+        box = (math.floor(x0 / res), math.ceil(x1 / res) - 1,
+               math.floor(y0 / res), math.ceil(y1 / res) - 1)
+        if (box[1] - box[0] + 1) * (box[3] - box[2] + 1) > self.config.max_cells:
+            raise MapSizeError(f"window {window} spans more than max_cells="
+                               f"{self.config.max_cells:,} cells")
+        if "_state" not in self.__dict__ and "_store" in self.__dict__:
+            return self.__dict__["_store"].read_state(box)
+        return self._state.moved_to(window_for_cells(*box, res))
+
+    def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray,
+                       st: CellState | None = None) -> np.ndarray:
         """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
 
         The expected state changes per scan at stationarity, ``2 le lx / (le + lx)``, on a log
         scale from 1e-4 (0) to 1e-1 (100); static cells (either state unrevealed, i.e. a prior
         rate) score 0. -1 where the evidence gate is not met.
         """
-        st = self._state
+        st = self._state if st is None else st
         revealed = ((st.beta_entry - 1.0) >= self.config.min_observations) & (
             (st.beta_exit - 1.0) >= 1.0)
         changes = 2.0 * le * lx / (le + lx)
@@ -434,13 +467,38 @@ class IMacMap:
                          bx - 1.0, int(st.last_state[row, col]), code)
 
     # ---------------------------------------------------------------------- files
-    def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> None:
-        """Write the map to a ``.npz`` file atomically (see :mod:`imac.mapfile`)."""
+    def save(self, path: str | os.PathLike[str], *, compress: bool = True,
+             tile: int | None = None) -> None:
+        """Write the map atomically: a ``.npz`` file (see :mod:`imac.mapfile`), or a Zarr map
+        store of ``tile``-cell chunks (default 512) when ``path`` ends in ``.zarr`` (see
+        :mod:`imac.zarrstore`)."""
+        from .zarrstore import is_store
+
+        if is_store(path):
+            from .fleet.engine import DEFAULT_TILE
+            from .zarrstore import save_store
+
+            save_store(path, self._state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
+                       last_time=getattr(self, "last_time", None))
+            return
         save_map(path, self._state, self.config, self.n_scans, compress=compress)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
-        """Read a map written by :meth:`save` (validated; no pickle)."""
+        """Read a map written by :meth:`save` (validated; no pickle): a ``.npz`` file, or a
+        Zarr map store (``MAP.zarr``), whose cells are read only when first needed (the
+        observed box, as a cropped ``.npz`` holds it) or window by window
+        (``layer(name, window=...)``)."""
+        from .zarrstore import ZarrStore, is_store
+
+        if is_store(path):
+            store = ZarrStore(path)
+            m = cls(store.config)
+            del m._state
+            m._store = store
+            m.n_scans = store.n_scans
+            m.last_time = store.last_time
+            return m
         state, config, n_scans = load_map(path)
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
