@@ -97,7 +97,7 @@ def test_tiles_equal_one_machine(logs, tmp_path, name):
 
 def test_a_missing_halo_breaks_equality(logs, tmp_path, monkeypatch):
     """The halo is needed: without it, effective events near tile edges read too few marks."""
-    import imac.fleet.engine as engine
+    from imac.fleet import engine
 
     whole, _, _ = logs
     cfg = CONFIGS["every_event"]
@@ -115,7 +115,7 @@ def test_select_beams_keeps_exactly_the_reaching_beams(logs):
     cfg = MapConfig(resolution=0.1)
     batch = next(iter_batches(open_scans(whole)))
     box = (3, 9, -4, 2)
-    p, o, a, r, lo, hi, idx = select_beams(*batch.arrays(), cfg, box)
+    p, o, a, _r, _lo, _hi, idx = select_beams(*batch.arrays(), cfg, box)
     res = cfg.resolution
     kept = 0
     for k in range(batch.n_scans):
@@ -140,7 +140,7 @@ def test_select_beams_keeps_exactly_the_reaching_beams(logs):
 
 
 def test_update_equals_building_all_at_once(logs, tmp_path):
-    whole, a, b = logs
+    _whole, a, b = logs
     cfg = CONFIGS["robust"]
     ref = _one_machine([a, b], tmp_path / "one.npz", cfg)
     store = tmp_path / "m.zarr"
@@ -157,7 +157,7 @@ def test_update_equals_building_all_at_once(logs, tmp_path):
 
 
 def test_update_refuses_earlier_scans_and_other_configs(logs, tmp_path):
-    whole, a, b = logs
+    _whole, a, b = logs
     cfg = CONFIGS["basic"]
     store = tmp_path / "m.zarr"
     build_tiled([b], store, cfg, reader_options={}, tile=40, executor=SerialExecutor())
@@ -198,7 +198,7 @@ def test_store_round_trip_and_windows(logs, tmp_path):
     assert (tmp_path / "back.npz").read_bytes() == npz.read_bytes()
     lazy = IMacMap.load(tmp_path / "m.zarr")
     assert "_state" not in lazy.__dict__  # nothing read yet
-    x0, x1, y0, y1 = m.extent
+    x0, _x1, y0, _y1 = m.extent
     win = (x0 + 1.05, y0 + 0.5, x0 + 4.0, y0 + 3.3)
     part = lazy.layer("static_occupancy", window=win)
     assert "_state" not in lazy.__dict__  # a window reads only its cells
@@ -244,7 +244,7 @@ def test_real_log_tiles_equal_one_machine(shared_data, tmp_path):
 def test_dask_cli_two_workers_and_a_killed_worker(logs, tmp_path, monkeypatch, capsys):
     """``imac build --engine dask --workers 2``: equal to the one-machine build, also when a
     worker dies in its first task (the scheduler reruns it)."""
-    whole, a, b = logs
+    _whole, a, b = logs
     ref_path = tmp_path / "one.npz"
     assert main(["build", str(a), str(b), "-o", str(ref_path), "--resolution", "0.1"]) == 0
     marker = tmp_path / "killed"

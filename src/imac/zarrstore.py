@@ -236,8 +236,10 @@ class ZarrStore:
         if i_lo < i_hi and j_lo < j_hi:
             src = (slice(j_lo - w.j0, j_hi - w.j0), slice(i_lo - w.i0, i_hi - w.i0))
             dst = (slice(j_lo - want.j0, j_hi - want.j0), slice(i_lo - want.i0, i_hi - want.i0))
-            for name, a in self.arrays.items():
-                getattr(out, name)[dst] = a[src]
+            names = list(self.arrays)
+            got = _gather([self.arrays[n]._async_array.getitem(src) for n in names])
+            for name, a in zip(names, got):
+                getattr(out, name)[dst] = a
         return out
 
     # -------------------------------------------------------------------- writes
@@ -249,8 +251,9 @@ class ZarrStore:
         r0, c0 = tw.j0 - w.j0, tw.i0 - w.i0
         if not (0 <= r0 <= w.height - tw.height and 0 <= c0 <= w.width - tw.width):
             raise ValueError(f"tile {(ti, tj)} lies outside the store's window {w}")
-        for name, a in self.arrays.items():
-            a[r0:r0 + tw.height, c0:c0 + tw.width] = getattr(part, name)
+        sel = (slice(r0, r0 + tw.height), slice(c0, c0 + tw.width))
+        _gather([a._async_array.setitem(sel, getattr(part, name))
+                 for name, a in self.arrays.items()])
 
     def copy_tile_from(self, other: ZarrStore, ti: int, tj: int) -> None:
         """Copy one tile's cells from another store of the same lattice and tile size."""
@@ -272,6 +275,19 @@ class ZarrStore:
                 self.observed_box = None if v is None else tuple(v)
             elif k in ("n_scans", "last_time"):
                 setattr(self, k, v)
+
+
+def _gather(coros: list[Any]) -> list[Any]:
+    """Run the seven arrays' reads or writes of a window at once (one round trip through
+    zarr's event loop instead of seven)."""
+    import asyncio
+
+    from zarr.core.sync import sync
+
+    async def all_of() -> list[Any]:
+        return list(await asyncio.gather(*coros))
+
+    return sync(all_of())
 
 
 def union_box(a: tuple[int, int, int, int] | None, b: tuple[int, int, int, int] | None

@@ -23,8 +23,10 @@ The result equals the one-machine build cell by cell (see :mod:`imac.fleet.tiles
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import time
+import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,12 +80,20 @@ class TiledResult:
 
 
 # ----------------------------------------------------------------------------- tile task
+@functools.lru_cache(maxsize=8)
+def _store(path: str, mode: str, build: str) -> ZarrStore:
+    """A store opened once per process and build (opening costs more than a tile's write)."""
+    return ZarrStore(path, mode=mode)
+
+
 def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
-                   config_json: str, out_store: str, base_store: str | None) -> dict[str, Any]:
+                   config_json: str, out_store: str, base_store: str | None,
+                   build: str = "") -> dict[str, Any]:
     """Integrate one tile from the spool and write it into ``out_store`` (a worker's task).
 
     With ``base_store`` the tile starts from that store's cells (an incremental build).
-    Returns counts and timings (s) and the tile's observed box.
+    ``build`` names the build (stores are opened once per process and build). Returns counts
+    and timings (s) and the tile's observed box.
     """
     _maybe_die()
     from ..map import IMacMap
@@ -97,7 +107,7 @@ def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
     m = IMacMap(config)
     tw_box = (ti * tile, (ti + 1) * tile - 1, tj * tile, (tj + 1) * tile - 1)
     if base_store is not None:
-        base = ZarrStore(base_store)
+        base = _store(base_store, "r", build)
         st = base.read_state(tw_box)
         m._state = st
         m._mark = np.zeros(st.window.n_cells, np.uint8)
@@ -133,18 +143,18 @@ def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
         t_int += time.perf_counter() - ti0
     st = m.state.moved_to(tile_window(tw_box, tile, config.resolution))
     observed = st.observed_box()
-    out = ZarrStore(out_store, mode="r+")
     if observed is not None:
-        out.write_tile(ti, tj, st)
+        _store(out_store, "r+", build).write_tile(ti, tj, st)
     return {"tile": (ti, tj), "scans": scans, "beams": beams, "read_s": t_read,
             "integrate_s": t_int, "seconds": time.perf_counter() - t0,
             "observed_box": observed}
 
 
-def copy_tile(base_store: str, out_store: str, ti: int, tj: int) -> dict[str, Any]:
+def copy_tile(base_store: str, out_store: str, ti: int, tj: int, build: str = ""
+              ) -> dict[str, Any]:
     """Copy a tile that no new scan reaches from the old store into the new one."""
-    base = ZarrStore(base_store)
-    out = ZarrStore(out_store, mode="r+")
+    base = _store(base_store, "r", build)
+    out = _store(out_store, "r+", build)
     out.copy_tile_from(base, ti, tj)
     t = base.tile
     st = base.read_state((ti * t, (ti + 1) * t - 1, tj * t, (tj + 1) * t - 1))
@@ -281,6 +291,7 @@ def build_tiled(paths: Sequence[Path], output: Path, config: MapConfig, *,
     output.parent.mkdir(parents=True, exist_ok=True)
     spool = ScanSpool(output.with_name(f".{output.name}.scans.{os.getpid()}")).create()
     tmp = temp_store_path(output)
+    build = uuid.uuid4().hex  # stores are cached per process and build (see _store)
     t0 = time.perf_counter()
     try:
         source = open_many([str(p) for p in paths], format=fmt, **reader_options)
@@ -334,13 +345,13 @@ def build_tiled(paths: Sequence[Path], output: Path, config: MapConfig, *,
         work = sorted(((c, t) for t, c in counts.items() if t in in_window), reverse=True)
         tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
             (integrate_tile, (str(spool.folder), n_chunks, ti, tj, tile, config.to_json(),
-                              str(tmp), str(output) if base is not None else None))
+                              str(tmp), str(output) if base is not None else None, build))
             for _, (ti, tj) in work]
         copied = 0
         if base is not None:
             for ti, tj in base.tiles():
                 if (ti, tj) not in counts:
-                    tasks.append((copy_tile, (str(output), str(tmp), ti, tj)))
+                    tasks.append((copy_tile, (str(output), str(tmp), ti, tj, build)))
                     copied += 1
         echo(f"first pass: {n_scans:,} scans parsed in {t_parse:.1f} s; {len(work)} tiles of "
              f"{tile} cells with scans ({sum(counts.values()) / n_scans:.2f} tiles per scan)"
