@@ -13,7 +13,7 @@ from _scenes import random_scans, static_room_scans
 from imac import IMacMap, MapConfig, Scan
 from imac.geometry import cell_of
 from imac.kernel import trace_beam
-from imac.reference import ReferenceMap, reference_beam_cells
+from imac.reference import ReferenceCell, ReferenceMap, reference_beam_cells
 
 CONFIGS = {
     "basic": dict(recency=False),
@@ -36,17 +36,13 @@ def assert_same(m: IMacMap, ref: ReferenceMap) -> None:
         r, c = j - w.j0, i - w.i0
         assert 0 <= r < w.height and 0 <= c < w.width, "observed cell outside the window"
         seen[r, c] = True
-        got = (st.alpha_entry[r, c], st.beta_entry[r, c], st.alpha_exit[r, c],
-               st.beta_exit[r, c])
-        want = (cell.alpha_entry, cell.beta_entry, cell.alpha_exit, cell.beta_exit)
-        assert [float(g) for g in got] == list(want), (i, j)
-        assert st.last_state[r, c] == cell.last
-        assert st.observations[r, c] == cell.observations
-        assert st.log_odds[r, c] == cell.log_odds
-    assert not np.any(st.observations[~seen]), "kernel observed cells the reference did not"
-    assert np.all(st.last_state[~seen] == -1)
-    for name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit"):
-        assert np.all(getattr(st, name)[~seen] == 1.0)
+        # every per-cell array of the state, a new one included, against the reference's field
+        for name, a in st.arrays().items():
+            assert float(a[r, c]) == float(getattr(cell, name)), (name, i, j)
+    # ... and no other cell was touched: each array still holds its never-observed value
+    unseen = ReferenceCell()
+    for name, a in st.arrays().items():
+        assert np.all(a[~seen] == getattr(unseen, name)), name
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))

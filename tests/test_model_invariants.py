@@ -55,7 +55,7 @@ def test_recency_keeps_active_rate_and_bounds(seq: list[bool], n_limit: float, e
     for s in single_cell_scans(seq):
         before = ref.cells.get(key)
         prev = None if before is None else (before.alpha_entry, before.beta_entry,
-                                            before.alpha_exit, before.beta_exit, before.last)
+                                            before.alpha_exit, before.beta_exit, before.last_state)
         # the active pair's rate right after the plain update, before scaling
         ref.integrate(s)
         cell = ref.cells[key]

@@ -48,14 +48,24 @@ agree bit for bit.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba as nb
 import numpy as np
+
+from .state import LOG_ODDS_SCALE
+
+if TYPE_CHECKING:
+    from .config import MapConfig
 
 __all__ = [
     "BEAM_DROP",
     "BEAM_HIT",
     "BEAM_NOHIT",
+    "Beams",
+    "Params",
+    "Scratch",
+    "Window",
     "integrate_prepared",
     "prepare_beams",
     "trace_beam",
@@ -72,6 +82,66 @@ DEFER_MIN_SCANS = 16
 _REPLAY_GROUP = 16
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+# The kernels take their arguments in typed bundles (module-level NamedTuples: numba compiles
+# them in nopython mode and caches them on disk, which jitclass and structref do not both do).
+# The state bundle is :class:`imac.state.StateView`, made by ``CellState.kernel_view()``.
+class Scratch(NamedTuple):
+    """Scratch arrays the caller keeps between calls (sizes: see :func:`integrate_prepared`)."""
+
+    mark: np.ndarray  #: flat uint8, one byte per cell, all zero between calls
+    touched: np.ndarray  #: int64, at least the largest per-scan step count plus one
+    live: np.ndarray  #: int64, at least the largest beam count of a scan
+
+
+class Window(NamedTuple):
+    """The window of the lattice the flat arrays cover."""
+
+    i0: int  #: lattice column of array column 0
+    j0: int  #: lattice row of array row 0
+    width: int  #: columns
+    height: int  #: rows
+    resolution: float  #: cell size (m)
+
+
+class Beams(NamedTuple):
+    """A batch of scans as :func:`prepare_beams` leaves it."""
+
+    poses: np.ndarray  #: ``(K, 3)`` float64 sensor poses (m, m, rad)
+    offsets: np.ndarray  #: ``(K + 1,)`` int64; scan ``k`` owns beams ``offsets[k]:offsets[k+1]``
+    ex: np.ndarray  #: ``(B,)`` float64 endpoint x in lattice coordinates (``x / resolution``)
+    ey: np.ndarray  #: ``(B,)`` float64 endpoint y in lattice coordinates
+    kind: np.ndarray  #: ``(B,)`` int8 BEAM_DROP / BEAM_HIT / BEAM_NOHIT
+
+
+class Params(NamedTuple):
+    """The model's parameters as the kernels use them (built once per
+    :class:`imac.MapConfig` by :meth:`from_config`)."""
+
+    recency: bool  #: recency weighting (SPEC 4)
+    n_limit: float  #: recency's limit (observations)
+    eta: float  #: forgetting factor of the other pair (dimensionless)
+    forget_every_update: bool  #: forget on every update, not only at the limit
+    effective: bool  #: effective events (SPEC 5)
+    effective_exits_only: bool  #: weight exits only
+    sigma: float  #: effective events' length scale (m)
+    radius: int  #: effective events' search radius (cells)
+    lo_hit: int  #: baseline log-odds increment of a hit (fixed point, 1/1000 nat)
+    lo_miss: int  #: ... of a miss (negative)
+    lo_min: int  #: baseline log-odds clamps (fixed point)
+    lo_max: int
+
+    @classmethod
+    def from_config(cls, cfg: MapConfig) -> Params:
+        """The kernel parameters of a :class:`imac.MapConfig`."""
+        s = LOG_ODDS_SCALE
+        return cls(cfg.recency, float(cfg.n_limit), float(cfg.eta),
+                   cfg.forgetting == "every_update", cfg.effective_events,
+                   cfg.effective_exits_only, float(cfg.effective_sigma),
+                   int(cfg.effective_radius), round(cfg.log_odds_hit * s),
+                   round(cfg.log_odds_miss * s), round(cfg.log_odds_min * s),
+                   round(cfg.log_odds_max * s))
 
 
 @nb.njit(**_JIT)
@@ -491,20 +561,19 @@ def _touch_beam(x0, y0, u1, v1, resolution, i0, j0, width, touched_bytes):
 
 
 @nb.njit(**_JIT)
-def _sum_is_exact(b, p, recency, n_limit, forget_every_update):
+def _sum_is_exact(b, p, par):
     """Whether ``p`` free observations may be applied to ``beta_entry = b`` as one sum ``b + p``.
 
     True when no step would reach recency's limit or forget the other pair, and ``b`` is an
     integer whose sums stay below 2**24, where float32 (and float64) add integers exactly, so
     one addition equals ``p`` additions of 1.
     """
-    return (not forget_every_update and b == math.floor(b) and b + p < 16777216.0
-            and (not recency or b + p <= n_limit))
+    return (not par.forget_every_update and b == math.floor(b) and b + p < 16777216.0
+            and (not par.recency or b + p <= par.n_limit))
 
 
 @nb.njit(**_JIT)
-def _flush_free(c, p, beta_entry, observations, log_odds, recency, n_limit, forget_every_update,
-                lo_miss, lo_min):
+def _flush_free(c, p, st, par):
     """Apply ``p`` deferred free observations of a cell in the free state, if a closed form
     is exact; return whether it did (otherwise nothing is changed, see :func:`_replay_free`).
 
@@ -513,30 +582,43 @@ def _flush_free(c, p, beta_entry, observations, log_odds, recency, n_limit, forg
     log-odds of ``p`` misses (a negative increment), and ``beta_entry + p`` for an integer count
     that stays below the limit and below 2**24 (where float32 sums of integers are exact).
     """
-    b = beta_entry[c]
-    if not _sum_is_exact(b, p, recency, n_limit, forget_every_update):
+    b = st.beta_entry[c]
+    if not _sum_is_exact(b, p, par):
         return False
-    observations[c] += p
+    st.observations[c] += p
     # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
-    log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
-    beta_entry[c] = b + p
+    st.log_odds[c] = max(st.log_odds[c] + p * par.lo_miss, par.lo_min)
+    st.beta_entry[c] = b + p
     return True
 
 
 @nb.njit(**_JIT)
-def _replay_free(cells, counts, m, order, ga, gb, gx, gy, alpha_entry, beta_entry, alpha_exit,
-                 beta_exit, observations, log_odds, recency, n_limit, eta, forget_every_update,
-                 lo_miss, lo_min):
+def _replay_free(cells, counts, m, order, grp, st, par):
     """Apply ``counts[i]`` deferred free observations to each of the distinct ``cells[:m]``.
 
     The steps of SPEC 3 for a free observation of a free cell, one by one, for runs that have
     no exact closed form (:func:`_flush_free`; at recency's limit every step rescales
     ``alpha_entry`` and forgets the exit pair: a chain of dependent float operations). One cell
     at a time, that chain is the cost (about 11 ns a step here); :data:`_REPLAY_GROUP` cells in
-    lock step overlap their chains (about 3.5 ns). Cells are ordered by count (a counting sort)
-    so that a group's runs are of similar length; ``ga .. gy`` hold a group's four counters in
-    the state's dtype, so every step rounds as the one-cell update does.
+    lock step overlap their chains (about 3.5 ns). Cells are ordered by count (a counting sort,
+    into ``order``) so that a group's runs are of similar length; ``grp = (ga, gb, gx, gy)``
+    holds a group's four counters in the state's dtype, so every step rounds as the one-cell
+    update does. ``st`` is the state (:class:`imac.state.StateView`), ``par`` the
+    :class:`Params`.
     """
+    ga, gb, gx, gy = grp
+    alpha_entry = st.alpha_entry
+    beta_entry = st.beta_entry
+    alpha_exit = st.alpha_exit
+    beta_exit = st.beta_exit
+    observations = st.observations
+    log_odds = st.log_odds
+    recency = par.recency
+    n_limit = par.n_limit
+    eta = par.eta
+    forget_every_update = par.forget_every_update
+    lo_miss = par.lo_miss
+    lo_min = par.lo_min
     hist = np.zeros(128, np.int64)
     for i in range(m):
         hist[counts[i]] += 1
@@ -586,42 +668,62 @@ def _replay_free(cells, counts, m, order, ga, gb, gx, gy, alpha_entry, beta_entr
 
 
 @nb.njit(**_JIT)
-def integrate_prepared(
-    alpha_entry, beta_entry, alpha_exit, beta_exit, last_state, observations, log_odds,
-    mark, touched, live,
-    i0, j0, width, height, resolution,
-    poses, offsets, ex, ey, kind,
-    recency, n_limit, eta, forget_every_update,
-    effective, sigma, radius,
-    lo_hit, lo_miss, lo_min, lo_max,
-    effective_exits_only=False,
-):
+def integrate_prepared(st, scratch, win, beams, par):
     """Integrate prepared scans into the flat cell-state arrays, in order.
 
     Args:
-        alpha_entry, beta_entry, alpha_exit, beta_exit: flat float32/float64 counters.
-        last_state: flat int8, -1 unknown / 0 free / 1 occupied on entry and on return
-            (inside the call, 2..126 count deferred free observations; see the module doc).
-        observations: flat uint32, observations per cell (recency does not shrink it).
-        log_odds: flat int16, the baseline clamped log-odds grid fed the same observations,
-            in fixed point (units of 1/1000 nat; see :data:`imac.state.LOG_ODDS_SCALE`).
-        mark: flat uint8 scratch, all zero on entry and on return (inside: a scan's marks are
-            ``gen`` free and ``gen + 1`` occupied, see the loop).
-        touched: int64 scratch of at least the largest per-scan step count plus one.
-        live: int64 scratch of at least the largest beam count of a scan.
-        (Per call, the kernel also allocates the line states of :func:`_scan_intervals`,
-        16 bytes per row and column of the window, and two interval buffers the size of
-        ``touched``, grown for a scan with more runs.)
-        i0, j0, width, height, resolution: the window.
-        poses, offsets, ex, ey, kind: as produced by :func:`prepare_beams`.
-        recency, n_limit, eta, forget_every_update: recency weighting (SPEC 4).
-        effective, sigma, radius: effective events (SPEC 5), sigma in m, radius in cells.
-        lo_hit, lo_miss, lo_min, lo_max: baseline log-odds increments and clamps (int, fixed
-            point like ``log_odds``).
+        st: the state (:class:`imac.state.StateView`, from ``CellState.kernel_view()``):
+            ``alpha_entry .. beta_exit`` flat float32/float64 counters; ``last_state`` flat
+            int8, -1 unknown / 0 free / 1 occupied on entry and on return (inside the call,
+            2..126 count deferred free observations; see the module doc); ``observations``
+            flat uint32 (recency does not shrink it); ``log_odds`` flat int16, the baseline
+            clamped log-odds grid fed the same observations, in fixed point (1/1000 nat, see
+            :data:`imac.state.LOG_ODDS_SCALE`).
+        scratch: :class:`Scratch`. ``mark`` is all zero on entry and on return (inside: a
+            scan's marks are ``gen`` free and ``gen + 1`` occupied, see the loop). (Per call,
+            the kernel also allocates the line states of :func:`_scan_intervals`, 16 bytes
+            per row and column of the window, and two interval buffers the size of
+            ``touched``, grown for a scan with more runs.)
+        win: the :class:`Window` of the flat arrays.
+        beams: :class:`Beams`, as produced by :func:`prepare_beams`.
+        par: :class:`Params` (recency SPEC 4, effective events SPEC 5, the baseline's
+            fixed-point log-odds increments and clamps).
 
     Returns:
         The number of cell observations applied.
     """
+    alpha_entry = st.alpha_entry
+    beta_entry = st.beta_entry
+    alpha_exit = st.alpha_exit
+    beta_exit = st.beta_exit
+    last_state = st.last_state
+    observations = st.observations
+    log_odds = st.log_odds
+    mark = scratch.mark
+    touched = scratch.touched
+    live = scratch.live
+    i0 = win.i0
+    j0 = win.j0
+    width = win.width
+    height = win.height
+    resolution = win.resolution
+    poses = beams.poses
+    offsets = beams.offsets
+    ex = beams.ex
+    ey = beams.ey
+    kind = beams.kind
+    recency = par.recency
+    n_limit = par.n_limit
+    eta = par.eta
+    forget_every_update = par.forget_every_update
+    effective = par.effective
+    effective_exits_only = par.effective_exits_only
+    sigma = par.sigma
+    radius = par.radius
+    lo_hit = par.lo_hit
+    lo_miss = par.lo_miss
+    lo_min = par.lo_min
+    lo_max = par.lo_max
     total = np.int64(0)
     # deferring pays when cells are seen in many scans of the call (not for one scan at a time)
     defer = poses.shape[0] >= DEFER_MIN_SCANS
@@ -633,10 +735,8 @@ def integrate_prepared(
     rp = np.empty(cap, np.int64)
     order = np.empty(cap, np.int64)
     nr = 0
-    ga = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
-    gb = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
-    gx = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
-    gy = np.empty(_REPLAY_GROUP, alpha_entry.dtype)
+    grp = (np.empty(_REPLAY_GROUP, alpha_entry.dtype), np.empty(_REPLAY_GROUP, alpha_entry.dtype),
+           np.empty(_REPLAY_GROUP, alpha_entry.dtype), np.empty(_REPLAY_GROUP, alpha_entry.dtype))
     one_c = np.empty(1, np.int64)  # a single run replayed at once (before an event)
     one_p = np.empty(1, np.int64)
     one_o = np.empty(1, np.int64)
@@ -736,8 +836,7 @@ def integrate_prepared(
                 # free seen with 125 pending (the intervals deferred every other free-in-free
                 # observation): the run is full, apply the 126 now
                 last_state[c] = 0
-                if not _flush_free(c, 126, beta_entry, observations, log_odds, recency,
-                                   n_limit, forget_every_update, lo_miss, lo_min):
+                if not _flush_free(c, 126, st, par):
                     # no closed form (at recency's limit): replayed after this scan's loop,
                     # with the others (a cell is seen once per scan: the order is kept)
                     rc[nr] = c
@@ -746,13 +845,10 @@ def integrate_prepared(
                 continue
             if s >= 2:
                 # the pending run goes first (an event, or an observation that was not deferred)
-                if not _flush_free(c, s - 1, beta_entry, observations, log_odds, recency,
-                                   n_limit, forget_every_update, lo_miss, lo_min):
+                if not _flush_free(c, s - 1, st, par):
                     one_c[0] = c
                     one_p[0] = s - 1
-                    _replay_free(one_c, one_p, 1, one_o, ga, gb, gx, gy, alpha_entry,
-                                 beta_entry, alpha_exit, beta_exit, observations, log_odds,
-                                 recency, n_limit, eta, forget_every_update, lo_miss, lo_min)
+                    _replay_free(one_c, one_p, 1, one_o, grp, st, par)
                 s = 0
                 last_state[c] = 0
             observations[c] += 1
@@ -815,9 +911,7 @@ def integrate_prepared(
             if s != o:
                 last_state[c] = o
         if nr > 0:
-            _replay_free(rc, rp, nr, order, ga, gb, gx, gy, alpha_entry, beta_entry, alpha_exit,
-                         beta_exit, observations, log_odds, recency, n_limit, eta,
-                         forget_every_update, lo_miss, lo_min)
+            _replay_free(rc, rp, nr, order, grp, st, par)
             nr = 0
         if defer:
             gen += 2
@@ -844,7 +938,7 @@ def integrate_prepared(
             if s >= 2:
                 p = s - 1
                 b = beta_entry[c]
-                if _sum_is_exact(b, p, recency, n_limit, forget_every_update):
+                if _sum_is_exact(b, p, par):
                     observations[c] += p
                     log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
                     beta_entry[c] = b + p
@@ -853,16 +947,11 @@ def integrate_prepared(
                     rp[nr] = p
                     nr += 1
                     if nr == rc.size:
-                        _replay_free(rc, rp, nr, order, ga, gb, gx, gy, alpha_entry,
-                                     beta_entry, alpha_exit, beta_exit, observations, log_odds,
-                                     recency, n_limit, eta, forget_every_update, lo_miss,
-                                     lo_min)
+                        _replay_free(rc, rp, nr, order, grp, st, par)
                         nr = 0
                 last_state[c] = 0
         if nr > 0:
-            _replay_free(rc, rp, nr, order, ga, gb, gx, gy, alpha_entry, beta_entry, alpha_exit,
-                         beta_exit, observations, log_odds, recency, n_limit, eta,
-                         forget_every_update, lo_miss, lo_min)
+            _replay_free(rc, rp, nr, order, grp, st, par)
     return total
 
 

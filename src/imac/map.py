@@ -112,6 +112,13 @@ class IMacMap:
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
         self.n_scans = 0
+        self._params_of: tuple[MapConfig, kernel.Params] | None = None
+
+    def _params(self) -> kernel.Params:
+        """The kernel's parameters, built once per config (``config`` may be replaced)."""
+        if self._params_of is None or self._params_of[0] is not self.config:
+            self._params_of = (self.config, kernel.Params.from_config(self.config))
+        return self._params_of[1]
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -217,19 +224,10 @@ class IMacMap:
         need_live = int(np.diff(offsets).max())
         if self._live.size < need_live:
             self._live = np.empty(max(need_live, 2 * self._live.size), np.int64)
-        st = self._state
         kernel.integrate_prepared(
-            st.alpha_entry.reshape(-1), st.beta_entry.reshape(-1),
-            st.alpha_exit.reshape(-1), st.beta_exit.reshape(-1),
-            st.last_state.reshape(-1), st.observations.reshape(-1), st.log_odds.reshape(-1),
-            self._mark, self._touched, self._live,
-            w.i0, w.j0, w.width, w.height, cfg.resolution,
-            poses, offsets, ex, ey, kind,
-            cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
-            cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
-            *_log_odds_params(cfg),
-            cfg.effective_exits_only,
-        )
+            self._state.kernel_view(), kernel.Scratch(self._mark, self._touched, self._live),
+            kernel.Window(w.i0, w.j0, w.width, w.height, cfg.resolution),
+            kernel.Beams(poses, offsets, ex, ey, kind), self._params())
         self.n_scans += k
 
     def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
@@ -454,12 +452,6 @@ class IMacMap:
         h, w = self.shape
         return (f"IMacMap({w}x{h} cells at {self.resolution} m, origin {self.origin}, "
                 f"{self.n_scans} scans)")
-
-
-def _log_odds_params(cfg: MapConfig) -> tuple[int, int, int, int]:
-    s = LOG_ODDS_SCALE
-    return (round(cfg.log_odds_hit * s), round(cfg.log_odds_miss * s),
-            round(cfg.log_odds_min * s), round(cfg.log_odds_max * s))
 
 
 def _trinary(p: np.ndarray, seen: np.ndarray, occ: float, free: float) -> np.ndarray:

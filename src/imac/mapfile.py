@@ -45,14 +45,10 @@ __all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arra
 
 FORMAT_VERSION = 1
 
+#: the dtypes each per-cell array may have (from :class:`imac.state.CellState`'s fields)
 _DTYPES: dict[str, tuple[str, ...]] = {
-    "alpha_entry": ("float32", "float64"),
-    "beta_entry": ("float32", "float64"),
-    "alpha_exit": ("float32", "float64"),
-    "beta_exit": ("float32", "float64"),
-    "last_state": ("int8",),
-    "observations": ("uint32",),
-    "log_odds": ("int16",),
+    name: tuple(sorted({CellState.array_dtypes(c)[name].name for c in ("float32", "float64")}))
+    for name in CellState.ARRAY_NAMES
 }
 
 

@@ -2,7 +2,9 @@
 
 It mirrors :mod:`imac.kernel` operation for operation (float64 arithmetic, results stored in
 the state's dtype) so that tests can demand bit-for-bit agreement, and the benchmark can show
-what the compiled kernel buys. It works on a dict-of-cells and never grows a window: the cell
+what the compiled kernel buys. It mirrors its structure too: a :class:`ReferenceCell` has the
+fields of :class:`imac.state.CellState` (one value each), and the parameters are the kernel's
+:class:`imac.kernel.Params`. It works on a dict-of-cells and never grows a window: the cell
 of world point ``(x, y)`` is simply ``(floor(x / res), floor(y / res))``.
 """
 
@@ -15,8 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import MapConfig
+from .kernel import Params
 from .scan import Scan
-from .state import LOG_ODDS_SCALE
 
 __all__ = ["ReferenceCell", "ReferenceMap", "reference_beam_cells"]
 
@@ -68,15 +70,21 @@ def reference_beam_cells(x0: float, y0: float, x1: float, y1: float,
 
 @dataclass
 class ReferenceCell:
-    """One cell's state (SPEC 1) plus the project's observation count and baseline."""
+    """One cell's state (SPEC 1) plus the project's observation count and baseline: the fields
+    of :class:`imac.state.CellState`, with its never-observed values."""
 
     alpha_entry: float = 1.0
     beta_entry: float = 1.0
     alpha_exit: float = 1.0
     beta_exit: float = 1.0
-    last: int = -1
+    last_state: int = -1
     observations: int = 0
     log_odds: int = 0
+
+    @property
+    def last(self) -> int:
+        """``last_state`` (-1 unknown, 0 free, 1 occupied)."""
+        return self.last_state
 
 
 @dataclass
@@ -113,20 +121,18 @@ class ReferenceMap:
 
     def integrate(self, scan: Scan) -> None:
         """Apply one scan (one Markov step for every cell it observes)."""
-        cfg = self.config
+        par = Params.from_config(self.config)
         obs = self.observations_of(scan)
-        lo = [round(v * LOG_ODDS_SCALE) for v in (cfg.log_odds_hit, cfg.log_odds_miss,
-                                                 cfg.log_odds_min, cfg.log_odds_max)]
-        radius = cfg.effective_radius
+        radius = par.radius
         for key, o in obs.items():
             cell = self.cells.setdefault(key, ReferenceCell())
-            s = cell.last
+            s = cell.last_state
             cell.observations += 1
-            cell.log_odds = min(max(cell.log_odds + (lo[0] if o == 1 else lo[1]), lo[2]), lo[3])
+            cell.log_odds = min(max(cell.log_odds + (par.lo_hit if o == 1 else par.lo_miss),
+                                    par.lo_min), par.lo_max)
             if s >= 0:
                 w = 1.0
-                if cfg.effective_events and o != s and (
-                        s == 1 or not cfg.effective_exits_only):
+                if par.effective and o != s and (s == 1 or not par.effective_exits_only):
                     best = None
                     for di in range(-radius, radius + 1):
                         for dj in range(-radius, radius + 1):
@@ -137,8 +143,8 @@ class ReferenceMap:
                                     best is None or d2 < best):
                                 best = d2
                     if best is not None:
-                        res2 = cfg.resolution * cfg.resolution
-                        sig2 = cfg.effective_sigma * cfg.effective_sigma
+                        res2 = self.config.resolution * self.config.resolution
+                        sig2 = par.sigma * par.sigma
                         w = 1.0 - math.exp(-(best * res2) / sig2)
                 active = ("alpha_entry", "beta_entry") if s == 0 else ("alpha_exit", "beta_exit")
                 other = ("alpha_exit", "beta_exit") if s == 0 else ("alpha_entry", "beta_entry")
@@ -146,18 +152,18 @@ class ReferenceMap:
                 b = getattr(cell, active[1]) + 1.0
                 if o != s:
                     a = a + w
-                forget = cfg.recency and cfg.forgetting == "every_update"
-                if cfg.recency and b > cfg.n_limit:
-                    a = a * cfg.n_limit / b
-                    b = cfg.n_limit
+                forget = par.recency and par.forget_every_update
+                if par.recency and b > par.n_limit:
+                    a = a * par.n_limit / b
+                    b = par.n_limit
                     forget = True
                 setattr(cell, active[0], self._store(a))
                 setattr(cell, active[1], self._store(b))
                 if forget:
                     for name in other:
                         setattr(cell, name, self._store(1.0 + (getattr(cell, name) - 1.0)
-                                                        * cfg.eta))
-            cell.last = o
+                                                        * par.eta))
+            cell.last_state = o
 
     def integrate_many(self, scans: Iterable[Scan]) -> None:
         """Apply scans in order."""
