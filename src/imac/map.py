@@ -9,7 +9,6 @@ demand, through :meth:`IMacMap.layer`.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -18,40 +17,22 @@ import numpy as np
 import numpy.typing as npt
 
 from . import kernel, queries
-from .classes import CLASS_NAMES, ClassThresholds, classify
+from .classes import CLASS_NAMES
 from .config import MapConfig
-from .errors import MapSizeError, UnknownLayerError
+from .errors import MapSizeError
 from .geometry import GridWindow, grown_window, window_for_cells
+from .layers import layer_names
+from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .scan import Scan
-from .state import LOG_ODDS_SCALE, CellState
+from .state import CellState
 
 __all__ = ["LAYER_NAMES", "CellChain", "IMacMap"]
 
-LAYER_NAMES = (
-    "lambda_entry",
-    "lambda_exit",
-    "stationary_occupied",
-    "static_occupancy",
-    "static_map",
-    "occupancy",
-    "classes",
-    "activity_<N>",
-    "observations",
-    "log_odds_occupancy",
-    "baseline_map",
-    "last_state",
-    "alpha_entry",
-    "beta_entry",
-    "alpha_exit",
-    "beta_exit",
-    "revealed_free",
-    "revealed_occupied",
-    "dynamics_cost",
-)
-"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
+LAYER_NAMES = layer_names()
+"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
+each one is: :data:`imac.layers.LAYERS`."""
 
-_ACTIVITY = re.compile(r"^activity_(\d+)$")
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
@@ -106,9 +87,8 @@ class IMacMap:
 
     def __init__(self, config: MapConfig | None = None) -> None:
         self.config = config if config is not None else MapConfig()
-        self._state = CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
-                                      self.config.count_dtype)
-        self._mark = np.zeros(0, np.uint8)
+        self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
+                                        self.config.count_dtype))
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
         self.n_scans = 0
@@ -119,6 +99,11 @@ class IMacMap:
         if self._params_of is None or self._params_of[0] is not self.config:
             self._params_of = (self.config, kernel.Params.from_config(self.config))
         return self._params_of[1]
+
+    def _set_state(self, state: CellState) -> None:
+        """Hold ``state``, with the integrator's scratch byte per cell (all zero)."""
+        self._state = state
+        self._mark = np.zeros(state.window.n_cells, np.uint8)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -268,8 +253,7 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
-        self._state = self._state.moved_to(new)
-        self._mark = np.zeros(new.n_cells, np.uint8)
+        self._set_state(self._state.moved_to(new))
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                       ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
@@ -314,8 +298,7 @@ class IMacMap:
         imin, imax, jmin, jmax = box
         win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
                                self.resolution)
-        out._state = self._state.moved_to(win)
-        out._mark = np.zeros(win.n_cells, np.uint8)
+        out._set_state(self._state.moved_to(win))
         return out
 
     # ------------------------------------------------------------------- queries
@@ -327,79 +310,14 @@ class IMacMap:
     def layer(self, name: str) -> np.ndarray:
         """A grid-shaped layer by name (see :data:`LAYER_NAMES`); unknown float cells are NaN.
 
-        Rates and probabilities are per scan and dimensionless; ``static_map`` and
-        ``baseline_map`` are int8 0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes
-        of :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
+        Each layer's dtype, unit and meaning are in :data:`imac.layers.LAYERS`: rates are per
+        scan, probabilities dimensionless; ``static_map`` and ``baseline_map`` are int8
+        0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes of
+        :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
         0..100 (how dynamic a cell is, -1 unknown).
         """
-        st = self._state
-        cfg = self.config
-        seen = st.observations > 0
-        gated = st.observations >= max(cfg.min_observations, 1)
-
-        def masked(a: np.ndarray, where: np.ndarray = seen) -> np.ndarray:
-            return np.where(where, a, np.nan)
-
-        if name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit"):
-            return getattr(st, name).astype(np.float64)
-        if name == "observations":
-            return st.observations.copy()
-        if name == "last_state":
-            return st.last_state.copy()
-        if name == "revealed_free":
-            return (st.beta_entry - 1.0) >= cfg.min_observations
-        if name == "revealed_occupied":
-            return (st.beta_exit - 1.0) >= cfg.min_observations
-        if name == "log_odds_occupancy":
-            return masked(queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE))
-        if name == "baseline_map":
-            p = queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE)
-            return _trinary(p, seen, 0.65, 0.196)
-        if name == "classes":
-            return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
-                            st.observations, ClassThresholds.from_config(cfg))
-        le, lx = self.rates()
-        if name == "lambda_entry":
-            return masked(le)
-        if name == "lambda_exit":
-            return masked(lx)
-        if name == "stationary_occupied":
-            return masked(queries.stationary_distribution(le, lx)[..., 1])
-        if name == "static_occupancy":
-            return masked(queries.static_occupancy(le, lx))
-        if name == "static_map":
-            p = queries.static_occupancy(le, lx)
-            out = np.where(p >= cfg.static_threshold, 100, 0).astype(np.int8)
-            out[~seen] = -1
-            return out
-        if name == "occupancy":
-            cur = queries.current_occupancy(st.last_state, le, lx, cfg.last_state_prior)
-            return masked(cur, gated)
-        if name == "dynamics_cost":
-            return self._dynamics_cost(le, lx, gated)
-        match = _ACTIVITY.match(name)
-        if match:
-            n = int(match.group(1))
-            steps = 2.0**n if cfg.activity_power_of_two else float(n)
-            return masked(queries.activity(le, lx, steps))
-        raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
-
-    def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
-        """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
-
-        The expected state changes per scan at stationarity, ``2 le lx / (le + lx)``, on a log
-        scale from 1e-4 (0) to 1e-1 (100); static cells (either state unrevealed, i.e. a prior
-        rate) score 0. -1 where the evidence gate is not met.
-        """
-        st = self._state
-        revealed = ((st.beta_entry - 1.0) >= self.config.min_observations) & (
-            (st.beta_exit - 1.0) >= 1.0)
-        changes = 2.0 * le * lx / (le + lx)
-        score = np.clip((np.log10(changes) + 4.0) / 3.0, 0.0, 1.0) * 100.0
-        score = np.where(revealed, score, 0.0)
-        out = np.rint(score).astype(np.int8)
-        out[~gated] = -1
-        return out
+        spec, n = resolve_layer(name)
+        return spec.compute(self, n)
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able summary: size, extent (m), counts, class histogram, config."""
@@ -443,8 +361,7 @@ class IMacMap:
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
-        m._state = state
-        m._mark = np.zeros(state.window.n_cells, np.uint8)
+        m._set_state(state)
         m.n_scans = n_scans
         return m
 
@@ -452,10 +369,3 @@ class IMacMap:
         h, w = self.shape
         return (f"IMacMap({w}x{h} cells at {self.resolution} m, origin {self.origin}, "
                 f"{self.n_scans} scans)")
-
-
-def _trinary(p: np.ndarray, seen: np.ndarray, occ: float, free: float) -> np.ndarray:
-    out = np.full(p.shape, -1, np.int8)
-    out[seen & (p >= occ)] = 100
-    out[seen & (p <= free)] = 0
-    return out

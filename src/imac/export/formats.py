@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import ImacError
+from ..layers import layer_spec
 
 if TYPE_CHECKING:
     from ..map import IMacMap
@@ -30,11 +31,10 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
     if fmt == "npy":
         from . import write_npy_layer
 
-        units = {"lambda_entry": "1/scan", "lambda_exit": "1/scan",
-                 "observations": "count"}.get(names[0], "dimensionless")
+        spec = layer_spec(names[0])
         return [Path(p) for p in write_npy_layer(
             m.layer(names[0]), str(output), resolution=m.resolution, origin=m.origin,
-            layer_name=names[0], units=units)]
+            layer_name=names[0], units=spec.unit, description=spec.description)]
     if fmt == "png":
         from . import write_png_map_layer
 

@@ -23,6 +23,7 @@ from PIL import Image
 
 from ..classes import CLASS_COLORS
 from ..errors import MapFileError
+from ..layers import layer_spec
 from ..mapfile import atomic_write
 
 if TYPE_CHECKING:
@@ -104,18 +105,9 @@ def read_npy_layer(prefix: str | os.PathLike[str]) -> tuple[np.ndarray, dict[str
 
 
 def layer_kind(name: str) -> str:
-    """The render kind of a layer name (``rate``, ``probability``, ``classes``, ...)."""
-    if name in ("lambda_entry", "lambda_exit"):
-        return "rate"
-    if name == "classes":
-        return "classes"
-    if name in ("static_map", "baseline_map", "last_state"):
-        return "trinary"
-    if name == "dynamics_cost":
-        return "cost"
-    if name in ("observations", "alpha_entry", "beta_entry", "alpha_exit", "beta_exit"):
-        return "count"
-    return "probability"
+    """The render kind of a layer name (``rate``, ``probability``, ``classes``, ...), from
+    :data:`imac.layers.LAYERS`."""
+    return layer_spec(name).kind
 
 
 def _hex(c: str) -> tuple[int, int, int]:

@@ -30,6 +30,7 @@ import yaml
 from PIL import Image
 
 from ..errors import MapFileError
+from ..layers import FREE_THRESH, OCCUPIED_THRESH, layer_spec
 from ..mapfile import atomic_write
 
 if TYPE_CHECKING:
@@ -50,17 +51,10 @@ __all__ = [
 
 MapMode = Literal["trinary", "raw", "scale"]
 
-OCCUPIED_THRESH = 0.65
-"""``occupied_thresh`` that ``map_saver`` writes (dimensionless)."""
-FREE_THRESH = 0.196
-"""``free_thresh`` that ``map_saver`` writes (dimensionless); 205 grey just stays unknown."""
 PIXEL_OCCUPIED = 0
 PIXEL_FREE = 254
 PIXEL_UNKNOWN = 205
 RAW_UNKNOWN = 255
-
-_TRINARY_LAYERS = ("static_map", "baseline_map")
-_RAW_LAYERS = ("dynamics_cost",)
 
 
 def to_percent(grid: npt.ArrayLike) -> np.ndarray:
@@ -186,11 +180,12 @@ def write_ros_map_layer(m: IMacMap, layer: str, prefix: str | os.PathLike[str], 
                         mode: MapMode | None = None, **kwargs: float) -> Path:
     """Write one layer of an :class:`~imac.IMacMap` as a map_server map (metres from the map).
 
-    ``mode`` defaults to ``raw`` for ``dynamics_cost`` and ``trinary`` otherwise (probability
-    layers are thresholded with map_saver's 0.65 / 0.196). Returns the YAML path.
+    ``mode`` defaults to the layer's ``ros_mode`` in :data:`imac.layers.LAYERS` (``raw`` for
+    ``dynamics_cost``), else ``trinary`` (probability layers are thresholded with map_saver's
+    0.65 / 0.196). Returns the YAML path.
     """
     if mode is None:
-        mode = "raw" if layer in _RAW_LAYERS else "trinary"
+        mode = layer_spec(layer).ros_mode or "trinary"
     return write_ros_map(m.layer(layer), prefix, resolution=m.resolution, origin=m.origin,
                          mode=mode, **kwargs)  # type: ignore[arg-type]
 

@@ -1,0 +1,238 @@
+"""The registry of map layers: what each layer is, and how it is computed, in one place.
+
+Every layer :meth:`imac.IMacMap.layer` returns is one :class:`Layer` of :data:`LAYERS`: its
+name, dtype, unit, render kind, how it exports to a ROS ``map_server`` map, the thresholds
+that make it, a description, and the function that computes it from the map. The map, the
+exporters (``.npy`` sidecar units, PNG render kinds, ROS modes) and the docs read this table;
+adding a layer is adding one entry here. A *parametric* layer (``activity_<N>``) is one entry
+whose name carries a whole number (:func:`layer_spec` resolves ``activity_32``).
+
+Example:
+    >>> from imac.layers import layer_spec
+    >>> s = layer_spec("lambda_entry")
+    >>> s.unit, s.kind, s.ros_mode
+    ('1/scan', 'rate', None)
+    >>> layer_spec("activity_32").name
+    'activity_<N>'
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from . import queries
+from .classes import ClassThresholds, classify
+from .errors import UnknownLayerError
+from .state import LOG_ODDS_SCALE
+
+if TYPE_CHECKING:
+    from .map import IMacMap
+
+__all__ = ["FREE_THRESH", "LAYERS", "OCCUPIED_THRESH", "Layer", "layer_names", "layer_spec"]
+
+OCCUPIED_THRESH = 0.65
+"""``occupied_thresh`` that ROS ``map_saver`` writes (dimensionless): the baseline map's and
+every trinary ROS export's occupied threshold."""
+FREE_THRESH = 0.196
+"""``free_thresh`` that ``map_saver`` writes (dimensionless); 205 grey just stays unknown."""
+
+Kind = Literal["rate", "probability", "classes", "trinary", "cost", "count"]
+RosMode = Literal["trinary", "raw"]
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One layer of a map.
+
+    Attributes:
+        name: the name :meth:`imac.IMacMap.layer` takes (``activity_<N>`` for a parametric one).
+        dtype: numpy dtype of the array returned.
+        unit: unit of the values (``1/scan``, ``probability``, ``count``, ...).
+        kind: how it renders (:func:`imac.export.render_layer`'s kinds).
+        ros_mode: the ``map_server`` mode it exports in by default (``trinary``: thresholded
+            occupancy, ``raw``: values kept), None where it is not an occupancy or a cost
+            (exported thresholded like a probability unless a mode is given).
+        thresholds: ``(occupied, free)`` thresholds that make the layer, or the name of the
+            :class:`imac.MapConfig` field that holds them; None where there are none.
+        description: what it means (one line, for docs and sidecars).
+        compute: ``compute(m, n)`` -> the array (``n`` the whole number of a parametric
+            layer, else 0).
+    """
+
+    name: str
+    dtype: str
+    unit: str
+    kind: Kind
+    ros_mode: RosMode | None
+    thresholds: tuple[float, float] | str | None
+    description: str
+    compute: Callable[[IMacMap, int], np.ndarray]
+
+    @property
+    def parametric(self) -> bool:
+        """Whether the name carries a whole number ``<N>``."""
+        return "<N>" in self.name
+
+
+# ---------------------------------------------------------------- compute functions
+def _seen(m: IMacMap) -> np.ndarray:
+    return m.state.observations > 0
+
+
+def _gated(m: IMacMap) -> np.ndarray:
+    return m.state.observations >= max(m.config.min_observations, 1)
+
+
+def _masked(a: np.ndarray, where: np.ndarray) -> np.ndarray:
+    return np.where(where, a, np.nan)
+
+
+def _counter(name: str) -> Callable[[IMacMap, int], np.ndarray]:
+    return lambda m, n: getattr(m.state, name).astype(np.float64)
+
+
+def _trinary(p: np.ndarray, seen: np.ndarray, occ: float, free: float) -> np.ndarray:
+    """0 free (``p <= free``) / 100 occupied (``p >= occ``) / -1 unknown, int8."""
+    out = np.full(p.shape, -1, np.int8)
+    out[seen & (p >= occ)] = 100
+    out[seen & (p <= free)] = 0
+    return out
+
+
+def _log_odds_probability(m: IMacMap) -> np.ndarray:
+    return queries.log_odds_to_probability(m.state.log_odds / LOG_ODDS_SCALE)
+
+
+def _static_map(m: IMacMap, n: int) -> np.ndarray:
+    p = queries.static_occupancy(*m.rates())
+    out = np.where(p >= m.config.static_threshold, 100, 0).astype(np.int8)
+    out[~_seen(m)] = -1
+    return out
+
+
+def _classes(m: IMacMap, n: int) -> np.ndarray:
+    st = m.state
+    return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                    st.observations, ClassThresholds.from_config(m.config))
+
+
+def _occupancy(m: IMacMap, n: int) -> np.ndarray:
+    le, lx = m.rates()
+    cur = queries.current_occupancy(m.state.last_state, le, lx, m.config.last_state_prior)
+    return _masked(cur, _gated(m))
+
+
+def _activity(m: IMacMap, n: int) -> np.ndarray:
+    steps = 2.0**n if m.config.activity_power_of_two else float(n)
+    return _masked(queries.activity(*m.rates(), steps), _seen(m))
+
+
+def _dynamics_cost(m: IMacMap, n: int) -> np.ndarray:
+    """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
+
+    The expected state changes per scan at stationarity, ``2 le lx / (le + lx)``, on a log
+    scale from 1e-4 (0) to 1e-1 (100); static cells (either state unrevealed, i.e. a prior
+    rate) score 0. -1 where the evidence gate is not met.
+    """
+    st = m.state
+    le, lx = m.rates()
+    revealed = ((st.beta_entry - 1.0) >= m.config.min_observations) & (
+        (st.beta_exit - 1.0) >= 1.0)
+    changes = 2.0 * le * lx / (le + lx)
+    score = np.clip((np.log10(changes) + 4.0) / 3.0, 0.0, 1.0) * 100.0
+    score = np.where(revealed, score, 0.0)
+    out = np.rint(score).astype(np.int8)
+    out[~_gated(m)] = -1
+    return out
+
+
+_P = "probability"
+_T = (OCCUPIED_THRESH, FREE_THRESH)
+
+#: Every layer, in the order docs list them.
+LAYERS: tuple[Layer, ...] = (
+    Layer("lambda_entry", "float64", "1/scan", "rate", None, None,
+          "entry rate: P(free -> occupied) per scan, Eq. 4; NaN unobserved",
+          lambda m, n: _masked(m.rates()[0], _seen(m))),
+    Layer("lambda_exit", "float64", "1/scan", "rate", None, None,
+          "exit rate: P(occupied -> free) per scan, Eq. 4; NaN unobserved",
+          lambda m, n: _masked(m.rates()[1], _seen(m))),
+    Layer("stationary_occupied", "float64", _P, "probability", "trinary", _T,
+          "stationary P(occupied), Eq. 10; NaN unobserved",
+          lambda m, n: _masked(queries.stationary_distribution(*m.rates())[..., 1], _seen(m))),
+    Layer("static_occupancy", "float64", _P, "probability", "trinary", _T,
+          "0.5 (1 + lambda_entry - lambda_exit), Eq. 11; NaN unobserved",
+          lambda m, n: _masked(queries.static_occupancy(*m.rates()), _seen(m))),
+    Layer("static_map", "int8", "0 free / 100 occupied / -1 unknown", "trinary", "trinary",
+          "static_threshold", "static occupancy >= static_threshold is occupied",
+          _static_map),
+    Layer("occupancy", "float64", _P, "probability", "trinary", _T,
+          "current P(occupied) from the last state (prior last_state_prior); NaN below "
+          "min_observations", _occupancy),
+    Layer("classes", "uint8", "class code", "classes", None,
+          "ClassThresholds (MapConfig)",
+          "0 unknown, 1 static free, 2 static occupied, 3 dynamic, 4 semi-static, "
+          "5 semi-static occupied (door-like), 6 sensor noise", _classes),
+    Layer("activity_<N>", "float64", _P, "probability", None, None,
+          "P(the cell changes state within N scans) (2^N with activity_power_of_two); NaN "
+          "unobserved", _activity),
+    Layer("observations", "uint32", "count", "count", None, None,
+          "observations per cell (recency does not shrink it)",
+          lambda m, n: m.state.observations.copy()),
+    Layer("log_odds_occupancy", "float64", _P, "probability", "trinary", _T,
+          "P(occupied) of the baseline log-odds grid fed the same observations; NaN unobserved",
+          lambda m, n: _masked(_log_odds_probability(m), _seen(m))),
+    Layer("baseline_map", "int8", "0 free / 100 occupied / -1 unknown", "trinary", "trinary",
+          _T, "the baseline log-odds grid thresholded as map_saver does",
+          lambda m, n: _trinary(_log_odds_probability(m), _seen(m), *_T)),
+    Layer("last_state", "int8", "-1 unknown / 0 free / 1 occupied", "trinary", None, None,
+          "the state of the cell's last observation", lambda m, n: m.state.last_state.copy()),
+    Layer("alpha_entry", "float64", "count", "count", None, None,
+          "entry events (weighted) + 1 prior", _counter("alpha_entry")),
+    Layer("beta_entry", "float64", "count", "count", None, None,
+          "observations in the free state + 1 prior", _counter("beta_entry")),
+    Layer("alpha_exit", "float64", "count", "count", None, None,
+          "exit events (weighted) + 1 prior", _counter("alpha_exit")),
+    Layer("beta_exit", "float64", "count", "count", None, None,
+          "observations in the occupied state + 1 prior", _counter("beta_exit")),
+    Layer("revealed_free", "bool", "flag", "probability", None, "min_observations",
+          "the free state seen at least min_observations times (beta_entry - 1)",
+          lambda m, n: (m.state.beta_entry - 1.0) >= m.config.min_observations),
+    Layer("revealed_occupied", "bool", "flag", "probability", None, "min_observations",
+          "the occupied state seen at least min_observations times (beta_exit - 1)",
+          lambda m, n: (m.state.beta_exit - 1.0) >= m.config.min_observations),
+    Layer("dynamics_cost", "int8", "cost 0..100 (-1 unknown)", "cost", "raw", None,
+          "how often the cell changes state, log scale 1e-4..1e-1 changes per scan, for "
+          "nav2 keepout / speed masks; -1 below min_observations", _dynamics_cost),
+)
+
+_BY_NAME = {layer.name: layer for layer in LAYERS}
+_PARAMETRIC = {layer.name.split("<N>")[0]: layer for layer in LAYERS if layer.parametric}
+_NUMBER = re.compile(r"^(\d+)$")
+
+
+def layer_names() -> tuple[str, ...]:
+    """Every layer name (``activity_<N>`` as written)."""
+    return tuple(_BY_NAME)
+
+
+def resolve(name: str) -> tuple[Layer, int]:
+    """The layer of a name and its whole number (0 for a plain layer); unknown names raise
+    :class:`imac.UnknownLayerError`."""
+    layer = _BY_NAME.get(name)
+    if layer is not None and not layer.parametric:
+        return layer, 0
+    for prefix, spec in _PARAMETRIC.items():
+        if name.startswith(prefix) and _NUMBER.match(name[len(prefix):]):
+            return spec, int(name[len(prefix):])
+    raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(_BY_NAME)}")
+
+
+def layer_spec(name: str) -> Layer:
+    """The :class:`Layer` of a name (``activity_32`` gives ``activity_<N>``)."""
+    return resolve(name)[0]
