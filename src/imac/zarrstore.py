@@ -32,6 +32,7 @@ import math
 import os
 import shutil
 import socket
+from dataclasses import fields
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -42,16 +43,13 @@ from .config import MapConfig
 from .errors import MapFileError, MapSizeError
 from .geometry import GridWindow, window_for_cells
 from .mapfile import _config_of_file, fsync_dir
-from .state import COUNTER_NAMES, CellState
+from .state import CellState
 
 __all__ = ["STORE_FORMAT_VERSION", "ZarrStore", "commit_store", "create_store", "is_store",
            "save_store", "temp_store_path", "tile_window", "union_box"]
 
 STORE_FORMAT_VERSION = 1
 
-_ARRAY_DTYPES = {"last_state": np.int8, "observations": np.uint32, "log_odds": np.int16}
-_FILL = {"alpha_entry": 1.0, "beta_entry": 1.0, "alpha_exit": 1.0, "beta_exit": 1.0,
-         "last_state": -1, "observations": 0, "log_odds": 0}
 
 
 def is_store(path: str | os.PathLike[str]) -> bool:
@@ -85,10 +83,10 @@ def create_store(path: str | os.PathLike[str], window: GridWindow, tile: int,
         raise ValueError(f"window {window} is not made of whole {tile}-cell tiles")
     g = zarr.open_group(str(path), mode="w", zarr_format=3)
     shape = window.shape
-    for name in (*COUNTER_NAMES, "last_state", "observations", "log_odds"):
-        dt = np.dtype(config.count_dtype) if name in COUNTER_NAMES else _ARRAY_DTYPES[name]
+    fills = {f.name: f.metadata["fill"] for f in fields(CellState) if "fill" in f.metadata}
+    for name, dt in CellState.array_dtypes(config.count_dtype).items():
         g.create_array(name, shape=shape, chunks=(tile, tile), dtype=dt,
-                       fill_value=_FILL[name], dimension_names=("row", "col"))
+                       fill_value=fills[name], dimension_names=("row", "col"))
     g.attrs.update({
         "imac_format": STORE_FORMAT_VERSION,
         "origin_cell": [window.i0, window.j0],

@@ -108,9 +108,7 @@ def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
     tw_box = (ti * tile, (ti + 1) * tile - 1, tj * tile, (tj + 1) * tile - 1)
     if base_store is not None:
         base = _store(base_store, "r", build)
-        st = base.read_state(tw_box)
-        m._state = st
-        m._mark = np.zeros(st.window.n_cells, np.uint8)
+        m._set_state(base.read_state(tw_box))
     scans = beams = 0
     t_read = t_int = 0.0
     for n in range(n_chunks):
