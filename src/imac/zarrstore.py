@@ -32,12 +32,10 @@ import math
 import os
 import shutil
 import socket
-from dataclasses import fields
 from collections.abc import Iterator
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from .config import MapConfig
 from .errors import MapFileError, MapSizeError
