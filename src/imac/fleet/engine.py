@@ -216,7 +216,7 @@ class DaskExecutor:
                     n_workers=self.workers, threads_per_worker=1, processes=True,
                     host="127.0.0.1",
                     dashboard_address="127.0.0.1:0" if self._dashboard else None,
-                    silence_logs=logging.ERROR)
+                    silence_logs=logging.CRITICAL)
                 self.client = Client(self.cluster)
             else:
                 self.client = Client(self.scheduler, timeout="10s")
