@@ -77,18 +77,22 @@ def main() -> None:
 
         # ---- integration cost per tile size, in-process tiles vs the one machine
         print("\n tile   integrate all tiles / one machine   read spool s   integrate s")
+        from imac import IMacMap
+
+        batches = list(iter_batches(open_scans(log)))
+        one = IMacMap(cfg)
         t = time.perf_counter()
-        build_map([log], d / "one.npz", cfg, reader_options={})
-        t_one = time.perf_counter() - t
+        for b in batches:
+            one.integrate_arrays(*b.arrays())
+        t_int = time.perf_counter() - t
+        print(f"(one machine: integration alone {t_int:.2f} s, {n / t_int:,.0f} scans/s)")
         for tile in (256, 512, 1024, 2048):
             r = build_tiled([log], d / f"s{tile}.zarr", cfg, reader_options={}, tile=tile,
                             executor=SerialExecutor())
-            print(f" {tile:>5}  {r.worker_integrate_seconds / max(t_one - t_parse, 1e-9):>10.2f}"
+            print(f" {tile:>5}  {r.worker_integrate_seconds / t_int:>10.2f}"
                   f"x ({r.duplication:.2f} scans/scan)        {r.worker_read_seconds:>8.2f}"
                   f"      {r.worker_integrate_seconds:>8.2f}")
             if tile == 512:
-                from imac import IMacMap
-
                 mm = IMacMap.load(d / "s512.zarr")
                 cells = int((mm.layer("observations") > 0).sum())
                 print(f"        store: {_du(d / 's512.zarr') / cells:.2f} bytes per observed "
