@@ -86,10 +86,12 @@ def _store(path: str, mode: str, build: str) -> ZarrStore:
     return ZarrStore(path, mode=mode)
 
 
-def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
+def integrate_tile(spool_dir: str, parts: list[tuple[int, int]], ti: int, tj: int, tile: int,
                    config_json: str, out_store: str, base_store: str | None,
                    build: str = "") -> dict[str, Any]:
     """Integrate one tile from the spool and write it into ``out_store`` (a worker's task).
+
+    ``parts`` lists ``(log index, chunks)`` in the order the logs are read.
 
     With ``base_store`` the tile starts from that store's cells (an incremental build).
     ``build`` names the build (stores are opened once per process and build). Returns counts
@@ -100,7 +102,6 @@ def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
 
     t0 = time.perf_counter()
     config = MapConfig.from_json(config_json)
-    spool = ScanSpool(spool_dir)
     halo = halo_cells(config)
     box = (ti * tile - halo, (ti + 1) * tile - 1 + halo, tj * tile - halo,
            (tj + 1) * tile - 1 + halo)
@@ -111,7 +112,9 @@ def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
         m._set_state(base.read_state(tw_box))
     scans = beams = 0
     t_read = t_int = 0.0
-    for n in range(n_chunks):
+    chunks = [(ScanSpool(Path(spool_dir) / f"l{i:04d}"), n) for i, nc in parts
+              for n in range(nc)]
+    for spool, n in chunks:
         tr = time.perf_counter()
         b = spool.read(n, "boxes", mmap=False)
         reach = ((b[:, 0] <= b[:, 1]) & (b[:, 1] >= box[0]) & (b[:, 0] <= box[1])
@@ -146,6 +149,47 @@ def integrate_tile(spool_dir: str, n_chunks: int, ti: int, tj: int, tile: int,
     return {"tile": (ti, tj), "scans": scans, "beams": beams, "read_s": t_read,
             "integrate_s": t_int, "seconds": time.perf_counter() - t0,
             "observed_box": observed}
+
+
+def parse_log(path: str, fmt: str | None, index: int, build: str, spool_dir: str,
+              reader_options: dict[str, Any], config_json: str, tile: int, halo: int
+              ) -> dict[str, Any]:
+    """Parse one log into the spool's folder ``l{index}`` (a task of the first pass): packed
+    chunks with every scan's cell box; returns the scans, chunks, first and last time, the
+    box of every cell reached, the scans per tile and the reader's warnings."""
+    import warnings
+
+    from ..io import iter_batches, open_scans
+
+    config = MapConfig.from_json(config_json)
+    spool = ScanSpool(Path(spool_dir) / f"l{index:04d}").create()
+    counts: dict[tuple[int, int], int] = {}
+    box: tuple[int, int, int, int] | None = None
+    n_chunks = n_scans = 0
+    first = last = None
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for batch in iter_batches(open_scans(path, format=fmt, **reader_options)):
+            if batch.n_scans == 0:
+                continue
+            boxes = scan_boxes(*batch.arrays(), config)
+            spool.write(n_chunks, {**batch._asdict(), "boxes": boxes})
+            for k, v in tile_counts(tiles_of_boxes(boxes, tile, halo)).items():
+                counts[k] = counts.get(k, 0) + v
+            live = boxes[boxes[:, 0] <= boxes[:, 1]]
+            if live.size:
+                box = union_box(box, (int(live[:, 0].min()), int(live[:, 1].max()),
+                                      int(live[:, 2].min()), int(live[:, 3].max())))
+            if first is None:
+                first = float(batch.times[0])
+            last = float(batch.times[-1])
+            n_chunks += 1
+            n_scans += batch.n_scans
+    return {"index": index, "n_chunks": n_chunks, "n_scans": n_scans, "first_time": first,
+            "last_time": last, "box": box, "seconds": time.perf_counter() - t0,
+            "counts": [(ti, tj, c) for (ti, tj), c in counts.items()],
+            "warnings": [str(w.message) for w in caught]}
 
 
 def copy_tile(base_store: str, out_store: str, ti: int, tj: int, build: str = ""
@@ -241,8 +285,11 @@ class DaskExecutor:
         """Submit every task and yield results as they complete (failures raise)."""
         from dask.distributed import as_completed
 
-        # one key per tile (both task kinds take ti, tj as their third and fourth argument)
-        futures = [self.client.submit(fn, *args, key=f"imac-{fn.__name__}-{args[2]}-{args[3]}",
+        # one key per tile and call (the tile tasks take ti, tj as their third and fourth
+        # argument; a log's parse task its index)
+        token = uuid.uuid4().hex[:8]
+        futures = [self.client.submit(fn, *args, key=f"imac-{fn.__name__}-{args[2]}-"
+                                      f"{args[3] if fn is not parse_log else 0}-{token}",
                                       retries=self.retries, pure=False)
                    for fn, args in tasks]
         try:
@@ -266,9 +313,7 @@ def build_tiled(paths: Sequence[Path], output: Path, config: MapConfig, *,
     complete. With ``update`` the store's config and tile size are used (``config`` must equal
     the store's) and the new scans must be later than the store's last scan.
     """
-    import warnings
 
-    from ..io import iter_batches, open_many
 
     echo = echo or (lambda s: None)
     warn = warn or echo
@@ -291,76 +336,76 @@ def build_tiled(paths: Sequence[Path], output: Path, config: MapConfig, *,
     tmp = temp_store_path(output)
     build = uuid.uuid4().hex  # stores are cached per process and build (see _store)
     t0 = time.perf_counter()
+    results: list[dict[str, Any]] = []
     try:
-        source = open_many([str(p) for p in paths], format=fmt, **reader_options)
-        counts: dict[tuple[int, int], int] = {}
-        box: tuple[int, int, int, int] | None = None
-        n_chunks = n_scans = 0
-        last_time: float | None = None
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            for batch in iter_batches(source):
-                if batch.n_scans == 0:
+        with executor as ex:
+            dashboard = getattr(ex, "dashboard", None)
+            if dashboard:
+                echo(f"dask dashboard: {dashboard}")
+            # the first pass: every log parsed once, by a task of its own (logs in parallel)
+            parse = [(parse_log, (str(p), fmt, i, build, str(spool.folder), reader_options,
+                                  config.to_json(), tile, halo)) for i, p in enumerate(paths)]
+            logs = sorted(ex.run(parse), key=lambda r: r["index"])
+            counts: dict[tuple[int, int], int] = {}
+            box: tuple[int, int, int, int] | None = None
+            n_scans = 0
+            last_time: float | None = None
+            for r in logs:
+                for w in r["warnings"]:
+                    warn(f"imac: warning: {w}")
+                if r["n_scans"] == 0:
                     continue
                 if base is not None and n_scans == 0 and base.last_time is not None and not (
-                        float(batch.times[0]) > base.last_time):
+                        r["first_time"] > base.last_time):
                     raise ImacError(
-                        f"{paths[0]}: its first scan (t={float(batch.times[0]):.6f} s) is not "
-                        f"later than the store's last scan (t={base.last_time:.6f} s); "
+                        f"{paths[r['index']]}: its first scan (t={r['first_time']:.6f} s) is "
+                        f"not later than the store's last scan (t={base.last_time:.6f} s); "
                         f"build all logs at once instead of updating {output}")
-                boxes = scan_boxes(*batch.arrays(), config)
-                spool.write(n_chunks, {**batch._asdict(), "boxes": boxes})
-                for k, v in tile_counts(tiles_of_boxes(boxes, tile, halo)).items():
-                    counts[k] = counts.get(k, 0) + v
-                live = boxes[boxes[:, 0] <= boxes[:, 1]]
-                if live.size:
-                    box = union_box(box, (int(live[:, 0].min()), int(live[:, 1].max()),
-                                          int(live[:, 2].min()), int(live[:, 3].max())))
-                n_chunks += 1
-                n_scans += batch.n_scans
-                last_time = float(batch.times[-1])
-            for w in caught:
-                warn(f"imac: warning: {w.message}")
-        if n_scans == 0:
-            raise ImacError(f"{', '.join(map(str, paths))}: no usable scan")
-        t_parse = time.perf_counter() - t0
-        # the store's window: whole tiles around every cell a scan reaches (and the old store)
-        win_box = box
-        if base is not None:
-            w = base.window
-            if w.width:
-                win_box = union_box(win_box, (w.i0, w.i0 + w.width - 1, w.j0,
-                                              w.j0 + w.height - 1))
-        if win_box is None:
-            win_box = (0, 0, 0, 0)
-        win = tile_window(win_box, tile, config.resolution)
-        if win.n_cells > config.max_cells * 64:
-            raise MapSizeError(f"{paths[0]}: the store would span {win.width} x {win.height} "
-                               f"cells; check the poses (max_cells={config.max_cells:,})")
-        create_store(tmp, win, tile, config)
-        out = ZarrStore(tmp, mode="r+")
-        in_window = {t for t in out.tiles()}
-        work = sorted(((c, t) for t, c in counts.items() if t in in_window), reverse=True)
-        tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
-            (integrate_tile, (str(spool.folder), n_chunks, ti, tj, tile, config.to_json(),
-                              str(tmp), str(output) if base is not None else None, build))
-            for _, (ti, tj) in work]
-        copied = 0
-        if base is not None:
-            for ti, tj in base.tiles():
-                if (ti, tj) not in counts:
-                    tasks.append((copy_tile, (str(output), str(tmp), ti, tj, build)))
-                    copied += 1
-        echo(f"first pass: {n_scans:,} scans parsed in {t_parse:.1f} s; {len(work)} tiles of "
-             f"{tile} cells with scans ({sum(counts.values()) / n_scans:.2f} tiles per scan)"
-             + (f", {copied} unchanged tiles copied" if copied else ""))
-        t1 = time.perf_counter()
-        results: list[dict[str, Any]] = []
-        observed = base.observed_box if base is not None else None
-        done_scans = 0
-        with executor as ex:
-            if getattr(ex, "dashboard", None):
-                echo(f"dask dashboard: {ex.dashboard}")
+                for ti, tj, c in r["counts"]:
+                    counts[(ti, tj)] = counts.get((ti, tj), 0) + c
+                box = union_box(box, None if r["box"] is None else tuple(r["box"]))
+                n_scans += r["n_scans"]
+                last_time = r["last_time"]
+            if n_scans == 0:
+                raise ImacError(f"{', '.join(map(str, paths))}: no usable scan")
+            parts = [(r["index"], r["n_chunks"]) for r in logs if r["n_chunks"]]
+            t_parse = time.perf_counter() - t0
+            # the store's window: whole tiles around every cell a scan reaches (and the old
+            # store's)
+            win_box = box
+            if base is not None:
+                w = base.window
+                if w.width:
+                    win_box = union_box(win_box, (w.i0, w.i0 + w.width - 1, w.j0,
+                                                  w.j0 + w.height - 1))
+            if win_box is None:
+                win_box = (0, 0, 0, 0)
+            win = tile_window(win_box, tile, config.resolution)
+            if win.n_cells > config.max_cells * 64:
+                raise MapSizeError(f"{paths[0]}: the store would span {win.width} x "
+                                   f"{win.height} cells; check the poses "
+                                   f"(max_cells={config.max_cells:,})")
+            create_store(tmp, win, tile, config)
+            out = ZarrStore(tmp, mode="r+")
+            in_window = set(out.tiles())
+            work = sorted(((c, t) for t, c in counts.items() if t in in_window), reverse=True)
+            tasks: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
+                (integrate_tile, (str(spool.folder), parts, ti, tj, tile, config.to_json(),
+                                  str(tmp), str(output) if base is not None else None, build))
+                for _, (ti, tj) in work]
+            copied = 0
+            if base is not None:
+                for ti, tj in base.tiles():
+                    if (ti, tj) not in counts:
+                        tasks.append((copy_tile, (str(output), str(tmp), ti, tj, build)))
+                        copied += 1
+            echo(f"first pass: {n_scans:,} scans of {len(paths)} log(s) parsed in "
+                 f"{t_parse:.1f} s; {len(work)} tiles of {tile} cells with scans "
+                 f"({sum(counts.values()) / n_scans:.2f} tiles per scan)"
+                 + (f", {copied} unchanged tiles copied" if copied else ""))
+            t1 = time.perf_counter()
+            observed = base.observed_box if base is not None else None
+            done_scans = 0
             for r in ex.run(tasks):
                 results.append(r)
                 done_scans += int(r["scans"])
@@ -368,7 +413,6 @@ def build_tiled(paths: Sequence[Path], output: Path, config: MapConfig, *,
                     observed = union_box(observed, tuple(r["observed_box"]))
                 if progress is not None:
                     progress(len(results), len(tasks), done_scans, time.perf_counter() - t1)
-            dashboard = getattr(ex, "dashboard", None)
         t_tiles = time.perf_counter() - t1
         out.set_attrs(n_scans=(base.n_scans if base is not None else 0) + n_scans,
                       last_time=last_time, observed_box=observed)
