@@ -12,8 +12,9 @@ Measured, side by side in one run (medians of ``--reps`` interleaved repetitions
   reading the binary spool vs integrating (a worker never parses text);
 * the duplication factor against the tile size: tile scans per scan of the first pass's
   assignment (each scan counted once per tile its box reaches) and, with in-process tiles, the
-  integration seconds of all tiles over the one-machine integration (the real cost of
-  integrating reaching beams again per tile);
+  CPU seconds of all tiles' beam selection and integration over the one-machine integration's
+  CPU seconds (the real cost of integrating reaching beams again per tile; CPU time, since
+  the machine is shared);
 * the store: bytes on disk per observed cell.
 
 Prints tables; docs/PERFORMANCE.md quotes them.
@@ -76,16 +77,17 @@ def main() -> None:
                   f"{sum(counts.values()) / n:>8.2f}")
 
         # ---- integration cost per tile size, in-process tiles vs the one machine
-        print("\n tile   integrate all tiles / one machine   read spool s   integrate s")
+        print("\n tile   CPU of all tiles / one machine   read spool CPU s   integrate CPU s")
         from imac import IMacMap
 
         batches = list(iter_batches(open_scans(log)))
         one = IMacMap(cfg)
-        t = time.perf_counter()
+        t = time.thread_time()  # CPU seconds, as the tile tasks count theirs
         for b in batches:
             one.integrate_arrays(*b.arrays())
-        t_int = time.perf_counter() - t
-        print(f"(one machine: integration alone {t_int:.2f} s, {n / t_int:,.0f} scans/s)")
+        t_int = time.thread_time() - t
+        print(f"(one machine: integration alone {t_int:.2f} CPU s, {n / t_int:,.0f} scans per "
+              "CPU s)")
         for tile in (256, 512, 1024, 2048):
             r = build_tiled([log], d / f"s{tile}.zarr", cfg, reader_options={}, tile=tile,
                             executor=SerialExecutor())
@@ -118,8 +120,8 @@ def main() -> None:
                                     executor=_Started(ex))
                     times[name].append(time.perf_counter() - t)
                     detail[name].append(r)
-        print("\n engine        wall s   scans/s   first pass s   tiles s   worker read s   "
-              "worker integrate s")
+        print("\n engine        wall s   scans/s   first pass s   tiles s   worker read CPU s   "
+              "worker integrate CPU s")
         for name, v in times.items():
             med = statistics.median(v)
             row = f" {name:<12} {med:>7.2f}  {n / med:>8,.0f}"

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from imac import IMacMap, MapConfig
 from imac.build import build_map
@@ -284,3 +286,46 @@ def test_cli_refuses_bad_combinations(logs, tmp_path, capsys):
     assert main(["build", str(whole), "--update", str(tmp_path / "none.zarr")]) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and "Zarr store" in err and "none.zarr" in err
+
+
+# --------------------------------------------------------------------- the tile property
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), tile=st.integers(2, 40),
+       effective=st.booleans(), exits_only=st.booleans(), radius=st.integers(0, 4))
+def test_any_tile_of_a_random_scene_equals_the_whole(seed, tile, effective, exits_only,
+                                                     radius):
+    """Random awkward scenes (sensors on corners, beams along lines, NaN/inf/negative
+    ranges): integrating each tile from the beams that reach it plus the halo gives that
+    tile's cells of the whole map, for any tile size (20 of the tiles reached, at random)."""
+    from _scenes import random_scans
+    from imac.fleet.tiles import halo_cells, tile_counts, tiles_of_boxes
+    from imac.io.sources import pack_scans
+
+    rng = np.random.default_rng(seed)
+    cfg = MapConfig(resolution=0.1, max_range=4.0, effective_events=effective,
+                    effective_exits_only=exits_only, effective_radius=radius, n_limit=30.0)
+    scans = random_scans(rng, 40, 24, res=0.1, spread=1.5)
+    batch = pack_scans(scans)
+    whole = IMacMap(cfg)
+    whole.integrate_arrays(*batch.arrays())
+    halo = halo_cells(cfg)
+    boxes = scan_boxes(*batch.arrays(), cfg)
+    reached = sorted(tile_counts(tiles_of_boxes(boxes, tile, halo)))
+    for q in rng.permutation(len(reached))[:20]:
+        ti, tj = reached[q]
+        box = (ti * tile - halo, (ti + 1) * tile - 1 + halo, tj * tile - halo,
+               (tj + 1) * tile - 1 + halo)
+        part = IMacMap(cfg)
+        # two calls, as chunks of the spool would come (results do not depend on batching)
+        for lo, hi in ((0, 17), (17, batch.n_scans)):
+            a, b = int(batch.offsets[lo]), int(batch.offsets[hi])
+            sub = (batch.poses[lo:hi], batch.offsets[lo:hi + 1] - a, batch.angles[a:b],
+                   batch.ranges[a:b], batch.range_min[lo:hi], batch.range_max[lo:hi])
+            p, o, an, r, mn, mx, _ = select_beams(*sub, cfg, box)
+            if p.shape[0]:
+                part.integrate_arrays(p, o, an, r, mn, mx)
+        tw = window_for_cells(ti * tile, (ti + 1) * tile - 1, tj * tile, (tj + 1) * tile - 1,
+                              0.1)
+        got, want = part.state.moved_to(tw), whole.state.moved_to(tw)
+        for name in CellState.ARRAY_NAMES:
+            assert np.array_equal(getattr(got, name), getattr(want, name)), (name, ti, tj)

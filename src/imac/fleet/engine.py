@@ -66,8 +66,8 @@ class TiledResult:
     tile_scans: int  # sum over tiles of the scans each integrated
     parse_seconds: float
     tile_seconds: float
-    worker_read_seconds: float
-    worker_integrate_seconds: float
+    worker_read_seconds: float  # CPU seconds, summed over the tile tasks
+    worker_integrate_seconds: float  # CPU seconds (beam selection + integration), summed
     observed_box: tuple[int, int, int, int] | None
     dashboard: str | None = None
     copied_tiles: int = 0
@@ -111,17 +111,17 @@ def integrate_tile(spool_dir: str, parts: list[tuple[int, int]], ti: int, tj: in
         base = _store(base_store, "r", build)
         m._set_state(base.read_state(tw_box))
     scans = beams = 0
-    t_read = t_int = 0.0
+    t_read = t_int = 0.0  # CPU seconds of this thread (robust to other load on the machine)
     chunks = [(ScanSpool(Path(spool_dir) / f"l{i:04d}"), n) for i, nc in parts
               for n in range(nc)]
     for spool, n in chunks:
-        tr = time.perf_counter()
+        tr = time.thread_time()
         b = spool.read(n, "boxes", mmap=False)
         reach = ((b[:, 0] <= b[:, 1]) & (b[:, 1] >= box[0]) & (b[:, 0] <= box[1])
                  & (b[:, 3] >= box[2]) & (b[:, 2] <= box[3]))
         idx = np.flatnonzero(reach)
         if idx.size == 0:
-            t_read += time.perf_counter() - tr
+            t_read += time.thread_time() - tr
             continue
         off = spool.read(n, "offsets")
         starts, ends = off[idx], off[idx + 1]
@@ -134,14 +134,14 @@ def integrate_tile(spool_dir: str, parts: list[tuple[int, int]], ti: int, tj: in
         ranges = np.asarray(spool.read(n, "ranges")[beam_idx])
         rmin = np.asarray(spool.read(n, "range_min")[idx])
         rmax = np.asarray(spool.read(n, "range_max")[idx])
-        t_read += time.perf_counter() - tr
-        ti0 = time.perf_counter()
+        t_read += time.thread_time() - tr
+        ti0 = time.thread_time()
         p, o, a, r, lo, hi, _ = select_beams(poses, first, angles, ranges, rmin, rmax, config, box)
         if p.shape[0]:
             m.integrate_arrays(p, o, a, r, lo, hi)
             scans += int(p.shape[0])
             beams += int(a.size)
-        t_int += time.perf_counter() - ti0
+        t_int += time.thread_time() - ti0
     st = m.state.moved_to(tile_window(tw_box, tile, config.resolution))
     observed = st.observed_box()
     if observed is not None:
