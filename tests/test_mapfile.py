@@ -131,7 +131,6 @@ def test_failed_save_leaves_old_file(room_map: IMacMap, tmp_path: Path,
 
 
 def test_saved_files_get_ordinary_permissions(room_map: IMacMap, tmp_path: Path) -> None:
-    import os
 
     path = tmp_path / "perm.npz"
     room_map.save(path)
@@ -151,31 +150,24 @@ def test_map_file_bytes_do_not_depend_on_the_clock(room_map: IMacMap, tmp_path: 
     assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
 
 
-def test_stale_temp_files_of_dead_writers_are_removed(tmp_path: Path) -> None:
-    import subprocess
-    import sys
-
+def test_temp_names_are_random_and_other_writers_temps_are_kept(tmp_path: Path) -> None:
     from imac.mapfile import atomic_write, temp_prefix
 
     target = tmp_path / "m.npz"
-    mine = temp_prefix(target)  # ".m.npz.HOST.PID."
-    host = mine.split(".")[3]
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
-    stale = tmp_path / f".m.npz.{host}.{dead.pid}.abc.tmp"
-    stale_dir = tmp_path / f".m.npz.{host}.{dead.pid}.def.tmp"
-    alive = tmp_path / f".m.npz.{host}.{os.getppid()}.ghi.tmp"  # a running process
-    other_host = tmp_path / f".m.npz.otherhost.{dead.pid}.jkl.tmp"
-    other_file = tmp_path / f".n.npz.{host}.{dead.pid}.mno.tmp"
-    for p in (stale, alive, other_host, other_file):
-        p.write_bytes(b"x")
-    stale_dir.mkdir()
-    (stale_dir / "inner").write_bytes(b"x")
+    assert temp_prefix(target) != temp_prefix(target)  # unique per write, not per PID
+    # another writer's temporary file (live in another PID namespace, or dead: nobody can
+    # tell) is never removed by this one
+    other = tmp_path / ".m.npz.0123456789abcdef.xyz.tmp"
+    other.write_bytes(b"x")
     with atomic_write(target) as fh:
         fh.write(b"data")
     assert target.read_bytes() == b"data"
-    assert not stale.exists() and not stale_dir.exists()
-    assert alive.exists() and other_host.exists() and other_file.exists()
+    assert other.exists()
+    with pytest.raises(RuntimeError), atomic_write(target) as fh:
+        fh.write(b"half")
+        raise RuntimeError("boom")
+    assert target.read_bytes() == b"data"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["m.npz", other.name])
 
 
 def test_map_written_before_the_door_rule_keeps_plain_table_one(room_map: IMacMap,

@@ -8,6 +8,8 @@ and saves the (cropped) map.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import os
 import time
@@ -16,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .config import MapConfig
-from .errors import ImacError, MapSizeError
+from .errors import ConfigError, ImacError, MapSizeError, OutputError
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -34,14 +36,30 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
               progress: Callable[[int], None] | None = None,
               echo: Callable[[str], None] | None = None,
               warn: Callable[[str], None] | None = None, checkpoint: Path | None = None,
-              checkpoint_every: int = 0, resume: Path | None = None) -> IMacMap:
+              checkpoint_every: int = 0, resume: Path | None = None,
+              write_config: bool = True) -> IMacMap:
     """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
 
+    Outputs are all or none: the map, its effective configuration ``MAP.config.json``
+    (``write_config``) and the snapshots ``MAP_scanN.npz`` are staged under temporary names
+    and renamed into place together at the end; a failure or interruption leaves none of
+    them (and no temporary file). Before the first scan is read every output path is checked:
+    none may be an input or another output, and each must be writable
+    (:func:`imac.paths.check_outputs`).
+
     With ``checkpoint``, the whole state is saved there every ``checkpoint_every`` scans and
-    on Ctrl-C (then :class:`Interrupted` is raised); ``resume`` continues from such a file and
-    gives the byte-identical map of an uninterrupted build. ``progress`` is called with the
-    scan count after every batch; ``echo`` receives the summary lines and ``warn`` (default:
-    ``echo``) the readers' warnings.
+    on Ctrl-C or SIGTERM (then :class:`Interrupted` is raised); ``resume`` continues from such
+    a file and gives the byte-identical map of an uninterrupted build. The checkpoint holds
+    the config, the reader options, the format, the inputs' names and sizes and a hash of
+    the scans integrated so far; a resume that differs in any of them is refused.
+    ``progress`` is called with the scan count after every batch; ``echo`` receives the
+    summary lines and ``warn`` (default: ``echo``) the readers' warnings.
+
+    Raises:
+        OutputError: an output path collides with an input or another output, or cannot be
+            written.
+        ImacError: unreadable inputs, a map beyond its budget, a checkpoint of other inputs
+            or options.
     """
     import signal
     import threading
@@ -50,89 +68,184 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     from .checkpoint import input_identity, load_checkpoint, save_checkpoint
     from .io import iter_batches, open_many, prefetch
     from .map import IMacMap
+    from .mapfile import forget_temp, register_temp, temp_prefix
+    from .paths import check_outputs
 
     echo = echo or (lambda s: None)
     warn = warn or echo
+    paths = [Path(p) for p in paths]
+    output = Path(output)
+    if checkpoint_every < 0:
+        raise ConfigError(f"checkpoint_every must be >= 0 scans, got {checkpoint_every}")
+    if any(int(s) <= 0 for s in snapshots):
+        raise ConfigError(f"snapshot counts must be positive, got {list(snapshots)}")
+    cfg_path = output.with_suffix(".config.json")
+    snap_paths = {int(s): output.with_name(f"{output.stem}_scan{int(s)}.npz")
+                  for s in snapshots}
+    outs: list[tuple[str, Path]] = [("output", output)]
+    if write_config:
+        outs.append(("config file", cfg_path))
+    outs += [(f"snapshot {s}", p) for s, p in sorted(snap_paths.items())]
+    if checkpoint is not None:
+        outs.append(("checkpoint", Path(checkpoint)))
+    if resume is not None:
+        outs.append(("resume", Path(resume)))
+    # the resume file is read, and may be the checkpoint it continues; nothing else
+    check_outputs([o for o in outs if o[0] != "resume"], inputs=paths)
+    if resume is not None:
+        for role, p in outs:
+            if role not in ("resume", "checkpoint") and _same(p, resume):
+                raise OutputError(f"{p}: the {role} is the resume file {resume}")
+        for q in paths:
+            if _same(q, resume):
+                raise OutputError(f"{resume}: the resume file is the input {q}")
     inputs = input_identity(paths)
+    options = _normalized_options(reader_options, fmt)
     source = open_many([str(p) for p in paths], format=fmt, **reader_options)
+    hashing = checkpoint is not None or resume is not None
+    digest = _ScanHash()
     skip = 0
+    expect_hash = ""
     if resume is not None:
         m, saved = load_checkpoint(resume)
-        if saved != inputs:
-            raise ImacError(f"{resume}: checkpoint of other inputs ({saved}), not {inputs}")
+        if saved.get("inputs") != inputs:
+            raise ImacError(f"{resume}: checkpoint of other inputs ({saved.get('inputs')}), "
+                            f"not {inputs}")
+        if saved.get("options") != options:
+            raise ImacError(f"{resume}: checkpoint was built with other reader options "
+                            f"({saved.get('options')}, now {options}); resume with the same "
+                            "options")
         if m.config != config:
             raise ImacError(f"{resume}: checkpoint was built with another config; resume "
                             "with the same options")
         skip = m.n_scans
+        expect_hash = str(saved.get("scan_hash", ""))
         echo(f"resuming from {resume} after {skip:,} scans")
     else:
         m = IMacMap(config)
     t0 = time.perf_counter()
-    pending = [s for s in snapshots if s > skip]
-    written: list[Path] = []
+    pending = [s for s in sorted(snap_paths) if s > skip]
+    staged: list[tuple[Path, Path]] = []  # (temporary file, target), renamed at the end
     output.parent.mkdir(parents=True, exist_ok=True)
+
+    def stage(target: Path) -> Path:
+        tmp = target.parent / f"{temp_prefix(target)}staged.tmp"
+        register_temp(tmp)
+        staged.append((tmp, target))
+        return tmp
+
     stop = threading.Event()
-    old_handler = None
-    if checkpoint is not None and threading.current_thread() is threading.main_thread():
-        # Ctrl-C only sets a flag: the batch in hand is finished, so the state stays whole
-        old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    old_handlers: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        if checkpoint is not None:
+            # Ctrl-C / SIGTERM only set a flag: the batch in hand is finished, so the state
+            # stays whole and is checkpointed
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                old_handlers[sig] = signal.signal(sig, lambda *_: stop.set())
+        else:
+            old_handlers[signal.SIGTERM] = signal.signal(signal.SIGTERM, _raise_interrupt)
     last_ckpt = m.n_scans
     seen = 0
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            # with a second core, parsing runs a batch ahead in a thread while the kernel (GIL
-            # released) integrates; on one core that thread only adds switches (measured)
-            batches = iter_batches(source)
-            for batch in (prefetch(batches) if _usable_cpus() > 1 else batches):
-                if seen + batch.n_scans <= skip:  # resuming: already in the checkpoint
+    verified = skip == 0
+
+    def check_hash() -> None:
+        if expect_hash and digest.hexdigest() != expect_hash:
+            raise ImacError(f"{resume}: the inputs' first {skip:,} scans differ from the ones "
+                            "the checkpoint was built from (edited file?); rebuild without "
+                            "--resume")
+
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                # with a second core, parsing runs a batch ahead in a thread while the kernel
+                # (GIL released) integrates; on one core that thread only adds switches
+                batches = iter_batches(source)
+                for batch in (prefetch(batches) if _usable_cpus() > 1 else batches):
+                    if seen + batch.n_scans <= skip:  # resuming: already in the checkpoint
+                        seen += batch.n_scans
+                        if hashing:
+                            digest.update(batch)
+                        if seen == skip:
+                            check_hash()
+                            verified = True
+                        continue
+                    if seen < skip:
+                        head, part = _split_at(batch, seen, [skip])
+                        if hashing:
+                            digest.update(head)
+                        check_hash()
+                        verified = True
+                    else:
+                        part = batch
                     seen += batch.n_scans
-                    continue
-                part = _split_at(batch, seen, [skip])[-1] if seen < skip else batch
-                seen += batch.n_scans
-                n0 = m.n_scans
-                marks = sorted({*pending, *(
-                    range((n0 // checkpoint_every + 1) * checkpoint_every,
-                          n0 + part.n_scans + 1, checkpoint_every)
-                    if checkpoint is not None and checkpoint_every > 0 else ())})
-                for piece in _split_at(part, n0, marks):
-                    m.integrate_arrays(*piece.arrays())
-                    if pending and m.n_scans >= pending[0]:
-                        snap = output.with_name(f"{output.stem}_scan{pending.pop(0)}.npz")
-                        (m.cropped() if crop else m).save(snap)
-                        written.append(snap)
-                    if checkpoint is not None and (stop.is_set() or (
-                            checkpoint_every > 0 and m.n_scans % checkpoint_every == 0
-                            and m.n_scans != last_ckpt)):
-                        save_checkpoint(checkpoint, m, inputs)
-                        last_ckpt = m.n_scans
-                    if stop.is_set():
-                        raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
-                                          f"{checkpoint} (resume with --resume {checkpoint})")
-                if progress is not None:
-                    progress(m.n_scans)
-        except (MapSizeError, ValueError) as exc:
-            _remove(written)  # a failed build leaves no output behind
-            where = str(paths[0]) if len(paths) == 1 else "inputs " + ", ".join(map(str, paths))
-            raise ImacError(f"{where}: {exc}") from None
-        except ImacError:
-            _remove(written)
-            raise
-        except KeyboardInterrupt:
-            if checkpoint is not None:
-                save_checkpoint(checkpoint, m, inputs)
-                raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
-                                  f"{checkpoint} (resume with --resume {checkpoint})") from None
-            raise
-        finally:
-            if old_handler is not None:
-                signal.signal(signal.SIGINT, old_handler)
-        for w in caught:
-            warn(f"imac: warning: {w.message}")
-    if m.n_scans == 0:
-        raise ImacError(f"{', '.join(map(str, paths))}: no usable scan")
-    out = m.cropped() if crop else m
-    out.save(output)
+                    n0 = m.n_scans
+                    marks = sorted({*pending, *(
+                        range((n0 // checkpoint_every + 1) * checkpoint_every,
+                              n0 + part.n_scans + 1, checkpoint_every)
+                        if checkpoint is not None and checkpoint_every > 0 else ())})
+                    for piece in _split_at(part, n0, marks):
+                        if hashing:
+                            digest.update(piece)
+                        m.integrate_arrays(*piece.arrays())
+                        if pending and m.n_scans >= pending[0]:
+                            snap = snap_paths[pending.pop(0)]
+                            (m.cropped() if crop else m).save(stage(snap))
+                        if checkpoint is not None and (stop.is_set() or (
+                                checkpoint_every > 0 and m.n_scans % checkpoint_every == 0
+                                and m.n_scans != last_ckpt)):
+                            save_checkpoint(checkpoint, m, _identity(inputs, options, digest))
+                            last_ckpt = m.n_scans
+                        if stop.is_set():
+                            raise Interrupted(
+                                f"interrupted after {m.n_scans:,} scans; checkpoint "
+                                f"{checkpoint} (resume with --resume {checkpoint})")
+                    if progress is not None:
+                        progress(m.n_scans)
+                if not verified:
+                    raise ImacError(f"{resume}: the inputs hold {seen:,} scans, fewer than "
+                                    f"the {skip:,} the checkpoint was built from")
+            except (MapSizeError, ValueError) as exc:
+                if isinstance(exc, ImacError) and not isinstance(exc, MapSizeError):
+                    raise
+                where = (str(paths[0]) if len(paths) == 1
+                         else "inputs " + ", ".join(map(str, paths)))
+                raise ImacError(f"{where}: {exc}") from None
+            except KeyboardInterrupt:
+                if checkpoint is not None:
+                    save_checkpoint(checkpoint, m, _identity(inputs, options, digest))
+                    raise Interrupted(f"interrupted after {m.n_scans:,} scans; checkpoint "
+                                      f"{checkpoint} (resume with --resume {checkpoint})"
+                                      ) from None
+                raise
+            finally:
+                for sig, h in old_handlers.items():
+                    signal.signal(sig, h)
+            for w in caught:
+                warn(f"imac: warning: {w.message}")
+        if m.n_scans == 0:
+            raise ImacError(f"{', '.join(map(str, paths))}: no usable scan")
+        if m.layer("observations").max(initial=0) == 0:
+            raise ImacError(f"{', '.join(map(str, paths))}: {m.n_scans:,} scans but no "
+                            "usable reading (all readings 0, NaN or below range_min?); "
+                            "no map written")
+        out = m.cropped() if crop else m
+        out.save(stage(output))
+        if write_config:
+            from .mapfile import atomic_write
+
+            with atomic_write(stage(cfg_path), "w") as fh:
+                json.dump(out.config.to_dict(), fh, indent=2, sort_keys=True)
+                fh.write("\n")
+        for tmp, target in staged:  # all renamed, or (on failure) all removed below
+            os.replace(tmp, target.resolve() if target.is_symlink() else target)
+            forget_temp(tmp)
+    except BaseException:
+        for tmp, _ in staged:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            forget_temp(tmp)
+        raise
     dt = time.perf_counter() - t0
     stats = _source_stats(source)
     rows, cols = out.shape
@@ -147,11 +260,56 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     echo(f"map {cols} x {rows} cells at {out.resolution} m ({observed:,} observed), "
          f"extent x {out.extent[0]:.2f}..{out.extent[1]:.2f} m, "
          f"y {out.extent[2]:.2f}..{out.extent[3]:.2f} m -> {output}")
-    for s in written:
-        echo(f"snapshot -> {s}")
+    for s in sorted(snap_paths):
+        if s <= m.n_scans and s > skip:
+            echo(f"snapshot -> {snap_paths[s]}")
     if pending:
         echo(f"snapshots never reached (only {m.n_scans} scans): {pending}")
     return out
+
+
+def _same(a: Path, b: Path) -> bool:
+    from .paths import same_path
+
+    return same_path(a, b)
+
+
+def _raise_interrupt(*_: Any) -> None:
+    """SIGTERM without a checkpoint: unwind like Ctrl-C (temporary files removed)."""
+    raise KeyboardInterrupt
+
+
+def _normalized_options(options: dict[str, Any], fmt: str | None) -> dict[str, Any]:
+    """The reader options as JSON would store them (tuples become lists), with the format."""
+    out = json.loads(json.dumps(options, sort_keys=True, default=str))
+    out["format"] = fmt
+    return out
+
+
+def _identity(inputs: list[dict[str, Any]], options: dict[str, Any], digest: _ScanHash
+              ) -> dict[str, Any]:
+    return {"inputs": inputs, "options": options, "scan_hash": digest.hexdigest()}
+
+
+class _ScanHash:
+    """A hash of the scans integrated so far, independent of how they were batched: one
+    stream per array (poses, beam counts, angles, ranges after the cut-off, limits)."""
+
+    def __init__(self) -> None:
+        import hashlib
+
+        self._h = [hashlib.blake2b(digest_size=16) for _ in range(6)]
+
+    def update(self, batch: Any) -> None:
+        import numpy as np
+
+        arrays = (batch.poses, np.diff(batch.offsets), batch.angles, batch.ranges,
+                  batch.range_min, batch.range_max)
+        for h, a in zip(self._h, arrays, strict=True):
+            h.update(np.ascontiguousarray(a).tobytes())
+
+    def hexdigest(self) -> str:
+        return "".join(h.hexdigest() for h in self._h)
 
 
 def _usable_cpus() -> int:
@@ -160,11 +318,6 @@ def _usable_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not on Linux
         return os.cpu_count() or 1
-
-
-def _remove(files: Sequence[Path]) -> None:
-    for f in files:
-        f.unlink(missing_ok=True)
 
 
 def _split_at(batch: Any, done: int, marks: Sequence[int]) -> list[Any]:

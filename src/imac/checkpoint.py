@@ -2,9 +2,13 @@
 
 A checkpoint is a map file (:mod:`imac.mapfile`, uncropped, so that resuming changes no
 window) with two more keys: ``checkpoint_scans`` (scans integrated) and ``checkpoint_inputs``
-(JSON: the input paths with their sizes). Resuming re-reads the inputs, skips that many scans
-and goes on; because the result does not depend on batch boundaries or window growth, a
-resumed build saves the byte-identical map of an uninterrupted one.
+(JSON: ``inputs``, the input names with their sizes; ``options``, every reader option that
+changes the scans, with the format; ``scan_hash``, a hash of the scans integrated so far).
+Resuming refuses other inputs or options, re-reads the inputs, hashes the scans it skips,
+refuses when they differ from the checkpoint's (an edited file of the same size), and goes
+on; because the result does not depend on batch boundaries or window growth, a resumed build
+saves the byte-identical map of an uninterrupted one. Checkpoints of an older layout (a bare
+list of inputs) are refused: they cannot be verified.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ def input_identity(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, An
 
 
 def save_checkpoint(path: str | os.PathLike[str], m: IMacMap,
-                    inputs: list[dict[str, Any]]) -> None:
+                    inputs: dict[str, Any]) -> None:
     """Write a checkpoint atomically (uncompressed: it is written often and read once)."""
     save_map(path, m.state, m.config, m.n_scans, compress=False, extra={
         "checkpoint_scans": np.int64(m.n_scans),
@@ -45,8 +49,9 @@ def save_checkpoint(path: str | os.PathLike[str], m: IMacMap,
     })
 
 
-def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, list[dict[str, Any]]]:
-    """Read a checkpoint: the map and the identity of the inputs it was built from."""
+def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, dict[str, Any]]:
+    """Read a checkpoint: the map and the identity of what it was built from (``inputs``,
+    ``options``, ``scan_hash``)."""
     m = IMacMap.load(path)
     z = read_arrays(path, ("checkpoint_scans", "checkpoint_inputs"))
     if len(z) != 2 or z["checkpoint_scans"].shape != () or z["checkpoint_inputs"].shape != ():
@@ -56,6 +61,9 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, list[dict[st
         inputs = json.loads(str(z["checkpoint_inputs"]))
     except (TypeError, ValueError):
         raise MapFileError(f"{path}: damaged checkpoint") from None
+    if not isinstance(inputs, dict) or not {"inputs", "options", "scan_hash"} <= set(inputs):
+        raise MapFileError(f"{path}: a checkpoint of an older imac that does not record the "
+                           "reader options and a hash of its scans; rebuild without --resume")
     if n != m.n_scans:
         raise MapFileError(f"{path}: damaged checkpoint ({n} scans vs {m.n_scans})")
     return m, inputs

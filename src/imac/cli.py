@@ -379,18 +379,12 @@ def _build_command(
 
         bar = _Progress(_progress_enabled(), sum(int(i["size"]) for i in input_identity(logs)))
         try:
-            m = build_map(logs, output, config, reader_options=opts, fmt=fmt,
+            build_map(logs, output, config, reader_options=opts, fmt=fmt,
                           snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
                           echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
                           checkpoint_every=checkpoint_every, resume=resume)
         finally:
             bar.close()
-        cfg_path = output.with_suffix(".config.json")
-        from .mapfile import atomic_write
-
-        with atomic_write(cfg_path, "w") as fh:
-            json.dump(m.config.to_dict(), fh, indent=2, sort_keys=True)
-            fh.write("\n")
 
 
 _build_command.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
@@ -480,7 +474,7 @@ def export(
         from .export.formats import export_layers
 
         written = export_layers(m, names, fmt, output, mode=mode, kind=kind,
-                                threshold=threshold, scale=scale)
+                                threshold=threshold, scale=scale, inputs=[map_path])
         for p in written:
             typer.echo(str(p))
 

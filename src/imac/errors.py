@@ -8,6 +8,7 @@ __all__ = [
     "InputError",
     "MapFileError",
     "MapSizeError",
+    "OutputError",
     "UnknownLayerError",
 ]
 
@@ -30,6 +31,11 @@ class MapFileError(ImacError):
 
 class MapSizeError(ImacError):
     """A scan asked the map to grow beyond the configured cell budget."""
+
+
+class OutputError(ImacError):
+    """An output path cannot be used: it is an input or another output of the same command,
+    an existing file or folder the tool did not write, or a location that is not writable."""
 
 
 class UnknownLayerError(ImacError, KeyError):

@@ -24,8 +24,8 @@ import contextlib
 import json
 import math
 import os
+import secrets
 import shutil
-import socket
 import tempfile
 import zipfile
 import zlib
@@ -40,8 +40,19 @@ from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arrays",
-           "remove_stale_temps", "save_map", "temp_prefix", "write_npz"]
+__all__ = [
+    "FORMAT_VERSION",
+    "atomic_write",
+    "forget_temp",
+    "fsync_dir",
+    "load_map",
+    "read_arrays",
+    "register_temp",
+    "remove_stale_temps",
+    "save_map",
+    "temp_prefix",
+    "write_npz",
+]
 
 FORMAT_VERSION = 1
 
@@ -57,49 +68,48 @@ _DTYPES: dict[str, tuple[str, ...]] = {
 
 
 def temp_prefix(target: Path) -> str:
-    """The prefix of the temporary files written beside ``target``: ``.NAME.HOST.PID.``.
+    """The prefix of the temporary files written beside ``target``: ``.NAME.RANDOM.``.
 
-    Naming the host and process lets a later write remove what a killed one left behind
-    (:func:`remove_stale_temps`) without touching a write still in progress elsewhere.
+    The 16 random hex digits make every writer's names its own, across processes, PID
+    namespaces and hosts sharing a folder; each writer removes only the temporary files it
+    made (:func:`remove_stale_temps` of its own, on failure, Ctrl-C or SIGTERM). What a
+    killed (SIGKILL) process leaves stays, hidden (``.NAME.*.tmp``), for the user to remove:
+    no writer can tell another's live temporary file from a dead one's.
     """
-    return f".{target.name}.{_host()}.{os.getpid()}."
+    return f".{target.name}.{secrets.token_hex(8)}."
 
 
-def _host() -> str:
-    return socket.gethostname().replace(".", "_") or "host"
+_OWN_TEMPS: set[str] = set()
+"""Temporary files and folders this process created and has not yet renamed or removed."""
 
 
-def remove_stale_temps(target: Path) -> int:
-    """Remove temporary files or folders beside ``target`` that a killed process of this host
-    left (its pid no longer runs); return how many. Best effort: errors are ignored."""
-    folder = target.parent if str(target.parent) else Path(".")
-    lead = f".{target.name}.{_host()}."
+def register_temp(path: str | os.PathLike[str]) -> None:
+    """Note a temporary file or folder of this process (removed by :func:`remove_stale_temps`)."""
+    _OWN_TEMPS.add(os.path.abspath(path))
+
+
+def forget_temp(path: str | os.PathLike[str]) -> None:
+    """The temporary file was renamed into place or removed."""
+    _OWN_TEMPS.discard(os.path.abspath(path))
+
+
+def remove_stale_temps(target: Path | None = None) -> int:
+    """Remove this process's own temporary files (beside ``target``, or all of them when
+    None); return how many. Other writers' temporary files are never touched."""
+    folder = None if target is None else os.path.abspath(
+        target.parent if str(target.parent) else Path("."))
     removed = 0
-    with contextlib.suppress(OSError):
-        for entry in os.scandir(folder):
-            name = entry.name
-            if not (name.startswith(lead) and name.endswith(".tmp")):
-                continue
-            pid_text = name[len(lead):].split(".", 1)[0]
-            if not pid_text.isdigit() or int(pid_text) == os.getpid() or _alive(int(pid_text)):
-                continue
-            with contextlib.suppress(OSError):
-                if entry.is_dir(follow_symlinks=False):
-                    shutil.rmtree(entry.path)
-                else:
-                    os.unlink(entry.path)
-                removed += 1
+    for name in sorted(_OWN_TEMPS):
+        if folder is not None and os.path.dirname(name) != folder:
+            continue
+        with contextlib.suppress(OSError):
+            if os.path.isdir(name) and not os.path.islink(name):
+                shutil.rmtree(name)
+            else:
+                os.unlink(name)
+            removed += 1
+        _OWN_TEMPS.discard(name)
     return removed
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # exists but is not ours
-        return True
-    return True
 
 
 @contextlib.contextmanager
@@ -107,12 +117,18 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
     """Open a temporary file beside ``path``; on success fsync it and rename it over ``path``.
 
     A crash at any moment leaves either the old file or the complete new one, never a part.
-    A temporary file that a killed process left beside ``path`` is removed by the next write.
+    A symlink at ``path`` is written through: the file it points to is replaced, the link
+    stays. Errors name ``path``, never the temporary file.
     """
     target = Path(path)
+    if target.is_symlink():
+        target = Path(os.path.realpath(target))
     folder = target.parent if str(target.parent) else Path(".")
-    remove_stale_temps(target)
-    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
+    register_temp(tmp)
     try:
         # mkstemp makes the file private (0600); give it the permissions open() would
         umask = os.umask(0)
@@ -123,10 +139,19 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+        forget_temp(tmp)
         fsync_dir(folder)
+    except OSError as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        forget_temp(tmp)
+        if exc.filename in (None, tmp):  # name the target, not the temporary file
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        forget_temp(tmp)
         raise
 
 

@@ -10,6 +10,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability
 from rosbags.typesys import Stores, get_typestore
 
+from imac.errors import OutputError
 from imac.export import to_percent, write_map_bag, write_occupancy_bag
 
 
@@ -63,7 +64,7 @@ def test_bag_row_order_and_overwrite(tmp_path):
     msg = _read(bag)["/map"][1]
     assert msg.data.tolist() == [0, 1, 2, 3, 4, -1]
     assert msg.header.frame_id == "world"
-    with pytest.raises(FileExistsError):
+    with pytest.raises(OutputError):
         write_occupancy_bag(bag, {"/map": g}, resolution=0.5, origin=(0, 0))
     write_occupancy_bag(bag, {"/map": g[::-1]}, resolution=0.5, origin=(0, 0), overwrite=True)
     assert _read(bag)["/map"][1].data.tolist() == [3, 4, -1, 0, 1, 2]

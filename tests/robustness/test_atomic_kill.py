@@ -3,8 +3,10 @@
 A child process saves a 2000 x 2000 map to one path again and again (compressed and not),
 each version recognisable by its ``n_scans``; it is killed with SIGKILL at random moments.
 After every kill the file at the path must load and equal the version it claims. A kill may
-leave a temporary file ``.NAME.HOST.PID.*.tmp`` beside it (nothing runs after SIGKILL); the
-loader never looks at it, it never takes the target's name, and the next write removes it.
+leave a temporary file ``.NAME.RANDOM*.tmp`` beside it (nothing runs after SIGKILL); the
+loader never looks at it, it never takes the target's name, and no later writer removes it
+(no writer can tell a dead writer's temporary file from a live one's in another PID
+namespace: each cleans only its own).
 """
 
 from __future__ import annotations
@@ -94,8 +96,8 @@ def test_sigkill_never_leaves_a_partial_map(tmp_path: Path) -> None:
     assert kills >= 8
     assert seen, "no save completed before the kills; the test proved nothing"
     leftovers = [p for p in tmp_path.iterdir() if p != target]
-    # each child removed what the killed ones before it left: at most the last kill's remains
-    assert len(leftovers) <= 1, leftovers
+    # at most one temporary file per killed writer, and a new write leaves them alone
+    assert len(leftovers) <= kills, leftovers
     print(f"{kills} kills, {len(seen)} distinct versions seen, {len(leftovers)} temp file(s)")
-    IMacMap.load(target).save(target)  # the next write cleans up after the last kill
-    assert [p for p in tmp_path.iterdir()] == [target]
+    IMacMap.load(target).save(target)
+    assert sorted(p for p in tmp_path.iterdir() if p != target) == sorted(leftovers)

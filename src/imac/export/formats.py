@@ -6,19 +6,83 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import ImacError
+from ..errors import ConfigError, ImacError, OutputError
+from ..paths import same_path
 
 if TYPE_CHECKING:
     from ..map import IMacMap
 
-__all__ = ["export_layers"]
+__all__ = ["MAX_PNG_PIXELS", "export_layers", "planned_outputs"]
+
+MAX_PNG_PIXELS = 400_000_000
+"""Largest quick-look PNG (pixels) ``--scale`` may ask for (1.2 GB of RGB)."""
+
+
+def planned_outputs(fmt: str, output: Path, mode: str | None = None) -> list[Path]:
+    """The files (for ``bag``: the folder) an export to ``output`` writes."""
+    def side(suffix: str) -> Path:
+        return output.with_name(output.name + suffix)
+
+    if fmt == "ros":
+        return [side(".png" if mode == "scale" else ".pgm"), side(".yaml")]
+    if fmt == "npy":
+        return [side(".npy"), side(".yaml")]
+    if fmt == "png":
+        return [output if output.suffix == ".png" else output.with_suffix(".png")]
+    if fmt == "costmap":
+        return [side(".pgm"), side(".yaml"), side("_filter_info.yaml")]
+    return [output]
 
 
 def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
                   mode: str | None = None, kind: str = "speed", threshold: int = 50,
-                  scale: int = 1) -> list[Path]:
-    """Write layers in one of the export formats; return the files written."""
+                  scale: int = 1, inputs: Sequence[Path] = ()) -> list[Path]:
+    """Write layers in one of the export formats; return the files written.
+
+    Every output is checked before the first is written (none may be one of ``inputs``,
+    each must be writable: :func:`imac.paths.check_outputs`); when a later file of a
+    multi-file format fails, the ones written before it that did not exist are removed.
+    """
+    from ..paths import check_outputs
+
+    if fmt not in ("ros", "npy", "png", "bag", "costmap"):
+        raise ImacError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
+    rows, cols = m.shape
+    if fmt == "png" and not (scale >= 1 and rows * cols * scale * scale <= MAX_PNG_PIXELS):
+        raise ConfigError(f"--scale {scale} makes a {cols * scale} x {rows * scale} pixel "
+                          f"image; at most {MAX_PNG_PIXELS:,} pixels and scale >= 1")
+    if not (0 <= threshold <= 100):
+        raise ConfigError(f"--threshold must be 0..100, got {threshold}")
+    output = Path(output)
+    planned = planned_outputs(fmt, output, mode)
+    if fmt == "bag":  # a folder: only the collision and the parent are checked here
+        check_outputs([("output", output.with_name(output.name + ".x"))], inputs=inputs)
+        for q in inputs:
+            if same_path(q, output) or _inside(q, output):
+                raise OutputError(f"{output}: the output is the input {q}")
+    else:
+        check_outputs([("output", p) for p in planned], inputs=inputs)
+    fresh = [p for p in planned if not p.exists()]
     output.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        return _export(m, names, fmt, output, mode=mode, kind=kind, threshold=threshold,
+                       scale=scale)
+    except BaseException:
+        if fmt != "bag":
+            for p in fresh:
+                p.unlink(missing_ok=True)
+        raise
+
+
+def _inside(child: Path, folder: Path) -> bool:
+    import os
+
+    c, f = os.path.realpath(child), os.path.realpath(folder)
+    return c.startswith(f.rstrip(os.sep) + os.sep)
+
+
+def _export(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
+            mode: str | None, kind: str, threshold: int, scale: int) -> list[Path]:
     if fmt == "ros":
         from . import write_ros_map_layer
 

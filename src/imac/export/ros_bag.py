@@ -3,7 +3,9 @@
 Each topic carries one message and is offered with a TRANSIENT_LOCAL, RELIABLE, KEEP_LAST(1)
 QoS (what ``map_server`` uses for ``/map``), so ``ros2 bag play`` re-latches it for late
 subscribers. The bag is written into a temporary folder beside the target and renamed into
-place, so a crash never leaves a half-written bag under the target name.
+place, so a crash never leaves a half-written bag under the target name. An existing target
+is replaced only when it is a bag folder of the kind this module writes (``metadata.yaml`` and
+``.mcap`` files, nothing else); any other file or folder is refused, never moved or deleted.
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ..mapfile import fsync_dir, remove_stale_temps, temp_prefix
+from ..errors import OutputError
+from ..mapfile import forget_temp, fsync_dir, register_temp, temp_prefix
 from .ros_map import to_percent
 
 if TYPE_CHECKING:
@@ -29,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = [
     "LATCHED_QOS",
     "OCCUPANCY_GRID",
+    "is_map_bag",
     "occupancy_grid_message",
     "write_map_bag",
     "write_occupancy_bag",
@@ -98,17 +102,21 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
         raise ValueError("no layers to write")
     if not (resolution > 0 and np.isfinite(resolution)):
         raise ValueError(f"resolution must be a positive number of metres, got {resolution!r}")
-    target = Path(path)
-    if target.exists() and not overwrite:
-        raise FileExistsError(f"{target}: already exists (pass overwrite=True to replace it)")
+    target = Path(os.path.abspath(path))  # "." and "dir/.." get a real name
+    if target.exists() or target.is_symlink():
+        if not overwrite:
+            raise OutputError(f"{path}: already exists (pass overwrite=True to replace it)")
+        if not is_map_bag(target):
+            raise OutputError(f"{path}: exists and is not a bag folder that imac wrote "
+                              "(metadata.yaml and .mcap files only); refusing to replace it")
     stamp = time.time_ns() if stamp_ns is None else int(stamp_ns)
     ts = _typestore()
     messages = [(topic, occupancy_grid_message(g, resolution=resolution, origin=origin,
                                                frame_id=frame_id, stamp_ns=stamp, typestore=ts))
                 for topic, g in layers.items()]
     folder = target.parent if str(target.parent) else Path(".")
-    remove_stale_temps(target)
     tmpdir = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder))
+    register_temp(tmpdir)
     try:
         staged = tmpdir / target.name
         with Writer(staged, version=Writer.VERSION_LATEST,
@@ -124,7 +132,24 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
         fsync_dir(folder)
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
-    return target
+        forget_temp(tmpdir)
+    return Path(path)
+
+
+def is_map_bag(path: str | os.PathLike[str]) -> bool:
+    """True when ``path`` is a real folder holding ``metadata.yaml`` and ``.mcap`` files only
+    (what :func:`write_occupancy_bag` writes): the only kind of target it replaces."""
+    p = Path(path)
+    if p.is_symlink() or not p.is_dir():
+        return False
+    try:
+        entries = list(os.scandir(p))
+    except OSError:
+        return False
+    names = {e.name for e in entries}
+    return "metadata.yaml" in names and all(
+        e.is_file(follow_symlinks=False) and (e.name == "metadata.yaml" or e.name.endswith(
+            ".mcap")) for e in entries)
 
 
 def write_map_bag(m: IMacMap, path: str | os.PathLike[str],

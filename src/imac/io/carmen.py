@@ -45,9 +45,11 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 import math
 import os
 import re
+import stat
 import warnings
 import zlib
 from collections.abc import Iterator, Sequence
@@ -75,6 +77,10 @@ LASER_MESSAGES = ("FLASER", "RLASER", "ROBOTLASER1", "ROBOTLASER2")
 
 MAX_BEAMS = 100_000
 """Beam counts above this are taken as a malformed line."""
+
+MAX_LINE_BYTES = 1 << 22
+"""Lines longer than this (4 MiB; 100,000 beams with remissions take about 2 MB) are
+malformed: skipped (counted) without being held in memory whole."""
 
 _OLD_STYLE = frozenset({"FLASER", "RLASER"})
 _NAME = re.compile(r"^[A-Z][A-Z0-9_]{0,31}$")
@@ -162,14 +168,27 @@ class CarmenReader:
             self._offset = {"FLASER": off, "RLASER": off}
         self._angle_cache: dict[tuple[float, float, int, bool], np.ndarray] = {}
         self._detected: float | None = None
+        try:
+            self._seekable = stat.S_ISREG(os.stat(self.path).st_mode)
+        except OSError:
+            self._seekable = False
+        self._consumed = False
+        self._first_bad = ""
         self.stats = ReaderStats(path=str(self.path))
 
     # ----------------------------------------------------------------- public API
     def nohit_cutoff(self) -> float:
-        """The no-hit cut-off (m) in use: the given one, or the one detected from the data."""
+        """The no-hit cut-off (m) in use: the given one, or the one detected from the data.
+
+        For a regular file not yet read this reads its first ``detect_scans`` scans; a pipe
+        or FIFO is read once, so there it is known only after (or during) the pass.
+        """
         if self.nohit_range is not None:
             return self.nohit_range
         if self._detected is None:
+            if not self._seekable:
+                raise InputError(f"{self.path}: a pipe is read once; its no-hit cut-off is "
+                                 "detected during the pass (give nohit_range= to fix it)")
             self._detected = self._detect()
         return self._detected
 
@@ -212,18 +231,37 @@ class CarmenReader:
         )
 
     def _pass(self) -> Iterator[_Record]:
-        """One full pass: records with the cut-off applied, stats and warnings kept."""
-        cut = self.nohit_cutoff()
-        self.stats = stats = ReaderStats(path=str(self.path), nohit_range=cut)
+        """One full pass: records with the cut-off applied, stats and warnings kept.
+
+        The file is opened once: when the cut-off is to be detected, the first
+        ``detect_scans`` records are parsed, held, used for the detection and then yielded,
+        so a pipe or FIFO loses no scan and a long file is not read twice.
+        """
+        if not self._seekable:
+            if self._consumed:
+                raise InputError(f"{self.path}: a pipe or FIFO can be read only once")
+            self._consumed = True
+        self.stats = stats = ReaderStats(path=str(self.path))
+        records = self._records(stats)
+        head: list[_Record] = []
+        if self.nohit_range is not None:
+            cut = self.nohit_range
+        elif self._detected is not None:
+            cut = self._detected
+        else:
+            head = list(itertools.islice(records, max(self.detect_scans, 1)))
+            cut = self._detected = detect_nohit_range([r.ranges for r in head])
+        stats.nohit_range = cut
         times = TimeOrderCheck(stats)
         path = self.path
-        for rec in self._records(stats):
+        for rec in itertools.chain(head, records):
             if cut < math.inf:
                 r = rec.ranges
                 r[r >= cut] = np.inf
             times.update(rec.time, f"{path}:{rec.lineno}")
             stats.scans += 1
             yield rec
+        head = []
         stats.complete = True
         if stats.scans == 0:
             first = f"; first: {self._first_bad}" if self._first_bad else ""
@@ -247,25 +285,29 @@ class CarmenReader:
                           f"first at {self._first_bad}", ReaderWarning, stacklevel=4)
 
     def _open(self) -> IO[bytes]:
+        """Open the log once (a pipe, FIFO or ``/dev/stdin`` too): gzip told by peeking."""
         try:
-            with open(self.path, "rb") as fh:
-                magic = fh.read(2)
+            raw = open(self.path, "rb", buffering=1 << 20)  # noqa: SIM115
+            magic = raw.peek(2)[:2]
         except OSError as e:
             raise InputError(f"{self.path}: cannot read ({e.strerror or e})") from None
         buf: IO[bytes]
         if magic == b"\x1f\x8b":
-            buf = io.BufferedReader(gzip.open(self.path, "rb"),  # noqa: SIM115
+            buf = io.BufferedReader(gzip.GzipFile(fileobj=raw, mode="rb"),  # type: ignore[arg-type]
                                     buffer_size=1 << 20)
         else:
-            buf = open(self.path, "rb", buffering=1 << 20)  # noqa: SIM115
+            buf = raw
         try:
             head = buf.peek(8192)[:8192]  # type: ignore[attr-defined]
         except (EOFError, OSError, zlib.error) as e:
             buf.close()
+            raw.close()
             raise InputError(f"{self.path}:1: corrupt or truncated gzip data ({e})") from None
         if _looks_binary(head):
             buf.close()
+            raw.close()
             raise InputError(f"{self.path}: binary data, not a CARMEN text log")
+        self._raw = raw
         return buf
 
     def _records(self, stats: ReaderStats) -> Iterator[_Record]:
@@ -276,13 +318,27 @@ class CarmenReader:
         self._first_bad = ""
         lineno = 0
         fh = self._open()
+        readline = fh.readline
+        cap = MAX_LINE_BYTES
         try:
-            it = iter(fh)
             while True:
                 try:
-                    line = next(it)
-                except StopIteration:
-                    break
+                    line = readline(cap)
+                    if not line:
+                        break
+                    if len(line) == cap and not line.endswith(b"\n"):
+                        while True:  # the rest of an over-long line, in pieces
+                            more = readline(cap)
+                            if not more or more.endswith(b"\n"):
+                                break
+                        lineno += 1
+                        where = f"{self.path}:{lineno}"
+                        if strict:
+                            raise InputError(f"{where}: line longer than {cap:,} bytes")
+                        skipped["malformed:line too long"] += 1
+                        if not self._first_bad:
+                            self._first_bad = f"{where}: line longer than {cap:,} bytes"
+                        continue
                 except (EOFError, OSError, zlib.error) as e:
                     raise InputError(f"{self.path}:{lineno + 1}: corrupt or truncated gzip "
                                      f"data ({e})") from None
@@ -327,6 +383,7 @@ class CarmenReader:
         finally:
             stats.lines = lineno
             fh.close()
+            self._raw.close()
 
     def _fast(self, kind: str, line: bytes, lineno: int) -> _Record | None:
         """Parse a well-formed laser line with the compiled scanner; None: use the slow path.
@@ -343,7 +400,10 @@ class CarmenReader:
             if not (1 <= nf <= MAX_BEAMS) or nf != int(nf):
                 return None
             n = int(nf)
-            if nnum < n + 8 or ntok not in (n + 9, n + 11):
+            # n + 9 tokens: ... ts; n + 11: ... ts host lts, where the host is no number
+            if nnum != n + 8 or ntok not in (n + 9, n + 11):
+                return None
+            if ntok == n + 11 and not _is_number(line.rsplit(None, 1)[-1]):
                 return None
             x, y, th = float(out[n + 1]), float(out[n + 2]), float(out[n + 3])
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
@@ -352,6 +412,8 @@ class CarmenReader:
             if dx or dy or dth:
                 c, s = math.cos(th), math.sin(th)
                 x, y, th = x + c * dx - s * dy, y + s * dx + c * dy, th + dth
+            if not math.isfinite(out[n + 7]):
+                return None
             return _Record(lineno, float(out[n + 7]), (x, y, th), self._old_angles(n),
                            out[1:n + 1], math.inf)
         # ROBOTLASER1/2: type start fov res max_range acc remission n r.. m v.. pose6 5 ts
@@ -366,7 +428,10 @@ class CarmenReader:
             return None
         m = int(mf)
         p = 9 + n + m
-        if nnum < p + 12 or ntok not in (n + m + 22, n + m + 24):
+        if nnum != p + 12 or ntok not in (n + m + 22, n + m + 24) or not math.isfinite(
+                out[p + 11]):
+            return None
+        if ntok == n + m + 24 and not _is_number(line.rsplit(None, 1)[-1]):
             return None
         start, fov, res, max_range = (float(v) for v in out[1:5])
         x, y, th = float(out[p]), float(out[p + 1]), float(out[p + 2])
@@ -427,6 +492,8 @@ class CarmenReader:
         except ValueError:
             raise _Malformed("not a number", "a reading, pose or time is not a number"
                              ) from None
+        if len(tok) > n + 8:
+            _check_tail(tok[n + 8:], n)
         x, y, th = float(vals[n]), float(vals[n + 1]), float(vals[n + 2])
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
             raise _Malformed("pose not finite", f"pose ({x}, {y}, {th}) is not finite")
@@ -455,6 +522,7 @@ class CarmenReader:
         except ValueError:
             raise _Malformed("not a number", "a field, reading, pose or time is not a number"
                              ) from None
+        _check_tail(tok[p + 11:], n)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
             raise _Malformed("pose not finite", f"laser pose ({x}, {y}, {th}) is not finite")
         if not math.isfinite(start):
@@ -522,6 +590,32 @@ def detect_nohit_range(scans_ranges: Sequence[np.ndarray]) -> float:
     if near.any() and int(counts[codes].sum()) < 3 * int(counts[near].max()):
         return math.inf
     return cut
+
+
+def _is_number(text: bytes | str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_tail(tail: list[str], n: int) -> None:
+    """The time fields ``ts [host [lts]]``: finite times and a host that is no number (a
+    number there means the beam count understates the readings)."""
+    if not math.isfinite(float(tail[0])):
+        raise _Malformed("time", f"timestamp {tail[0]} is not finite")
+    if len(tail) >= 2 and _is_number(tail[1]):
+        raise _Malformed("host", f"a number ({tail[1]}) where the host name belongs: the beam "
+                         f"count {n} does not match the readings")
+    if len(tail) == 3:
+        try:
+            lt = float(tail[2])
+        except ValueError:
+            raise _Malformed("time", f"logger timestamp {tail[2]!r} is not a number"
+                             ) from None
+        if not math.isfinite(lt):
+            raise _Malformed("time", f"logger timestamp {tail[2]} is not finite")
 
 
 def _beam_count(text: str, allow_zero: bool = False) -> int:
