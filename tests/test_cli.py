@@ -121,7 +121,7 @@ def test_known_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture
     assert main(["build", str(empty), "-o", str(tmp_path / "e.npz")]) == 1
     assert "empty.log" in one_line_error(capsys)
     assert not (tmp_path / "e.npz").exists()
-    assert main(["build", str(empty), "-o", str(tmp_path / "e.npz"), "--resolution", "-1"]) == 1
+    assert main(["build", str(empty), "-o", str(tmp_path / "e.npz"), "--resolution", "-1"]) == 2
     assert "resolution" in one_line_error(capsys)
 
 

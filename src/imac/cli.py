@@ -52,9 +52,19 @@ def _fail(message: str, code: int = 1) -> None:
     raise typer.Exit(code)
 
 
+_DEBUG = {"on": False}
+
+
+def _debug() -> bool:
+    return _DEBUG["on"] or bool(os.environ.get("IMAC_DEBUG"))
+
+
 @contextmanager
 def _known_errors() -> Any:
-    """Turn known failures into one line and exit 1; Ctrl-C into exit 130."""
+    """Turn the project's errors (:class:`imac.errors.ImacError`) and OS errors into one
+    line and exit 1, bad option values (:class:`CliError`, :class:`ConfigError`) into exit 2,
+    Ctrl-C and SIGTERM into exit 130; anything else is a bug: one line, or the traceback with
+    ``imac --debug``."""
     try:
         yield
     except KeyboardInterrupt:
@@ -63,7 +73,13 @@ def _known_errors() -> Any:
     except Interrupted as exc:
         typer.echo(f"imac: {exc}", err=True)
         raise typer.Exit(130) from None
-    except (ImacError, ValueError) as exc:
+    except (CliError, ConfigError) as exc:
+        if _debug():
+            raise
+        _fail(str(exc), 2)
+    except ImacError as exc:
+        if _debug():
+            raise
         _fail(str(exc))
     except FileNotFoundError as exc:
         _fail(f"{exc.filename}: no such file or directory")
@@ -75,10 +91,16 @@ def _known_errors() -> Any:
     except typer.Exit:
         raise
     except Exception as exc:  # a bug: one line, the traceback only on request
-        if os.environ.get("IMAC_DEBUG"):
+        if _debug():
             raise
-        _fail(f"internal error: {type(exc).__name__}: {exc} (set IMAC_DEBUG=1 for the "
+        _fail(f"internal error: {type(exc).__name__}: {exc} (run with imac --debug for the "
               "traceback; please report it)")
+
+
+@app.callback()
+def _main_options(debug: bool = typer.Option(False, "--debug", help="show the traceback of "
+                                             "any error (for reporting bugs)")) -> None:
+    _DEBUG["on"] = debug
 
 
 def _progress_enabled() -> bool:
@@ -107,17 +129,43 @@ def _parse_counts(text: str | None) -> list[int]:
     return counts
 
 
+#: the largest YAML config file read (a config has 26 short fields)
+_MAX_CONFIG_FILE_BYTES = 1 << 20
+
+
 def _load_yaml_config(path: Path) -> dict[str, Any]:
+    """The fields of a YAML config file; numbers written as YAML 1.1 leaves them as strings
+    (``1e-3``) are read as the numbers they are. Errors are one line naming the file."""
     import yaml
 
+    from .config import _FIELD_TYPES
+
+    if not path.is_file():
+        raise ConfigError(f"{path}: not a regular file (a YAML config file is expected)")
+    if path.stat().st_size > _MAX_CONFIG_FILE_BYTES:
+        raise ConfigError(f"{path}: {path.stat().st_size:,} bytes, too large for a config "
+                          f"file (at most {_MAX_CONFIG_FILE_BYTES:,})")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{path}{where}: not valid YAML: {problem}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: YAML nested too deeply") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a config file must be a mapping of field: value")
+    for key, value in list(data.items()):
+        if _FIELD_TYPES.get(key) in (float, int) and isinstance(value, str):
+            try:
+                data[key] = float(value)
+            except ValueError:
+                raise ConfigError(f"{path}: {key} must be a number, got {value!r}") from None
     return data
 
 
@@ -126,57 +174,26 @@ def _load_yaml_config(path: Path) -> dict[str, Any]:
 DEFAULT_PRESET = "robust"
 _PANEL = f"Map configuration (defaults of --preset {DEFAULT_PRESET})"
 
-_CONFIG_HELP = {
-    "resolution": "cell size [m]",
-    "max_range": "readings at or beyond this are no-hits [m]",
-    "recency": "recency weighting (paper Eq. 15-16)",
-    "n_limit": "recency: observation limit of the active state",
-    "eta": "recency: forgetting factor of the inactive state",
-    "forgetting": "recency: inactive pair forgets 'at_limit' or 'every_update'",
-    "effective_events": "weight events by distance to same-state cells (pose noise)",
-    "effective_sigma": "effective events: sigma [m]",
-    "effective_radius": "effective events: search radius [cells]",
-    "effective_exits_only": "effective events weigh exits only (off: SPEC 5, every event)",
-    "entry_static_free": "classes: lambda_entry below this is '-> 0' [1/scan]",
-    "entry_high": "classes: lambda_entry at or above this is 'high' [1/scan]",
-    "exit_low": "classes: lambda_exit below this is 'low' [1/scan]",
-    "exit_static_occupied": "classes: lambda_exit below this is '-> 0' [1/scan]",
-    "min_events": "classes: a revealed state with fewer changes is '-> 0'",
-    "door_occupancy": "classes: semi-static cells with le/(le+lx) at or above this are "
-                      "door-like (1 = off)",
-    "log_odds_hit": "baseline grid: log-odds added by a hit [nat]",
-    "log_odds_miss": "baseline grid: log-odds added by a miss [nat]",
-    "log_odds_min": "baseline grid: lower clamp [nat]",
-    "log_odds_max": "baseline grid: upper clamp [nat]",
-    "min_observations": "evidence gate for occupancy / classes / revealed rates",
-    "static_threshold": "static map: occupied at or above this static occupancy",
-    "last_state_prior": "current occupancy: prior of the last observed state",
-    "activity_power_of_two": "activity_N uses 2**N steps (the authors' code)",
-    "count_dtype": "counter dtype: float32 or float64",
-    "max_cells": "refuse to grow the map beyond this many cells",
-}
 
 
 def _config_options() -> list[inspect.Parameter]:
-    """One ``--field`` option per :class:`MapConfig` field (None = not given)."""
+    """One ``--field`` option per :class:`MapConfig` field (None = not given); the help text
+    and unit come from the field's metadata, the type from its annotation."""
     import dataclasses
+
+    from .config import _FIELD_TYPES
 
     params = []
     shown = MapConfig.preset(DEFAULT_PRESET)  # the defaults of `imac build`
     for f in dataclasses.fields(MapConfig):
         default = getattr(shown, f.name)
-        kind: Any = type(default)
+        kind: Any = _FIELD_TYPES[f.name]
         flag = f.name.replace("_", "-")
-        if kind is bool:
-            opt = typer.Option(None, f"--{flag}/--no-{flag}",
-                               help=_CONFIG_HELP.get(f.name, f"config field {f.name}")
-                               + f" [default: {default}]", rich_help_panel=_PANEL,
-                               show_default=False)
-        else:
-            opt = typer.Option(None, f"--{flag}",
-                               help=_CONFIG_HELP.get(f.name, f"config field {f.name}")
-                               + f" [default: {default}]", rich_help_panel=_PANEL,
-                               show_default=False)
+        unit = f.metadata.get("unit", "")
+        text = (f.metadata.get("help", f"config field {f.name}")
+                + (f" [{unit}]" if unit else "") + f" [default: {default}]")
+        decls = [f"--{flag}/--no-{flag}"] if kind is bool else [f"--{flag}"]
+        opt = typer.Option(None, *decls, help=text, rich_help_panel=_PANEL, show_default=False)
         params.append(inspect.Parameter(f"cfg_{f.name}", inspect.Parameter.KEYWORD_ONLY,
                                         default=opt, annotation=Optional[kind]))  # noqa: UP045
     return params
@@ -367,6 +384,8 @@ def _build_command(
         if tf_tolerance is not None:
             opts["tf_tolerance"] = tf_tolerance
         if stamp is not None:
+            if stamp not in ("header", "receive"):
+                raise CliError(f"--stamp must be header or receive, got {stamp!r}")
             opts["stamp"] = stamp
         opts = _split_for_bag_options(logs, fmt, opts)
         if output.suffix != ".npz":
@@ -489,7 +508,8 @@ def figures(
     without_recency: Optional[Path] = typer.Option(None, "--without-recency",  # noqa: UP045
                                                    help="the same log built with "
                                                    "--no-recency, for Fig. 7"),
-    dpi: int = typer.Option(150, "--dpi", help="resolution of the PNGs"),
+    dpi: int = typer.Option(150, "--dpi", min=10, max=1200,
+                            help="resolution of the PNGs (10..1200)"),
 ) -> None:
     """Draw the paper's figures (Fig. 4-8) and the class map as PNGs.
 

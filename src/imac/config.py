@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 from .errors import ConfigError
@@ -22,6 +22,11 @@ __all__ = ["PRESETS", "ROBUST", "MapConfig"]
 
 Forgetting = Literal["at_limit", "every_update"]
 CountDtype = Literal["float32", "float64"]
+
+
+def _meta(help_text: str, unit: str = "") -> dict[str, str]:
+    """A field's metadata: its help text and unit (what ``imac build --help`` shows)."""
+    return {"help": help_text, "unit": unit}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,40 +94,66 @@ class MapConfig:
         max_cells: refuse to grow the map beyond this many cells (memory guard).
     """
 
-    resolution: float = 0.05
-    max_range: float = 15.0
-    recency: bool = True
-    n_limit: float = 10000.0
-    eta: float = 2000.0 / 2001.0
-    forgetting: Forgetting = "at_limit"
+    resolution: float = field(default=0.05, metadata=_meta(
+        'cell size', 'm'))
+    max_range: float = field(default=15.0, metadata=_meta(
+        'readings at or beyond this are no-hits', 'm'))
+    recency: bool = field(default=True, metadata=_meta(
+        'recency weighting (paper Eq. 15-16)', ''))
+    n_limit: float = field(default=10000.0, metadata=_meta(
+        'recency: observation limit of the active state', ''))
+    eta: float = field(default=2000.0 / 2001.0, metadata=_meta(
+        'recency: forgetting factor of the inactive state', ''))
+    forgetting: Forgetting = field(default="at_limit", metadata=_meta(
+        "recency: inactive pair forgets 'at_limit' or 'every_update'", ''))
     # off: the public contract's default (the basic model of SPEC 3). Exits-only effective
     # events were measured to help, with and without pose noise (docs/EVALUATION.md): they are
     # the "robust" preset, which the CLI uses by default
-    effective_events: bool = False
-    effective_sigma: float = 0.1
-    effective_radius: int = 2
-    effective_exits_only: bool = True
-    min_observations: int = 100
-    static_threshold: float = 0.6
-    last_state_prior: float = 0.8
-    activity_power_of_two: bool = False
+    effective_events: bool = field(default=False, metadata=_meta(
+        'weight events by distance to same-state cells (pose noise)', ''))
+    effective_sigma: float = field(default=0.1, metadata=_meta(
+        'effective events: sigma', 'm'))
+    effective_radius: int = field(default=2, metadata=_meta(
+        'effective events: search radius', 'cells'))
+    effective_exits_only: bool = field(default=True, metadata=_meta(
+        'effective events weigh exits only (off: SPEC 5, every event)', ''))
+    min_observations: int = field(default=100, metadata=_meta(
+        'evidence gate for occupancy / classes / revealed rates', ''))
+    static_threshold: float = field(default=0.6, metadata=_meta(
+        'static map: occupied at or above this static occupancy', ''))
+    last_state_prior: float = field(default=0.8, metadata=_meta(
+        'current occupancy: prior of the last observed state', ''))
+    activity_power_of_two: bool = field(default=False, metadata=_meta(
+        "activity_N uses 2**N steps (the authors' code)", ''))
     # calibrated on simulated truth (the overlap rule) for these defaults (no effective
     # events) over all five scenario families at 100k scans, among the thresholds that
     # classify Table I's archetypes as Table I does (imac.sim.archetypes; docs/EVALUATION.md,
     # "Table I archetypes (session 4)"); the robust preset has its own (ROBUST below)
-    entry_static_free: float = 0.0
-    entry_high: float = 0.35
-    exit_low: float = 0.3
-    exit_static_occupied: float = 0.3
-    min_events: float = 2.0
+    entry_static_free: float = field(default=0.0, metadata=_meta(
+        "classes: lambda_entry below this is '-> 0'", '1/scan'))
+    entry_high: float = field(default=0.35, metadata=_meta(
+        "classes: lambda_entry at or above this is 'high'", '1/scan'))
+    exit_low: float = field(default=0.3, metadata=_meta(
+        "classes: lambda_exit below this is 'low'", '1/scan'))
+    exit_static_occupied: float = field(default=0.3, metadata=_meta(
+        "classes: lambda_exit below this is '-> 0'", '1/scan'))
+    min_events: float = field(default=2.0, metadata=_meta(
+        "classes: a revealed state with fewer changes is '-> 0'", ''))
     # the door rule: chosen by the same calibration (off for the robust preset)
-    door_occupancy: float = 0.7
-    log_odds_hit: float = 0.85
-    log_odds_miss: float = -0.4
-    log_odds_min: float = -2.0
-    log_odds_max: float = 3.5
-    count_dtype: CountDtype = "float32"
-    max_cells: int = 300_000_000
+    door_occupancy: float = field(default=0.7, metadata=_meta(
+        'classes: semi-static cells with le/(le+lx) at or above this are door-like (1 = off)', ''))
+    log_odds_hit: float = field(default=0.85, metadata=_meta(
+        'baseline grid: log-odds added by a hit', 'nat'))
+    log_odds_miss: float = field(default=-0.4, metadata=_meta(
+        'baseline grid: log-odds added by a miss', 'nat'))
+    log_odds_min: float = field(default=-2.0, metadata=_meta(
+        'baseline grid: lower clamp', 'nat'))
+    log_odds_max: float = field(default=3.5, metadata=_meta(
+        'baseline grid: upper clamp', 'nat'))
+    count_dtype: CountDtype = field(default="float32", metadata=_meta(
+        'counter dtype: float32 or float64', ''))
+    max_cells: int = field(default=300_000_000, metadata=_meta(
+        'refuse to grow the map beyond this many cells', ''))
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -274,18 +305,22 @@ ROBUST: dict[str, Any] = {
     "door_occupancy": 1.0,
 }
 
-_FIELD_TYPES: dict[str, type] = {
-    "resolution": float, "max_range": float, "recency": bool, "n_limit": float, "eta": float,
-    "forgetting": str, "effective_events": bool, "effective_sigma": float,
-    "effective_radius": int, "effective_exits_only": bool,
-    "min_observations": int, "static_threshold": float,
-    "last_state_prior": float, "activity_power_of_two": bool,
-    "entry_static_free": float, "entry_high": float, "exit_low": float,
-    "exit_static_occupied": float, "min_events": float, "door_occupancy": float,
-    "log_odds_hit": float,
-    "log_odds_miss": float,
-    "log_odds_min": float, "log_odds_max": float, "count_dtype": str, "max_cells": int,
-}
+def _field_types() -> dict[str, type]:
+    """Each field's Python type, from the dataclass annotations (a Literal gives its values'
+    type)."""
+    import typing
+
+    hints = typing.get_type_hints(MapConfig)
+    out: dict[str, type] = {}
+    for f in fields(MapConfig):
+        hint = hints[f.name]
+        if typing.get_origin(hint) is Literal:
+            hint = type(typing.get_args(hint)[0])
+        out[f.name] = hint
+    return out
+
+
+_FIELD_TYPES: dict[str, type] = _field_types()
 
 
 def _check_names(data: dict[str, Any]) -> None:

@@ -9,6 +9,7 @@ __all__ = [
     "MapFileError",
     "MapSizeError",
     "OutputError",
+    "ScanError",
     "UnknownLayerError",
 ]
 
@@ -36,6 +37,10 @@ class MapSizeError(ImacError):
 class OutputError(ImacError):
     """An output path cannot be used: it is an input or another output of the same command,
     an existing file or folder the tool did not write, or a location that is not writable."""
+
+
+class ScanError(ImacError, ValueError):
+    """A scan or packed batch given to the Python API is malformed (types, shapes, values)."""
 
 
 class UnknownLayerError(ImacError, KeyError):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,9 +20,10 @@ import numpy.typing as npt
 from . import kernel, queries
 from .classes import CLASS_NAMES, ClassThresholds, classify
 from .config import MapConfig
-from .errors import MapSizeError, UnknownLayerError
+from .errors import MapSizeError, ScanError, UnknownLayerError
 from .geometry import GridWindow, grown_window, window_for_cells
 from .mapfile import load_map, save_map
+from .memory import PEAK_BYTES_PER_CELL, cell_budget
 from .scan import Scan
 from .state import LOG_ODDS_SCALE, CellState
 
@@ -159,12 +160,19 @@ class IMacMap:
         """Integrate one scan: one Markov step for every cell it observes."""
         self.integrate_many((scan,))
 
+    @staticmethod
+    def _checked(scans: Iterable[Scan]) -> Iterator[Scan]:
+        for s in scans:
+            if not isinstance(s, Scan):
+                raise ScanError(f"expected an imac.Scan, got {type(s).__name__}")
+            yield s
+
     def integrate_many(self, scans: Iterable[Scan]) -> int:
         """Integrate scans in order (batched for speed); return the number integrated."""
         from .io.sources import batches_from_scans
 
         count = 0
-        for batch in batches_from_scans(scans):
+        for batch in batches_from_scans(self._checked(scans)):
             self.integrate_arrays(*batch.arrays())
             count += batch.n_scans
         return count
@@ -181,12 +189,19 @@ class IMacMap:
             range_min, range_max: ``(K,)`` per-scan sensor limits (m).
         """
         cfg = self.config
-        poses = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
-        offsets = np.ascontiguousarray(offsets, np.int64).reshape(-1)
-        angles = np.ascontiguousarray(angles, np.float64).reshape(-1)
-        ranges = np.ascontiguousarray(ranges, np.float64).reshape(-1)
-        range_min = np.ascontiguousarray(range_min, np.float64).reshape(-1)
-        range_max = np.ascontiguousarray(range_max, np.float64).reshape(-1)
+        try:
+            poses = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
+            offsets = np.ascontiguousarray(offsets, np.int64).reshape(-1)
+            angles = np.ascontiguousarray(angles, np.float64).reshape(-1)
+            ranges = np.ascontiguousarray(ranges, np.float64).reshape(-1)
+            range_min = np.ascontiguousarray(range_min, np.float64).reshape(-1)
+            range_max = np.ascontiguousarray(range_max, np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ScanError(f"scan {self.n_scans}: batch arrays must hold numbers ({exc})"
+                            ) from None
+        if self.n_scans + poses.shape[0] > 2**32 - 1:
+            raise MapSizeError(f"scan {self.n_scans + poses.shape[0]:,}: more than 2**32 - 1 "
+                               "scans would overflow the uint32 observation counters")
         self._check_batch(poses, offsets, angles, ranges, range_min, range_max)
         limit = np.minimum(range_max, cfg.max_range)
         k = poses.shape[0]
@@ -262,7 +277,7 @@ class IMacMap:
         if w.contains_cells(imin, imax, jmin, jmax):
             return
         new = grown_window(w, imin, imax, jmin, jmax)
-        budget = self.config.max_cells
+        budget = self._budget = min(self.config.max_cells, cell_budget(w.n_cells))
         if new.n_cells > budget:
             # trim the slack first; refuse only if the exact box itself is too large
             lo_i, hi_i = min(imin, w.i0) if w.width else imin, max(imax, w.i0 + w.width - 1)
@@ -290,14 +305,21 @@ class IMacMap:
             box = (i0, i1, j0, j1) if box is None else (
                 min(box[0], i0), max(box[1], i1), min(box[2], j0), max(box[3], j1))
             cells = (box[1] - box[0] + 1) * (box[3] - box[2] + 1)
-            if cells > self.config.max_cells:
+            if cells > self._budget:
                 x, y, th = poses[k]
                 raise MapSizeError(
                     f"scan {self.n_scans + k} (pose x={x:.6g} m, y={y:.6g} m, theta={th:.6g}) "
                     f"would grow the map to {box[1] - box[0] + 1} x {box[3] - box[2] + 1} = "
-                    f"{cells:,} cells, over the budget max_cells={self.config.max_cells:,}"
+                    f"{cells:,} cells, over the budget {self._budget_text()}"
                 )
-        raise MapSizeError(f"map would exceed max_cells={self.config.max_cells:,}")
+        raise MapSizeError(f"map would exceed the budget {self._budget_text()}")
+
+    def _budget_text(self) -> str:
+        if self._budget < self.config.max_cells:
+            return (f"of {self._budget:,} cells that the available memory holds "
+                    f"({PEAK_BYTES_PER_CELL} bytes per cell; max_cells="
+                    f"{self.config.max_cells:,})")
+        return f"max_cells={self.config.max_cells:,}"
 
     def _raise_far(self, poses: np.ndarray, k: int) -> None:
         x, y, _ = poses[k]

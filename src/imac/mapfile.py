@@ -36,8 +36,9 @@ from typing import Any
 import numpy as np
 
 from .config import MapConfig
-from .errors import ConfigError, MapFileError
+from .errors import ConfigError, MapFileError, MapSizeError
 from .geometry import GridWindow
+from .memory import PEAK_BYTES_PER_CELL, available_bytes
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
 __all__ = [
@@ -166,6 +167,8 @@ def _config_of_file(text: str) -> MapConfig:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"config is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise ConfigError("config JSON is nested too deeply") from None
     if isinstance(data, dict):
         for name, value in _FIELDS_ADDED_LATER.items():
             data.setdefault(name, value)
@@ -233,8 +236,12 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     except MapFileError:
         raise
     except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError,
-            KeyError, zlib.error, NotImplementedError, MemoryError) as exc:
+            KeyError, zlib.error, NotImplementedError, MemoryError, RuntimeError) as exc:
+        # RuntimeError: an encrypted member
         raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
+    # arrays written on a big-endian machine (or crafted so): native order for the kernel
+    data = {k: (v.astype(v.dtype.newbyteorder("=")) if v.dtype.byteorder not in ("=", "|")
+                and v.dtype.byteorder != _NATIVE else v) for k, v in data.items()}
     if "format_version" not in data:
         raise MapFileError(f"{p}: not an imac map file (no format_version)")
     version = _scalar(p, data, "format_version", np.integer)
@@ -277,8 +284,17 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
             raise MapFileError(f"{p}: log_odds_scale {scale} unsupported")
     _check_values(p, data)
     n_scans = int(_scalar(p, data, "n_scans", np.integer)) if "n_scans" in data else 0
-    if n_scans < 0:
-        raise MapFileError(f"{p}: n_scans {n_scans} is negative")
+    if not 0 <= n_scans <= _MAX_SCANS:
+        raise MapFileError(f"{p}: n_scans {n_scans} outside 0..{_MAX_SCANS}")
+    obs = data["observations"]
+    if "n_scans" in data and obs.size and int(obs.max()) > n_scans:
+        raise MapFileError(f"{p}: a cell holds {int(obs.max()):,} observations, more than the "
+                           f"{n_scans:,} scans (one observation per cell and scan)")
+    if not all(-_MAX_ORIGIN <= int(v) <= _MAX_ORIGIN for v in origin):
+        raise MapFileError(f"{p}: origin_cell {origin.tolist()} outside +-2**40 cells")
+    if not (_MIN_RESOLUTION <= resolution <= _MAX_RESOLUTION):
+        raise MapFileError(f"{p}: resolution {resolution} m outside {_MIN_RESOLUTION:g}.."
+                           f"{_MAX_RESOLUTION:g} m")
     window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
     state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
     return state, config, n_scans
@@ -287,13 +303,10 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
                "format_version", "config")
 _MAX_CONFIG_BYTES = 1 << 20
-
-
-def _memory_bytes() -> int:
-    try:
-        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
-        return 1 << 40
+_MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
+_MAX_ORIGIN = 2**40
+_MIN_RESOLUTION, _MAX_RESOLUTION = 1e-6, 1e6
+_NATIVE = "<" if np.little_endian else ">"
 
 
 def read_arrays(path: str | os.PathLike[str], keys: Sequence[str]) -> dict[str, np.ndarray]:
@@ -301,7 +314,7 @@ def read_arrays(path: str | os.PathLike[str], keys: Sequence[str]) -> dict[str, 
     p = Path(path)
     try:
         return _read_members(p, tuple(keys))
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, RuntimeError) as exc:
         raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
 
 
@@ -317,6 +330,7 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
         infos = {i.filename: i for i in zf.infolist()}
         plan: list[tuple[str, zipfile.ZipInfo]] = []
         total = 0
+        cells = 0
         for key in _KNOWN_KEYS if keys is None else keys:
             info = infos.get(key + ".npy")
             if info is None:
@@ -346,11 +360,15 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
             if key == "config" and nbytes > _MAX_CONFIG_BYTES:
                 raise MapFileError(f"{p}: config is {nbytes:,} bytes, not a map config")
             total += nbytes
+            if key == "alpha_entry":
+                cells = math.prod(shape)
             plan.append((key, info))
-        memory = _memory_bytes()
-        if total > memory // 2:
-            raise MapFileError(f"{p}: declares {total / 1e9:.1f} GB of arrays, more than half "
-                               f"this machine's memory ({memory / 1e9:.1f} GB); refused")
+        memory = available_bytes()
+        need = max(total, cells * PEAK_BYTES_PER_CELL)
+        if need > memory:
+            raise MapSizeError(f"{p}: a map of {cells:,} cells needs about {need / 1e9:.1f} GB "
+                               f"to load and use ({PEAK_BYTES_PER_CELL} bytes per cell), more "
+                               f"than the {memory / 1e9:.1f} GB available; refused")
         data: dict[str, np.ndarray] = {}
         for key, info in plan:
             with zf.open(info) as fh:
@@ -370,10 +388,10 @@ def _check_values(p: Path, data: dict[str, np.ndarray]) -> None:
         arr = data[name]
         # an alpha may underflow to 0 under recency with a tiny n_limit (it shrinks by
         # n_limit / (n_limit + 1) per capped update, SPEC 4); a beta never falls below 1
-        bad = arr < 0 if name.startswith("alpha") else arr <= 0
+        bad = arr < 0 if name.startswith("alpha") else arr < 1
         if not np.all(np.isfinite(arr)) or np.any(bad):
             raise MapFileError(f"{p}: {name} holds non-finite or "
-                               f"{'negative' if name.startswith('alpha') else 'non-positive'} "
+                               f"{'negative' if name.startswith('alpha') else 'below 1'} "
                                "counts")
     last = data["last_state"]
     if np.any((last < -1) | (last > 1)):

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from .errors import ScanError
+
 __all__ = ["Scan"]
 
 
@@ -41,32 +43,39 @@ class Scan:
         try:
             t = float(self.time)
         except (TypeError, ValueError):
-            raise ValueError(f"scan time must be a number, got {self.time!r}") from None
+            raise ScanError(f"scan time must be a number, got {self.time!r}") from None
         object.__setattr__(self, "time", t)
-        angles = np.ascontiguousarray(self.angles, dtype=np.float64).reshape(-1)
-        ranges = np.ascontiguousarray(self.ranges, dtype=np.float64).reshape(-1)
+        try:
+            angles = np.ascontiguousarray(self.angles, dtype=np.float64).reshape(-1)
+            ranges = np.ascontiguousarray(self.ranges, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise ScanError(f"scan at t={t}: angles and ranges must be arrays of numbers")\
+                from None
         if angles.shape != ranges.shape:
-            raise ValueError(
+            raise ScanError(
                 f"scan at t={self.time}: {angles.size} angles but {ranges.size} ranges"
             )
+        if isinstance(self.pose, str | bytes | bytearray | set | frozenset | dict):
+            raise ScanError(f"scan at t={self.time}: pose must be (x, y, theta), got "
+                            f"{type(self.pose).__name__} {self.pose!r:.40}")
         try:
             x, y, theta = (float(v) for v in self.pose)
         except (TypeError, ValueError):
-            raise ValueError(f"scan at t={self.time}: pose must be (x, y, theta)") from None
+            raise ScanError(f"scan at t={self.time}: pose must be (x, y, theta)") from None
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(theta)):
-            raise ValueError(f"scan at t={self.time}: pose {self.pose} is not finite")
+            raise ScanError(f"scan at t={self.time}: pose {self.pose} is not finite")
         if not np.all(np.isfinite(angles)):
-            raise ValueError(f"scan at t={self.time}: beam angles must be finite")
+            raise ScanError(f"scan at t={self.time}: beam angles must be finite")
         try:
             rmin = float(self.range_min)
             rmax = float(self.range_max)
         except (TypeError, ValueError):
-            raise ValueError(f"scan at t={self.time}: range_min/range_max must be numbers, got "
+            raise ScanError(f"scan at t={self.time}: range_min/range_max must be numbers, got "
                              f"{self.range_min!r}/{self.range_max!r}") from None
         if math.isnan(rmin) or math.isnan(rmax):
-            raise ValueError(f"scan at t={self.time}: range_min/range_max must not be NaN")
+            raise ScanError(f"scan at t={self.time}: range_min/range_max must not be NaN")
         if rmax < 0.0:
-            raise ValueError(f"scan at t={self.time}: range_max {rmax} is negative")
+            raise ScanError(f"scan at t={self.time}: range_max {rmax} is negative")
         object.__setattr__(self, "pose", (x, y, theta))
         object.__setattr__(self, "angles", angles)
         object.__setattr__(self, "ranges", ranges)

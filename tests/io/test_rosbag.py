@@ -168,5 +168,5 @@ def test_cli_reader_options(ros2: SimpleNamespace, tmp_path: Path) -> None:
     x, y = 1 + 0.2 * math.cos(0.5), 2 + 0.2 * math.sin(0.5)
     assert main(["build", str(gt.path), "-o", str(b), "-q", "--pose", f"{x!r},{y!r},0.5"]) == 0
     _maps_equal(IMacMap.load(a), IMacMap.load(b))
-    assert main(["build", str(gt.path), "-o", str(out), "-q", "--stamp", "bogus"]) == 1
-    assert main(["build", str(gt.path), "-o", str(out), "-q", "--laser-offset", "1,2"]) == 1
+    assert main(["build", str(gt.path), "-o", str(out), "-q", "--stamp", "bogus"]) == 2
+    assert main(["build", str(gt.path), "-o", str(out), "-q", "--laser-offset", "1,2"]) == 2

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from _robust import assert_one_error, run_cli
 
-from imac import IMacMap, MapConfig, MapFileError
+from imac import IMacMap, MapConfig, MapFileError, MapSizeError
 from imac.mapfile import write_npz
 
 
@@ -77,7 +77,7 @@ EDITS: dict[str, tuple[Edit, str]] = {
     "nan_counter": (lambda d: d["beta_entry"].__setitem__((0, 0), np.nan), "non-finite"),
     # an alpha may underflow to 0 (recency with a tiny n_limit); a zero beta or a negative
     # alpha is never a count
-    "zero_beta": (lambda d: d["beta_exit"].__setitem__((0, 0), 0.0), "non-positive"),
+    "zero_beta": (lambda d: d["beta_exit"].__setitem__((0, 0), 0.0), "below 1"),
     "negative_alpha": (lambda d: d["alpha_entry"].__setitem__((0, 0), -1.0), "negative"),
     "bad_last_state": (lambda d: d["last_state"].__setitem__((0, 0), 7), "last_state"),
     "state_unobserved": (lambda d: (d["observations"].__setitem__((1, 1), 0),
@@ -168,12 +168,15 @@ def test_huge_declared_shape_is_refused_before_allocation(
 
 def test_arrays_beyond_memory_are_refused(payload: dict[str, np.ndarray], tmp_path: Path,
                                           monkeypatch: pytest.MonkeyPatch) -> None:
-    """The zip-bomb guard: declared sizes are summed and compared with the machine's RAM."""
+    """The zip-bomb guard: declared sizes are compared with the memory available."""
     import imac.mapfile as mf
 
     path = write(tmp_path / "big.npz", payload)
-    monkeypatch.setattr(mf, "_memory_bytes", lambda: 2 * 1024)
-    refused(path, "memory")
+    monkeypatch.setattr(mf, "available_bytes", lambda: 2 * 1024)
+    with pytest.raises(MapSizeError, match="available"):
+        IMacMap.load(path)
+    code, _, err = run_cli(["info", path])
+    assert_one_error(code, err, str(path), "GB")
 
 
 def test_non_npy_members_and_broken_zips(payload: dict[str, np.ndarray],

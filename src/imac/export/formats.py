@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..errors import ConfigError, ImacError, OutputError
+from ..errors import ConfigError, OutputError
 from ..paths import same_path
 
 if TYPE_CHECKING:
@@ -46,7 +47,7 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
     from ..paths import check_outputs
 
     if fmt not in ("ros", "npy", "png", "bag", "costmap"):
-        raise ImacError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
+        raise ConfigError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
     rows, cols = m.shape
     if fmt == "png" and not (scale >= 1 and rows * cols * scale * scale <= MAX_PNG_PIXELS):
         raise ConfigError(f"--scale {scale} makes a {cols * scale} x {rows * scale} pixel "
@@ -56,7 +57,8 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
     output = Path(output)
     planned = planned_outputs(fmt, output, mode)
     if fmt == "bag":  # a folder: only the collision and the parent are checked here
-        check_outputs([("output", output.with_name(output.name + ".x"))], inputs=inputs)
+        folder = Path(os.path.abspath(output))
+        check_outputs([("output", folder.with_name(folder.name + ".x"))], inputs=inputs)
         for q in inputs:
             if same_path(q, output) or _inside(q, output):
                 raise OutputError(f"{output}: the output is the input {q}")
@@ -75,8 +77,6 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
 
 
 def _inside(child: Path, folder: Path) -> bool:
-    import os
-
     c, f = os.path.realpath(child), os.path.realpath(folder)
     return c.startswith(f.rstrip(os.sep) + os.sep)
 
@@ -87,7 +87,7 @@ def _export(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
         from . import write_ros_map_layer
 
         if mode not in (None, "trinary", "raw", "scale"):
-            raise ImacError(f"--mode must be trinary, raw or scale, got {mode!r}")
+            raise ConfigError(f"--mode must be trinary, raw or scale, got {mode!r}")
         y = write_ros_map_layer(m, names[0], str(output), mode=mode)  # type: ignore[arg-type]
         images = [Path(y).with_suffix(s) for s in (".pgm", ".png")]
         return [Path(y), *(p for p in images if p.exists())]
@@ -112,8 +112,8 @@ def _export(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
         from . import write_costmap_mask
 
         if kind not in ("speed", "keepout"):
-            raise ImacError(f"--kind must be speed or keepout, got {kind!r}")
+            raise ConfigError(f"--kind must be speed or keepout, got {kind!r}")
         return [Path(p) for p in write_costmap_mask(m, str(output),
                                                     kind=kind,  # type: ignore[arg-type]
                                                     threshold=threshold)]
-    raise ImacError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
+    raise ConfigError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
