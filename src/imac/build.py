@@ -128,11 +128,20 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     staged: list[tuple[Path, Path]] = []  # (temporary file, target), renamed at the end
     output.parent.mkdir(parents=True, exist_ok=True)
 
+    if checkpoint is not None:
+        Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
+
     def stage(target: Path) -> Path:
         tmp = target.parent / f"{temp_prefix(target)}staged.tmp"
         register_temp(tmp)
         staged.append((tmp, target))
         return tmp
+
+    def save_staged(mm: IMacMap, target: Path) -> None:
+        try:
+            mm.save(stage(target))
+        except OSError as exc:  # name the target, not the staged file
+            raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from None
 
     stop = threading.Event()
     old_handlers: dict[int, Any] = {}
@@ -190,7 +199,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                         m.integrate_arrays(*piece.arrays())
                         if pending and m.n_scans >= pending[0]:
                             snap = snap_paths[pending.pop(0)]
-                            (m.cropped() if crop else m).save(stage(snap))
+                            save_staged(m.cropped() if crop else m, snap)
                         if checkpoint is not None and (stop.is_set() or (
                                 checkpoint_every > 0 and m.n_scans % checkpoint_every == 0
                                 and m.n_scans != last_ckpt)):
@@ -230,7 +239,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                             "usable reading (all readings 0, NaN or below range_min?); "
                             "no map written")
         out = m.cropped() if crop else m
-        out.save(stage(output))
+        save_staged(out, output)
         if write_config:
             from .mapfile import atomic_write
 

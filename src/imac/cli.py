@@ -614,6 +614,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     Usage errors exit 2 (click's convention); known errors inside a command exit 1 with one
     line; Ctrl-C exits 130.
     """
+    import signal
+    import threading
+
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGTERM, _sigterm)  # SIGTERM unwinds like Ctrl-C
     try:
         app(args=list(argv) if argv is not None else None, prog_name="imac")
     except SystemExit as exc:
@@ -622,7 +628,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         typer.echo("imac: interrupted", err=True)
         return 130
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
     return 0
+
+
+def _sigterm(*_: Any) -> None:
+    raise KeyboardInterrupt
 
 
 if __name__ == "__main__":
