@@ -231,11 +231,12 @@ def _reader_options(pose: str | None, scan_topic: str | None, fixed_frame: str |
 def _split_for_bag_options(paths: Sequence[Path], fmt: str | None, opts: dict[str, Any]
                            ) -> dict[str, Any]:
     """Drop options that the chosen reader does not take, refusing ones given in error."""
-    from .io import detect_format
+    from .io import detect_format, reader_options
 
     kinds = {fmt or detect_format(p) for p in paths}
-    bag_only = {"pose", "topic", "fixed_frame", "odom_topic", "tf_tolerance", "stamp"}
-    log_only = {"nohit_range"}
+    # which reader takes which option: from the readers' signatures
+    bag_only = reader_options("rosbag") - reader_options("carmen")
+    log_only = reader_options("carmen") - reader_options("rosbag")
     if kinds == {"carmen"}:
         bad = sorted(bag_only & set(opts))
         if bad:

@@ -169,7 +169,7 @@ class IMacMap:
 
     def integrate_many(self, scans: Iterable[Scan]) -> int:
         """Integrate scans in order (batched for speed); return the number integrated."""
-        from .io.sources import batches_from_scans
+        from .io.base import batches_from_scans
 
         count = 0
         for batch in batches_from_scans(self._checked(scans)):

@@ -13,26 +13,29 @@ Example:
 :func:`open_scans` picks the reader from the path (``.log``/``.clf``/``.gz`` -> CARMEN,
 ``.bag`` -> ROS1, ROS2 bag folder / ``.mcap`` / ``.db3`` -> ROS2) or from ``format=``;
 :func:`open_many` chains several files in order.
+
+Layout (imports point one way): :mod:`imac.io.base` (batches, stats, the source protocol,
+packers), :mod:`imac.io.carmen` and :mod:`imac.io.rosbag` (the readers, on base;
+:mod:`imac.io.tf` is the bag reader's TF library), :mod:`imac.io.factory` (format detection,
+dispatch, chaining; reader options from the readers' signatures) and
+:mod:`imac.io.prefetch` (a batch ahead, in a thread).
 """
 
 from __future__ import annotations
 
-from .carmen import CarmenReader, detect_nohit_range
-from .rosbag import RosbagReader
-from .sources import (
+from .base import (
     DEFAULT_BATCH_BEAMS,
     Batch,
-    ChainedSource,
     ReaderStats,
     ReaderWarning,
     ScanSource,
-    detect_format,
     iter_batches,
-    open_many,
-    open_scans,
     pack_scans,
-    prefetch,
 )
+from .carmen import CarmenReader, detect_nohit_range
+from .factory import ChainedSource, detect_format, open_many, open_scans, reader_options
+from .prefetch import prefetch
+from .rosbag import RosbagReader
 
 __all__ = [
     "DEFAULT_BATCH_BEAMS",
@@ -50,4 +53,5 @@ __all__ = [
     "open_scans",
     "pack_scans",
     "prefetch",
+    "reader_options",
 ]

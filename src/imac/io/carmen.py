@@ -35,7 +35,7 @@ finite reading, if it occurs at least ``max(2, min(0.1 % of the readings, 100))`
 saturated sensor maximum such as 81.83, 81.91, 50.0 or 32.767), else no cut-off.
 
 Timestamps (``ipc_timestamp``) are kept as written, in file order; if they step backwards,
-repeat or are all zero, one :class:`imac.io.sources.ReaderWarning` says so at the end of the
+repeat or are all zero, one :class:`imac.io.base.ReaderWarning` says so at the end of the
 pass. Malformed laser lines (wrong token count, non-numbers, beam counts < 1 or > 100000,
 non-finite poses, ROBOTLASER beam angles that overflow) are skipped with one counted warning
 naming the first ``file:line``, or raise :class:`imac.InputError` with ``strict=True``.
@@ -61,7 +61,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..scan import Scan
-from .sources import (
+from .base import (
     DEFAULT_BATCH_BEAMS,
     Batch,
     ReaderStats,
@@ -126,7 +126,7 @@ class CarmenReader:
 
     Attributes:
         path: the log.
-        stats: :class:`imac.io.sources.ReaderStats` of the last (or current) pass.
+        stats: :class:`imac.io.base.ReaderStats` of the last (or current) pass.
     """
 
     def __init__(self, path: str | os.PathLike[str], *, nohit_range: float | None = None,
@@ -199,7 +199,7 @@ class CarmenReader:
                        range_min=rmin, range_max=rec.range_max)
 
     def batches(self, max_beams: int = DEFAULT_BATCH_BEAMS) -> Iterator[Batch]:
-        """Packed :class:`imac.io.sources.Batch` arrays, built without Scan objects.
+        """Packed :class:`imac.io.base.Batch` arrays, built without Scan objects.
 
         Args:
             max_beams: a batch is closed once it holds at least this many beams.
