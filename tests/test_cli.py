@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imac import IMacMap
+from imac import IMacMap, MapConfig
 from imac.cli import main
 
 
@@ -32,6 +32,8 @@ def built(sim_dir: Path) -> Path:
 def test_build_writes_map_config_and_snapshots(built: Path) -> None:
     m = IMacMap.load(built)
     assert m.n_scans == 600 and m.resolution == 0.1 and m.config.min_observations == 50
+    # no --preset: the CLI's default preset (robust), with the flags given on top
+    assert m.config == MapConfig.robust(resolution=0.1, min_observations=50)
     assert (m.layer("observations") > 0).sum() > 1000
     cfg = json.loads(built.with_suffix(".config.json").read_text())
     assert cfg["resolution"] == 0.1
@@ -93,8 +95,12 @@ def test_evaluate(built: Path, sim_dir: Path, tmp_path: Path,
     out = tmp_path / "e.json"
     assert main(["evaluate", str(built), str(sim_dir / "tiny_truth.npz"), "--json",
                  str(out)]) == 0
-    assert json.loads(out.read_text())
-    assert capsys.readouterr().out.strip()
+    # the CLI prints and writes what the library computes for the same map and truth
+    from imac.evaluate import evaluate
+
+    want = evaluate(IMacMap.load(built), sim_dir / "tiny_truth.npz")
+    assert json.loads(out.read_text()) == json.loads(want.to_json())
+    assert capsys.readouterr().out.strip() == want.format_table().strip()
 
 
 def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:

@@ -13,9 +13,8 @@ def test_defaults_and_paper() -> None:
     assert (p.resolution, p.max_range, p.n_limit, p.eta) == (0.05, 15.0, 10000.0, 2000 / 2001)
     assert p.recency and not p.effective_events and p.static_threshold == 0.6
     assert MapConfig.preset("paper") == p
-    c = MapConfig(resolution=0.05, max_range=15.0, recency=False, n_limit=10000.0,
-                  eta=2000 / 2001, effective_events=False)
-    assert not c.recency
+    # the paper's model is the default config: no field differs
+    assert p == MapConfig()
 
 
 def test_json_round_trip() -> None:
@@ -57,5 +56,4 @@ def test_contract_defaults_and_robust_preset() -> None:
     assert r.replace(**{k: getattr(d, k) for k in ROBUST}) == d  # nothing else differs
     assert MapConfig.robust(resolution=0.1).resolution == 0.1
     assert MapConfig.preset("basic") == MapConfig.preset("default") == d
-    from imac.cli import DEFAULT_PRESET
-    assert DEFAULT_PRESET == "robust"
+    # (the CLI builds with `robust` when no --preset is given: tests/test_cli.py)

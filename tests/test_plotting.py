@@ -65,6 +65,15 @@ def _check_map_axes(ax, m: IMacMap) -> None:
         assert im.origin == "lower"
         assert tuple(im.get_extent()) == pytest.approx(m.extent)
         assert im.cmap.get_bad()[3] in (0.0, 1.0)
+    # every cell is painted: by an image's data, or by a bad (unknown) colour set on purpose
+    # (matplotlib's default bad colour is transparent: the axes' white would show through)
+    covered = np.zeros(np.shape(images[0].get_array()), bool)
+    for im in images:
+        if im.cmap.get_bad()[3] == 1.0:
+            covered[:] = True
+        else:
+            covered |= ~np.ma.getmaskarray(im.get_array())
+    assert covered.all()
     # cropped to the observed cells, never beyond the map
     x0, x1 = ax.get_xlim()
     y0, y1 = ax.get_ylim()

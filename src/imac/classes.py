@@ -77,7 +77,8 @@ class ClassThresholds:
     """Rate thresholds of the classes (dimensionless rates per observation) and the evidence gate.
 
     ``door_occupancy`` (dimensionless, 0..1) is the stationary-occupancy threshold of the door
-    rule (see the module docstring); the default 1.0 disables it (plain Table I).
+    rule (see the module docstring); 1.0 disables it (plain Table I). The defaults are
+    :class:`imac.MapConfig`'s (a test holds them equal).
     """
 
     entry_static_free: float
@@ -85,8 +86,8 @@ class ClassThresholds:
     exit_low: float
     exit_static_occupied: float
     min_observations: int
-    min_events: float = 1.0
-    door_occupancy: float = 1.0
+    min_events: float = 2.0
+    door_occupancy: float = 0.7
 
     @classmethod
     def from_config(cls, config: object) -> ClassThresholds:

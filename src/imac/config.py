@@ -207,7 +207,8 @@ class MapConfig:
         on maps built with them against the overlap-rule truth, among those that honour
         Table I's archetypes (docs/EVALUATION.md, "Table I archetypes (session 4)"): keeps
         flickering wall faces in the static map (held-out static F1 with one-cell tolerance
-        at 15k scans 0.835-0.962 -> 0.970-0.986; 0.46 -> 0.85 under 3 cm pose noise).
+        at 15k scans 0.970-0.986, the defaults 0.835-0.962; under 3 cm pose noise 0.85, the
+        defaults 0.46).
         """
         base: dict[str, Any] = dict(ROBUST)
         base.update(overrides)

@@ -95,18 +95,14 @@ def _observed_box(m: IMacMap, margin: float | None = None) -> _Box | None:
     any (stray beams through doors and gaps, each seen a few times, would otherwise make the
     box mostly empty), else every observed cell.
     """
-    obs = m.state.observations
-    seen = obs >= max(m.config.min_observations, 1)
-    if not seen.any():
-        seen = obs > 0
-    if not seen.any():
+    box = m.state.observed_box(m.config.min_observations) or m.state.observed_box()
+    if box is None:
         return None
-    rows = np.flatnonzero(seen.any(axis=1))
-    cols = np.flatnonzero(seen.any(axis=0))
     x0, _, y0, _ = m.extent
+    i0, j0 = m.origin_cell
     r = m.resolution
-    bx0, bx1 = x0 + cols[0] * r, x0 + (cols[-1] + 1) * r
-    by0, by1 = y0 + rows[0] * r, y0 + (rows[-1] + 1) * r
+    bx0, bx1 = x0 + (box[0] - i0) * r, x0 + (box[1] + 1 - i0) * r
+    by0, by1 = y0 + (box[2] - j0) * r, y0 + (box[3] + 1 - j0) * r
     if margin is None:
         margin = max(0.03 * max(bx1 - bx0, by1 - by0), 2 * r)
     ex = m.extent

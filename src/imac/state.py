@@ -97,9 +97,10 @@ class CellState:
                 getattr(new, name)[dst] = getattr(self, name)[src]
         return new
 
-    def observed_box(self) -> tuple[int, int, int, int] | None:
-        """Inclusive lattice box ``(imin, imax, jmin, jmax)`` of observed cells, or None."""
-        seen = self.observations > 0
+    def observed_box(self, min_observations: int = 1) -> tuple[int, int, int, int] | None:
+        """Inclusive lattice box ``(imin, imax, jmin, jmax)`` of the cells observed at least
+        ``min_observations`` (>= 1) times, or None."""
+        seen = self.observations >= max(min_observations, 1)
         if not seen.any():
             return None
         rows = np.flatnonzero(seen.any(axis=1))
