@@ -15,15 +15,16 @@ from _scenes import static_room_scans
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "default")
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "laser"
+LASER_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "laser"
 
 
 @pytest.fixture
-def shared_data() -> Path:
-    """``../shared/data/laser`` beside the repository; skips the test when absent."""
-    if not SHARED_DATA.is_dir():
+def laser_data() -> Path:
+    """``../shared/data/laser`` beside the repository (the real recordings; every test
+    directory uses this one fixture); skips the test when absent."""
+    if not LASER_DATA.is_dir():
         pytest.skip("../shared/data/laser is not present")
-    return SHARED_DATA
+    return LASER_DATA
 
 
 @pytest.fixture(scope="session")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -11,10 +10,10 @@ from imac import IMacMap, MapConfig
 from imac.io import iter_batches, open_scans
 
 
-def test_fr079_static_walls_agree_with_hit_counts(shared_data: Path) -> None:
+def test_fr079_static_walls_agree_with_hit_counts(laser_data: Path) -> None:
     m = IMacMap(MapConfig(resolution=0.05, max_range=15.0))
     hits = {}
-    src = open_scans(shared_data / "fr079_corrected.log.gz")
+    src = open_scans(laser_data / "fr079_corrected.log.gz")
     for b in iter_batches(src):
         m.integrate_arrays(*b.arrays())
         k = np.repeat(np.arange(b.n_scans), np.diff(b.offsets))
@@ -36,4 +35,12 @@ def test_fr079_static_walls_agree_with_hit_counts(shared_data: Path) -> None:
                                                                                 strict=True)])
     # every static-occupied cell is a cell the laser really hits often: sharp, no smear
     assert np.mean(frac >= 0.2) > 0.9
-    assert not math.isnan(frac.mean())
+    # ... and the static free cells seen as often as the gate asks are ones it rarely hits
+    rows, cols = np.nonzero((static == 0) & (obs >= 100))
+    assert rows.size > 5000
+    free_frac = np.array([hits.get((c + i0, r + j0), 0) / obs[r, c]
+                          for r, c in zip(rows, cols, strict=True)])
+    # (measured: 94.5 % of them below 0.2 and a median of 0, against a median of 1.3 hits
+    # per observation on the static-occupied cells; people and doors make the rest)
+    assert np.mean(free_frac < 0.2) > 0.9
+    assert np.median(free_frac) < 0.01

@@ -324,7 +324,7 @@ def trace_beam(x0, y0, x1, y1, resolution, i0, j0, width, out, n):
 #: one more deferred free observation of a cell whose ``last_state`` is ``s`` (free: 0, or
 #: 2..125 with pending ones), or 0 where it cannot be deferred (unknown, occupied, or a full
 #: run of 126 that must be applied first). One load instead of a chain of data-dependent
-#: branches, 1.06-1.08x on the integration (fourth session).
+#: branches, 1.06-1.08x on the integration.
 _DEFERRED = np.zeros(256, np.int8)
 _DEFERRED[0] = 2
 _DEFERRED[2:126] = np.arange(3, 127)
@@ -668,7 +668,7 @@ def _replay_free(cells, counts, m, order, grp, st, par):
 
 
 @nb.njit(**_JIT)
-def integrate_prepared(st, scratch, win, beams, par):
+def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
     """Integrate prepared scans into the flat cell-state arrays, in order.
 
     Args:
@@ -688,9 +688,14 @@ def integrate_prepared(st, scratch, win, beams, par):
         beams: :class:`Beams`, as produced by :func:`prepare_beams`.
         par: :class:`Params` (recency SPEC 4, effective events SPEC 5, the baseline's
             fixed-point log-odds increments and clamps).
+        keep_pending: defer free observations of free cells even in a call of few scans, and
+            leave them pending in ``last_state`` on return (the online path, one scan a
+            call: they are applied by a later call's events or by :func:`apply_pending`).
 
     Returns:
-        The number of cell observations applied.
+        ``(observations, lo, hi)``: the number of cell observations applied, and the flat
+        range of cells that may hold pending observations on return (``lo > hi``: none; only
+        with ``keep_pending``).
     """
     alpha_entry = st.alpha_entry
     beta_entry = st.beta_entry
@@ -726,7 +731,7 @@ def integrate_prepared(st, scratch, win, beams, par):
     lo_max = par.lo_max
     total = np.int64(0)
     # deferring pays when cells are seen in many scans of the call (not for one scan at a time)
-    defer = poses.shape[0] >= DEFER_MIN_SCANS
+    defer = keep_pending or poses.shape[0] >= DEFER_MIN_SCANS
     cmin = np.int64(2**62)
     cmax = np.int64(-1)
     # cells whose deferred observations are replayed step by step (see _replay_free)
@@ -929,30 +934,57 @@ def integrate_prepared(st, scratch, win, beams, par):
         mark[row_lo * width:(row_hi + 1) * width] = 0
         cmin = min(cmin, row_lo * width)
         cmax = max(cmax, (row_hi + 1) * width - 1)
-    if defer:
-        # apply what is still pending, over the flat range of every cell the call observed:
-        # the common closed form inline (a call per cell costs more than the update), the
-        # rest (at recency's limit) collected and replayed many cells at a time
-        for c in range(cmin, cmax + 1):
-            s = last_state[c]
-            if s >= 2:
-                p = s - 1
-                b = beta_entry[c]
-                if _sum_is_exact(b, p, par):
-                    observations[c] += p
-                    log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
-                    beta_entry[c] = b + p
-                else:
-                    rc[nr] = c
-                    rp[nr] = p
-                    nr += 1
-                    if nr == rc.size:
-                        _replay_free(rc, rp, nr, order, grp, st, par)
-                        nr = 0
-                last_state[c] = 0
-        if nr > 0:
-            _replay_free(rc, rp, nr, order, grp, st, par)
-    return total
+    if defer and not keep_pending:
+        _apply_pending(st, par, cmin, cmax, rc, rp, order, grp)
+        cmin = np.int64(2**62)
+        cmax = np.int64(-1)
+    return total, cmin, cmax
+
+
+@nb.njit(**_JIT)
+def _apply_pending(st, par, cmin, cmax, rc, rp, order, grp):
+    """Apply every deferred free observation of the flat cells ``cmin .. cmax``, leaving
+    their ``last_state`` 0: the common closed form inline (a call per cell costs more than the
+    update), the rest (at recency's limit) collected in ``rc, rp`` and replayed many cells at
+    a time (:func:`_replay_free`, ``order`` and ``grp`` its scratch)."""
+    last_state = st.last_state
+    nr = 0
+    for c in range(cmin, cmax + 1):
+        s = last_state[c]
+        if s >= 2:
+            p = s - 1
+            b = st.beta_entry[c]
+            if _sum_is_exact(b, p, par):
+                st.observations[c] += p
+                st.log_odds[c] = max(st.log_odds[c] + p * par.lo_miss, par.lo_min)
+                st.beta_entry[c] = b + p
+            else:
+                rc[nr] = c
+                rp[nr] = p
+                nr += 1
+                if nr == rc.size:
+                    _replay_free(rc, rp, nr, order, grp, st, par)
+                    nr = 0
+            last_state[c] = 0
+    if nr > 0:
+        _replay_free(rc, rp, nr, order, grp, st, par)
+
+
+@nb.njit(**_JIT)
+def apply_pending(st, par, cmin, cmax):
+    """Apply the deferred free observations that calls of :func:`integrate_prepared` with
+    ``keep_pending`` left in the flat cells ``cmin .. cmax`` (the range they returned), so
+    that ``last_state`` is -1 / 0 / 1 again and the counters are those of the undeferred
+    update."""
+    cap = 4096
+    rc = np.empty(cap, np.int64)
+    rp = np.empty(cap, np.int64)
+    order = np.empty(cap, np.int64)
+    dt = st.alpha_entry.dtype
+    grp = (np.empty(_REPLAY_GROUP, dt), np.empty(_REPLAY_GROUP, dt),
+           np.empty(_REPLAY_GROUP, dt), np.empty(_REPLAY_GROUP, dt))
+    _apply_pending(st, par, max(cmin, 0), min(cmax, st.last_state.size - 1), rc, rp, order,
+                   grp)
 
 
 @nb.njit(**_JIT)

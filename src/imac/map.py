@@ -87,10 +87,10 @@ class IMacMap:
 
     def __init__(self, config: MapConfig | None = None) -> None:
         self.config = config if config is not None else MapConfig()
-        self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
-                                        self.config.count_dtype))
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
+        self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
+                                        self.config.count_dtype))
         self.n_scans = 0
         self._params_of: tuple[MapConfig, kernel.Params] | None = None
 
@@ -101,14 +101,31 @@ class IMacMap:
         return self._params_of[1]
 
     def _set_state(self, state: CellState) -> None:
-        """Hold ``state``, with the integrator's scratch byte per cell (all zero)."""
+        """Hold ``state`` (no pending observations), with the integrator's scratch byte per
+        cell (all zero)."""
         self._state = state
         self._mark = np.zeros(state.window.n_cells, np.uint8)
+        self._pending: tuple[int, int] | None = None
+        # the kernel's bundles of this state, made once (views of the same memory)
+        w = state.window
+        self._view = state.kernel_view()
+        self._win = kernel.Window(w.i0, w.j0, w.width, w.height, w.resolution)
+        self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+
+    def _apply_pending(self) -> None:
+        """Apply the free observations that one-scan calls left deferred (see
+        :meth:`integrate_arrays`), so that the state is the undeferred update's, bit for bit."""
+        if self._pending is not None:
+            kernel.apply_pending(self._view, self._params(), *self._pending)
+            self._pending = None
 
     # ------------------------------------------------------------------ geometry
     @property
     def state(self) -> CellState:
-        """The cell state (arrays are live; treat as read-only)."""
+        """The cell state (arrays are live; treat as read-only). Reading it applies the
+        observations a one-scan :meth:`integrate` left pending, so read it again after
+        integrating rather than keeping its arrays across calls."""
+        self._apply_pending()
         return self._state
 
     @property
@@ -149,7 +166,16 @@ class IMacMap:
     # --------------------------------------------------------------- integration
     def integrate(self, scan: Scan) -> None:
         """Integrate one scan: one Markov step for every cell it observes."""
-        self.integrate_many((scan,))
+        if not isinstance(scan, Scan):
+            self.integrate_many((scan,))
+            return
+        # one scan: packed here directly (a Scan is validated when made), no batching
+        x, y, th = scan.pose
+        n = scan.ranges.size
+        self._integrate_packed(np.array([[x, y, th]]), np.array([0, n], np.int64),
+                               scan.angles, scan.ranges, np.array([float(scan.range_min)]),
+                               np.array([min(float(scan.range_max), self.config.max_range)]),
+                               n)
 
     def integrate_many(self, scans: Iterable[Scan]) -> int:
         """Integrate scans in order (batched for speed); return the number integrated."""
@@ -180,13 +206,22 @@ class IMacMap:
         range_min = np.ascontiguousarray(range_min, np.float64).reshape(-1)
         range_max = np.ascontiguousarray(range_max, np.float64).reshape(-1)
         self._check_batch(poses, offsets, angles, ranges, range_min, range_max)
-        limit = np.minimum(range_max, cfg.max_range)
-        k = poses.shape[0]
-        if k == 0:
+        if poses.shape[0] == 0:
             return
         if not np.all(np.isfinite(poses)):
             bad = int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])
             raise ValueError(f"scan {self.n_scans + bad}: pose is not finite")
+        self._integrate_packed(poses, offsets, angles, ranges, range_min,
+                               np.minimum(range_max, cfg.max_range),
+                               int(np.diff(offsets).max()))
+
+    def _integrate_packed(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                          ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray,
+                          most_beams: int) -> None:
+        """Integrate a checked, contiguous batch (``limit``: the no-hit limit of each scan,
+        ``most_beams``: the largest beam count of a scan)."""
+        cfg = self.config
+        k = poses.shape[0]
         far = np.abs(poses[:, :2]).max(axis=1) > _MAX_COORD_CELLS * cfg.resolution
         if far.any():
             self._raise_far(poses, int(np.flatnonzero(far)[0]))
@@ -204,15 +239,23 @@ class IMacMap:
         w = self.window
         # + 1: the branch-free de-duplication writes its candidate one slot ahead
         need_touched = min(int(max_steps), w.n_cells) + 1
-        if self._touched.size < need_touched:
-            self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
-        need_live = int(np.diff(offsets).max())
-        if self._live.size < need_live:
-            self._live = np.empty(max(need_live, 2 * self._live.size), np.int64)
-        kernel.integrate_prepared(
-            self._state.kernel_view(), kernel.Scratch(self._mark, self._touched, self._live),
-            kernel.Window(w.i0, w.j0, w.width, w.height, cfg.resolution),
-            kernel.Beams(poses, offsets, ex, ey, kind), self._params())
+        if self._touched.size < need_touched or self._live.size < most_beams:
+            if self._touched.size < need_touched:
+                self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
+            if self._live.size < most_beams:
+                self._live = np.empty(max(most_beams, 2 * self._live.size), np.int64)
+            self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+        # Calls of few scans (online use) defer free observations of free cells across calls
+        # (the kernel's deferral, left pending in last_state until the state is read or the
+        # window moves; later calls handle pending cells as they do within a call): one scan
+        # a call then runs about as fast as batches do.
+        online = k < kernel.DEFER_MIN_SCANS
+        _, lo, hi = kernel.integrate_prepared(self._view, self._scratch, self._win,
+                                              kernel.Beams(poses, offsets, ex, ey, kind),
+                                              self._params(), online)
+        if lo <= hi:
+            p = self._pending
+            self._pending = (lo, hi) if p is None else (min(p[0], lo), max(p[1], hi))
         self.n_scans += k
 
     def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
@@ -253,7 +296,7 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
-        self._set_state(self._state.moved_to(new))
+        self._set_state(self.state.moved_to(new))
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                       ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
@@ -292,19 +335,19 @@ class IMacMap:
         """A copy holding only the bounding box of observed cells plus ``margin`` cells."""
         out = IMacMap(self.config)
         out.n_scans = self.n_scans
-        box = self._state.observed_box()
+        box = self.state.observed_box()
         if box is None:
             return out
         imin, imax, jmin, jmax = box
         win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
                                self.resolution)
-        out._set_state(self._state.moved_to(win))
+        out._set_state(self.state.moved_to(win))
         return out
 
     # ------------------------------------------------------------------- queries
     def rates(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lambda_entry, lambda_exit)`` of every cell (float64, prior 1 where unobserved)."""
-        st = self._state
+        st = self.state
         return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
 
     def layer(self, name: str) -> np.ndarray:
@@ -321,7 +364,7 @@ class IMacMap:
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able summary: size, extent (m), counts, class histogram, config."""
-        obs = self._state.observations
+        obs = self.state.observations
         hist = np.bincount(self.layer("classes").ravel(), minlength=len(CLASS_NAMES))
         h, w = self.shape
         return {
@@ -342,7 +385,7 @@ class IMacMap:
         h, w = self.shape
         if not (0 <= row < h and 0 <= col < w):
             raise IndexError(f"point ({x}, {y}) m lies outside the map extent {self.extent}")
-        st = self._state
+        st = self.state
         ae, be = float(st.alpha_entry[row, col]), float(st.beta_entry[row, col])
         ax, bx = float(st.alpha_exit[row, col]), float(st.beta_exit[row, col])
         code = int(self.layer("classes")[row, col])
@@ -352,7 +395,7 @@ class IMacMap:
     # ---------------------------------------------------------------------- files
     def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> None:
         """Write the map to a ``.npz`` file atomically (see :mod:`imac.mapfile`)."""
-        save_map(path, self._state, self.config, self.n_scans, compress=compress)
+        save_map(path, self.state, self.config, self.n_scans, compress=compress)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:

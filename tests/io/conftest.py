@@ -10,16 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-LASER_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "laser"
-
-
-@pytest.fixture
-def laser_data() -> Path:
-    """``../shared/data/laser`` beside the repository; skips the test when absent."""
-    if not LASER_DATA.is_dir():
-        pytest.skip("../shared/data/laser is not present")
-    return LASER_DATA
-
 
 def compose2d(a: tuple[float, float, float], b: tuple[float, float, float]
               ) -> tuple[float, float, float]:

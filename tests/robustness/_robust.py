@@ -6,9 +6,6 @@ import contextlib
 import io
 import math
 from collections.abc import Sequence
-from pathlib import Path
-
-LASER_DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "laser"
 
 
 def run_cli(args: Sequence[str]) -> tuple[int, str, list[str]]:
