@@ -10,6 +10,8 @@ Contenders, timed on the same scans in the same process, interleaved, medians of
   (recency plus effective events on exits: the default config):
   :meth:`imac.IMacMap.integrate_arrays` on a map whose window already holds
   the scans (steady state: the first pass grows the window and is not timed);
+* ``online``: the ``recency`` config fed one scan per :meth:`imac.IMacMap.integrate` call
+  (a robot's use), the same scans, and its rate over the batch path's (``online / batch``);
 * ``traverse``: :func:`imac.kernel.traverse_only`, the same traversal beam by beam, writing
   one byte per traversed cell and nothing else; ``trav-dda``: the accumulating walk of the
   earlier sessions doing the same (:mod:`dda_ceiling`, the same cells). The faster of the two
@@ -97,6 +99,25 @@ def imac_timer(cfg: MapConfig, args) -> tuple[Callable[[], float], IMacMap, int]
     return run, m, obs0  # obs0: distinct cell observations of one pass
 
 
+def online_timer(cfg: MapConfig, args) -> Callable[[], float]:
+    """One scan per :meth:`imac.IMacMap.integrate` call (a robot's use), on a map whose
+    window already holds the scans; the state is read once at the end of each pass."""
+    from imac.io.sources import Batch
+
+    scans = Batch(*args, times=np.arange(args[0].shape[0], dtype=np.float64)).scans()
+    m = IMacMap(cfg)
+    m.integrate_arrays(*args)  # grows the window (not timed)
+
+    def run() -> float:
+        t = time.perf_counter()
+        for s in scans:
+            m.integrate(s)
+        _ = m.state  # applies what the one-scan calls left pending
+        return time.perf_counter() - t
+
+    return run
+
+
 def traverse_timer(m: IMacMap, args, walk=kernel.traverse_only
                    ) -> tuple[Callable[[], float], int]:
     cfg = m.config
@@ -168,6 +189,8 @@ def section_kernel(n_scans: int, reps: int, oct_step: int, ref_scans: int) -> li
         fns, cells, maps = {}, {}, {}
         for name, kw in CONFIGS.items():
             fns[name], maps[name], cells[name] = imac_timer(MapConfig(**kw), args)
+        fns["online"] = online_timer(MapConfig(), args)
+        cells["online"] = cells["recency"]
         fns["traverse"], cells["traverse"] = traverse_timer(maps["recency"], args)
         fns["trav-dda"], cells["trav-dda"] = traverse_timer(maps["recency"], args,
                                                             traverse_dda)
@@ -183,11 +206,13 @@ def section_kernel(n_scans: int, reps: int, oct_step: int, ref_scans: int) -> li
         ceiling = K / min(med["traverse"], med["trav-dda"])
         sub_rate = oct_scans / med["recency_sub"]
         oct_rate = oct_scans / med["octomap"] if "octomap" in med else float("nan")
-        for name in (*CONFIGS, "traverse", "trav-dda"):
+        for name in (*CONFIGS, "online", "traverse", "trav-dda"):
             rate = K / med[name]
             mcells = cells[name] / med[name] / 1e6
             rows.append(f"{n_beams:>5} {name:<10} {rate:>9.0f} {mcells:>9.1f} "
                         f"{rate / ceiling:>10.2f} {rate / oct_rate:>10.1f}")
+        rows.append(f"{n_beams:>5} online / batch (recency): "
+                    f"{med['recency'] / med['online']:.2f}")
         rows.append(f"{n_beams:>5} {'recency*':<10} {sub_rate:>9.0f} {'':>9} {'':>10} "
                     f"{sub_rate / oct_rate:>10.1f}")
         rows.append(f"{n_beams:>5} {'octomap*':<10} {oct_rate:>9.1f} {'':>9} {'':>10} {1.0:>10.1f}")

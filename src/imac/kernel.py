@@ -31,13 +31,15 @@ rows. The pending observations are applied, in order and with the very same arit
 (:func:`_flush_free` where a closed form is exact, else :func:`_replay_free`) before the cell's
 next event, when the count would overflow, and for every cell at the end of each call, so that
 outside :func:`integrate_prepared` ``last_state`` is always -1 / 0 / 1 and the counters are
-exactly those of the undeferred update (the reference tests check it bit for bit). It halves
+exactly those of the undeferred update (the reference tests check it bit for bit), unless the
+caller asks to keep them pending (``keep_pending``: the online path, one scan a call, applies
+them with :func:`apply_pending` when the state is read). It halves
 the arrays the common update touches: 1.4-1.8x on batches of hundreds of scans
 (docs/PERFORMANCE.md). At recency's limit (cells seen ``n_limit`` times, nearly all of them on
 a long log) a run has no closed form; such runs are replayed step by step by
 :func:`_replay_free`, many cells in lock step so that their chains of dependent operations
 overlap (1.6x on a map whose cells are at the limit). A call with fewer than
-:data:`DEFER_MIN_SCANS` scans (the online case, one scan at a time) does not defer
+:data:`DEFER_MIN_SCANS` scans that does not keep them pending does not defer
 (:data:`_NOT_DEFERRED`): its cells would all be flushed at once, for nothing.
 
 Arithmetic is float64; counts are stored in the state's dtype (float32 by default). The
