@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,11 +20,12 @@ import numpy.typing as npt
 from . import kernel, queries
 from .classes import CLASS_NAMES
 from .config import MapConfig
-from .errors import MapSizeError
+from .errors import MapSizeError, ScanError
 from .geometry import GridWindow, grown_window, window_for_cells
 from .layers import layer_names
 from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
+from .memory import PEAK_BYTES_PER_CELL, cell_budget
 from .scan import Scan
 from .state import CellState
 
@@ -34,6 +35,8 @@ LAYER_NAMES = layer_names()
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
 each one is: :data:`imac.layers.LAYERS`."""
 
+#: what a map loaded from a Zarr store reads on first use
+_LAZY = ("_state", "_mark", "_view", "_win", "_scratch")
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
@@ -88,10 +91,10 @@ class IMacMap:
 
     def __init__(self, config: MapConfig | None = None) -> None:
         self.config = config if config is not None else MapConfig()
-        self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
-                                        self.config.count_dtype))
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
+        self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
+                                        self.config.count_dtype))
         self.n_scans = 0
         self._params_of: tuple[MapConfig, kernel.Params] | None = None
 
@@ -102,22 +105,38 @@ class IMacMap:
         return self._params_of[1]
 
     def _set_state(self, state: CellState) -> None:
-        """Hold ``state``, with the integrator's scratch byte per cell (all zero)."""
+        """Hold ``state`` (no pending observations), with the integrator's scratch byte per
+        cell (all zero)."""
         self._state = state
         self._mark = np.zeros(state.window.n_cells, np.uint8)
+        self._pending: tuple[int, int] | None = None
+        # the kernel's bundles of this state, made once (views of the same memory)
+        w = state.window
+        self._view = state.kernel_view()
+        self._win = kernel.Window(w.i0, w.j0, w.width, w.height, w.resolution)
+        self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+
+    def _apply_pending(self) -> None:
+        """Apply the free observations that one-scan calls left deferred (see
+        :meth:`integrate_arrays`), so that the state is the undeferred update's, bit for bit."""
+        if self._pending is not None:
+            kernel.apply_pending(self._view, self._params(), *self._pending)
+            self._pending = None
 
     # ------------------------------------------------------------------ geometry
     @property
     def state(self) -> CellState:
-        """The cell state (arrays are live; treat as read-only)."""
+        """The cell state (arrays are live; treat as read-only). Reading it applies the
+        observations a one-scan :meth:`integrate` left pending, so read it again after
+        integrating rather than keeping its arrays across calls."""
+        self._apply_pending()
         return self._state
 
     def __getattr__(self, name: str) -> Any:
         # a map loaded from a Zarr store reads its cells on first use (see load)
-        if name == "_state" and "_store" in self.__dict__:
-            st = self.__dict__["_store"].read_state()
-            self._set_state(st)
-            return st
+        if name in _LAZY and "_store" in self.__dict__:
+            self._set_state(self.__dict__["_store"].read_state())
+            return self.__dict__[name]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
@@ -160,14 +179,30 @@ class IMacMap:
     # --------------------------------------------------------------- integration
     def integrate(self, scan: Scan) -> None:
         """Integrate one scan: one Markov step for every cell it observes."""
-        self.integrate_many((scan,))
+        if not isinstance(scan, Scan):
+            self.integrate_many((scan,))
+            return
+        # one scan: packed here directly (a Scan is validated when made), no batching
+        x, y, th = scan.pose
+        n = scan.ranges.size
+        self._integrate_packed(np.array([[x, y, th]]), np.array([0, n], np.int64),
+                               scan.angles, scan.ranges, np.array([float(scan.range_min)]),
+                               np.array([min(float(scan.range_max), self.config.max_range)]),
+                               n)
+
+    @staticmethod
+    def _checked(scans: Iterable[Scan]) -> Iterator[Scan]:
+        for s in scans:
+            if not isinstance(s, Scan):
+                raise ScanError(f"expected an imac.Scan, got {type(s).__name__}")
+            yield s
 
     def integrate_many(self, scans: Iterable[Scan]) -> int:
         """Integrate scans in order (batched for speed); return the number integrated."""
-        from .io.sources import batches_from_scans
+        from .io.base import batches_from_scans
 
         count = 0
-        for batch in batches_from_scans(scans):
+        for batch in batches_from_scans(self._checked(scans)):
             self.integrate_arrays(*batch.arrays())
             count += batch.n_scans
         return count
@@ -184,20 +219,36 @@ class IMacMap:
             range_min, range_max: ``(K,)`` per-scan sensor limits (m).
         """
         cfg = self.config
-        poses = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
-        offsets = np.ascontiguousarray(offsets, np.int64).reshape(-1)
-        angles = np.ascontiguousarray(angles, np.float64).reshape(-1)
-        ranges = np.ascontiguousarray(ranges, np.float64).reshape(-1)
-        range_min = np.ascontiguousarray(range_min, np.float64).reshape(-1)
-        range_max = np.ascontiguousarray(range_max, np.float64).reshape(-1)
+        try:
+            poses = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
+            offsets = np.ascontiguousarray(offsets, np.int64).reshape(-1)
+            angles = np.ascontiguousarray(angles, np.float64).reshape(-1)
+            ranges = np.ascontiguousarray(ranges, np.float64).reshape(-1)
+            range_min = np.ascontiguousarray(range_min, np.float64).reshape(-1)
+            range_max = np.ascontiguousarray(range_max, np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ScanError(f"scan {self.n_scans}: batch arrays must hold numbers ({exc})"
+                            ) from None
         self._check_batch(poses, offsets, angles, ranges, range_min, range_max)
-        limit = np.minimum(range_max, cfg.max_range)
-        k = poses.shape[0]
-        if k == 0:
+        if poses.shape[0] == 0:
             return
         if not np.all(np.isfinite(poses)):
             bad = int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])
             raise ValueError(f"scan {self.n_scans + bad}: pose is not finite")
+        self._integrate_packed(poses, offsets, angles, ranges, range_min,
+                               np.minimum(range_max, cfg.max_range),
+                               int(np.diff(offsets).max()))
+
+    def _integrate_packed(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                          ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray,
+                          most_beams: int) -> None:
+        """Integrate a checked, contiguous batch (``limit``: the no-hit limit of each scan,
+        ``most_beams``: the largest beam count of a scan)."""
+        cfg = self.config
+        k = poses.shape[0]
+        if self.n_scans + k > 2**32 - 1:
+            raise MapSizeError(f"scan {self.n_scans + k:,}: more than 2**32 - 1 scans would "
+                               "overflow the uint32 observation counters")
         far = np.abs(poses[:, :2]).max(axis=1) > _MAX_COORD_CELLS * cfg.resolution
         if far.any():
             self._raise_far(poses, int(np.flatnonzero(far)[0]))
@@ -215,15 +266,23 @@ class IMacMap:
         w = self.window
         # + 1: the branch-free de-duplication writes its candidate one slot ahead
         need_touched = min(int(max_steps), w.n_cells) + 1
-        if self._touched.size < need_touched:
-            self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
-        need_live = int(np.diff(offsets).max())
-        if self._live.size < need_live:
-            self._live = np.empty(max(need_live, 2 * self._live.size), np.int64)
-        kernel.integrate_prepared(
-            self._state.kernel_view(), kernel.Scratch(self._mark, self._touched, self._live),
-            kernel.Window(w.i0, w.j0, w.width, w.height, cfg.resolution),
-            kernel.Beams(poses, offsets, ex, ey, kind), self._params())
+        if self._touched.size < need_touched or self._live.size < most_beams:
+            if self._touched.size < need_touched:
+                self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
+            if self._live.size < most_beams:
+                self._live = np.empty(max(most_beams, 2 * self._live.size), np.int64)
+            self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+        # Calls of few scans (online use) defer free observations of free cells across calls
+        # (the kernel's deferral, left pending in last_state until the state is read or the
+        # window moves; later calls handle pending cells as they do within a call): one scan
+        # a call then runs about as fast as batches do.
+        online = k < kernel.DEFER_MIN_SCANS
+        _, lo, hi = kernel.integrate_prepared(self._view, self._scratch, self._win,
+                                              kernel.Beams(poses, offsets, ex, ey, kind),
+                                              self._params(), online)
+        if lo <= hi:
+            p = self._pending
+            self._pending = (lo, hi) if p is None else (min(p[0], lo), max(p[1], hi))
         self.n_scans += k
 
     def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
@@ -256,7 +315,7 @@ class IMacMap:
         if w.contains_cells(imin, imax, jmin, jmax):
             return
         new = grown_window(w, imin, imax, jmin, jmax)
-        budget = self.config.max_cells
+        budget = self._budget = min(self.config.max_cells, cell_budget(w.n_cells))
         if new.n_cells > budget:
             # trim the slack first; refuse only if the exact box itself is too large
             lo_i, hi_i = min(imin, w.i0) if w.width else imin, max(imax, w.i0 + w.width - 1)
@@ -264,7 +323,7 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
-        self._set_state(self._state.moved_to(new))
+        self._set_state(self.state.moved_to(new))
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                       ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
@@ -283,14 +342,21 @@ class IMacMap:
             box = (i0, i1, j0, j1) if box is None else (
                 min(box[0], i0), max(box[1], i1), min(box[2], j0), max(box[3], j1))
             cells = (box[1] - box[0] + 1) * (box[3] - box[2] + 1)
-            if cells > self.config.max_cells:
+            if cells > self._budget:
                 x, y, th = poses[k]
                 raise MapSizeError(
                     f"scan {self.n_scans + k} (pose x={x:.6g} m, y={y:.6g} m, theta={th:.6g}) "
                     f"would grow the map to {box[1] - box[0] + 1} x {box[3] - box[2] + 1} = "
-                    f"{cells:,} cells, over the budget max_cells={self.config.max_cells:,}"
+                    f"{cells:,} cells, over the budget {self._budget_text()}"
                 )
-        raise MapSizeError(f"map would exceed max_cells={self.config.max_cells:,}")
+        raise MapSizeError(f"map would exceed the budget {self._budget_text()}")
+
+    def _budget_text(self) -> str:
+        if self._budget < self.config.max_cells:
+            return (f"of {self._budget:,} cells that the available memory holds "
+                    f"({PEAK_BYTES_PER_CELL} bytes per cell; max_cells="
+                    f"{self.config.max_cells:,})")
+        return f"max_cells={self.config.max_cells:,}"
 
     def _raise_far(self, poses: np.ndarray, k: int) -> None:
         x, y, _ = poses[k]
@@ -303,19 +369,19 @@ class IMacMap:
         """A copy holding only the bounding box of observed cells plus ``margin`` cells."""
         out = IMacMap(self.config)
         out.n_scans = self.n_scans
-        box = self._state.observed_box()
+        box = self.state.observed_box()
         if box is None:
             return out
         imin, imax, jmin, jmax = box
         win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
                                self.resolution)
-        out._set_state(self._state.moved_to(win))
+        out._set_state(self.state.moved_to(win))
         return out
 
     # ------------------------------------------------------------------- queries
     def rates(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lambda_entry, lambda_exit)`` of every cell (float64, prior 1 where unobserved)."""
-        st = self._state
+        st = self.state
         return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
 
     def layer(self, name: str, window: tuple[float, float, float, float] | None = None
@@ -356,7 +422,7 @@ class IMacMap:
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able summary: size, extent (m), counts, class histogram, config."""
-        obs = self._state.observations
+        obs = self.state.observations
         hist = np.bincount(self.layer("classes").ravel(), minlength=len(CLASS_NAMES))
         h, w = self.shape
         return {
@@ -377,7 +443,7 @@ class IMacMap:
         h, w = self.shape
         if not (0 <= row < h and 0 <= col < w):
             raise IndexError(f"point ({x}, {y}) m lies outside the map extent {self.extent}")
-        st = self._state
+        st = self.state
         ae, be = float(st.alpha_entry[row, col]), float(st.beta_entry[row, col])
         ax, bx = float(st.alpha_exit[row, col]), float(st.beta_exit[row, col])
         code = int(self.layer("classes")[row, col])
@@ -396,10 +462,10 @@ class IMacMap:
             from .fleet.engine import DEFAULT_TILE
             from .zarrstore import save_store
 
-            save_store(path, self._state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
+            save_store(path, self.state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
                        last_time=getattr(self, "last_time", None))
             return
-        save_map(path, self._state, self.config, self.n_scans, compress=compress)
+        save_map(path, self.state, self.config, self.n_scans, compress=compress)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
@@ -412,7 +478,8 @@ class IMacMap:
         if is_store(path):
             store = ZarrStore(path)
             m = cls(store.config)
-            del m._state
+            for name in _LAZY:  # read on first use (__getattr__)
+                del m.__dict__[name]
             m._store = store
             m.n_scans = store.n_scans
             m.last_time = store.last_time
