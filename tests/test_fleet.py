@@ -223,9 +223,9 @@ def test_damaged_store_is_a_one_line_error(tmp_path, capsys):
     assert "bad.zarr" in err and "Traceback" not in err
 
 
-def test_real_log_tiles_equal_one_machine(shared_data, tmp_path):
+def test_real_log_tiles_equal_one_machine(laser_data, tmp_path):
     """The first 200 scans of FR079, in 48-cell tiles (2.4 m at 5 cm) with effective events."""
-    src = shared_data / "fr079_corrected.log.gz"
+    src = laser_data / "fr079_corrected.log.gz"
     part = tmp_path / "fr079_head.log"
     with gzip.open(src, "rt") as fh, part.open("w") as out:
         n = 0
@@ -281,8 +281,9 @@ def test_dask_scheduler_address_and_update(logs, tmp_path):
 
 def test_cli_refuses_bad_combinations(logs, tmp_path, capsys):
     whole, _, _ = logs
-    assert main(["build", str(whole), "-o", str(tmp_path / "m.npz"), "--engine", "dask"]) == 1
-    assert main(["build", str(whole), "-o", str(tmp_path / "m.zarr"), "--workers", "2"]) == 1
+    # usage errors exit 2, a missing store 1 (the CLI's codes)
+    assert main(["build", str(whole), "-o", str(tmp_path / "m.npz"), "--engine", "dask"]) == 2
+    assert main(["build", str(whole), "-o", str(tmp_path / "m.zarr"), "--workers", "2"]) == 2
     assert main(["build", str(whole), "--update", str(tmp_path / "none.zarr")]) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and "Zarr store" in err and "none.zarr" in err
