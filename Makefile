@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: all setup test demo bench lint clean
+.PHONY: all setup test demo bench lint clean browser
 
 all: test
 
@@ -16,8 +16,17 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -n 2 -q
+
+# the viewer's browser tests drive Debian's chromium (never a downloaded browser): installed
+# with apt-get when missing and run as root (CI); otherwise those tests skip and say why
+browser:
+	@if [ ! -x /usr/bin/chromium ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	  else echo "make: /usr/bin/chromium is missing and this is not root: the browser tests will skip"; fi; \
+	fi
 
 demo: $(STAMP)
 	$(BIN)/imac demo -o demo_output

@@ -572,6 +572,41 @@ def evaluate(
                 fh.write(result.to_json())
 
 
+# ----------------------------------------------------------------------------------- view
+@app.command("view")
+def view(map_path: Path = typer.Argument(..., help="map file (.npz)"),
+         html_out: Optional[Path] = typer.Option(None, "--html",  # noqa: UP045
+                                                 help="write the page to this file and exit "
+                                                 "(no server, no browser)"),
+         port: int = typer.Option(0, "--port", min=0, max=65535,
+                                  help="port on 127.0.0.1 (0: a free one)"),
+         no_browser: bool = typer.Option(False, "--no-browser",
+                                         help="serve without opening a browser")) -> None:
+    """Look at a map in the browser: every layer, pan and zoom, a cell inspector.
+
+    One self-contained HTML page (it loads nothing from the network), served on
+    127.0.0.1 until Ctrl-C and opened in the default browser, or written with --html.
+
+    Examples:
+
+      imac view fr079.npz
+
+      imac view fr079.npz --html fr079.html
+    """
+    with _known_errors():
+        from .viewer import serve_viewer, viewer_html, write_viewer
+
+        m = _load(map_path)
+        if html_out is not None:
+            path = write_viewer(m, html_out, title=map_path.name)
+            typer.echo(f"viewer page ({path.stat().st_size / 1e6:.1f} MB) -> {path}")
+            return
+        page = viewer_html(m, title=map_path.name)
+        serve_viewer(page, port=port, open_browser=not no_browser,
+                     ready=lambda url: typer.echo(f"serving {map_path} on {url} "
+                                                  "(Ctrl-C to stop)", err=True))
+
+
 # ----------------------------------------------------------------------------------- demo
 @app.command("demo")
 def demo(output: Path = typer.Option(Path("demo_output"), "-o", "--output",

@@ -383,7 +383,8 @@ class IMacMap:
         if match:
             n = int(match.group(1))
             steps = 2.0**n if cfg.activity_power_of_two else float(n)
-            return masked(queries.activity(le, lx, steps))
+            # below the evidence gate the rates are still the prior: unknown, not "active"
+            return masked(queries.activity(le, lx, steps), gated)
         raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
 
     def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:

@@ -429,8 +429,9 @@ def fig8_activity(m: IMacMap, horizons: Sequence[int] = (8, 16, 32), *,
     cb = fig.colorbar(im, ax=list(axes), shrink=0.9,
                       label="activity (1 keeps state, 0.5 converged, 0 alternates)")
     cb.set_ticks([0.0, 0.25, 0.5, 0.75, 1.0])
+    gate = m.config.min_observations
     _figure_legend(fig, [Patch(facecolor=_ACTIVITY_BAD, edgecolor="0.4",
-                                  label="never observed")])
+                               label=f"fewer than {gate} observations (rates are the prior)")])
     fig.suptitle(f"Fig. 8: timescale activity after {m.n_scans} scans")
     return fig
 
