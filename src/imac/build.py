@@ -34,14 +34,19 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
               progress: Callable[[int], None] | None = None,
               echo: Callable[[str], None] | None = None,
               warn: Callable[[str], None] | None = None, checkpoint: Path | None = None,
-              checkpoint_every: int = 0, resume: Path | None = None) -> IMacMap:
+              checkpoint_every: int = 0, resume: Path | None = None,
+              observer: Callable[[IMacMap, Any, Any], None] | None = None,
+              observe_every: int = 0) -> IMacMap:
     """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
 
     With ``checkpoint``, the whole state is saved there every ``checkpoint_every`` scans and
     on Ctrl-C (then :class:`Interrupted` is raised); ``resume`` continues from such a file and
     gives the byte-identical map of an uninterrupted build. ``progress`` is called with the
     scan count after every batch; ``echo`` receives the summary lines and ``warn`` (default:
-    ``echo``) the readers' warnings.
+    ``echo``) the readers' warnings. ``observer(map, poses, batch)`` is called every
+    ``observe_every`` scans (and after the last one) with the live map, the ``(K, 3)`` poses
+    integrated since its previous call and the packed batch that ends with the latest scan
+    (``imac build --rerun``, :mod:`imac.live`).
     """
     import signal
     import threading
@@ -78,6 +83,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
         old_handler = signal.signal(signal.SIGINT, lambda *_: stop.set())
     last_ckpt = m.n_scans
     seen = 0
+    since: list[Any] = []  # poses integrated since the observer's last call
+    piece = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -94,9 +101,17 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                 marks = sorted({*pending, *(
                     range((n0 // checkpoint_every + 1) * checkpoint_every,
                           n0 + part.n_scans + 1, checkpoint_every)
-                    if checkpoint is not None and checkpoint_every > 0 else ())})
+                    if checkpoint is not None and checkpoint_every > 0 else ()), *(
+                    range((n0 // observe_every + 1) * observe_every,
+                          n0 + part.n_scans + 1, observe_every)
+                    if observer is not None and observe_every > 0 else ())})
                 for piece in _split_at(part, n0, marks):
                     m.integrate_arrays(*piece.arrays())
+                    if observer is not None:
+                        since.append(piece.poses)
+                        if observe_every > 0 and m.n_scans % observe_every == 0:
+                            observer(m, _stacked(since), piece)
+                            since.clear()
                     if pending and m.n_scans >= pending[0]:
                         snap = output.with_name(f"{output.stem}_scan{pending.pop(0)}.npz")
                         (m.cropped() if crop else m).save(snap)
@@ -127,6 +142,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
         finally:
             if old_handler is not None:
                 signal.signal(signal.SIGINT, old_handler)
+        if observer is not None and since:
+            observer(m, _stacked(since), piece)
         for w in caught:
             warn(f"imac: warning: {w.message}")
     if m.n_scans == 0:
@@ -183,6 +200,12 @@ def _split_at(batch: Any, done: int, marks: Sequence[int]) -> list[Any]:
                            batch.range_max[lo:hi], batch.times[lo:hi]))
         lo = hi
     return parts
+
+
+def _stacked(poses: Sequence[Any]) -> Any:
+    import numpy as np
+
+    return np.concatenate(poses) if len(poses) > 1 else poses[0]
 
 
 def _source_stats(source: Any) -> dict[str, Any]:

@@ -340,6 +340,13 @@ def _build_command(
     resume: Optional[Path] = typer.Option(None, "--resume",  # noqa: UP045
                                           help="continue a build from its checkpoint (same "
                                           "inputs and options)"),
+    rerun: bool = typer.Option(False, "--rerun", help="stream the layers, pose and scan to "
+                               "a Rerun viewer while building (needs rerun-sdk)"),
+    rerun_save: Optional[Path] = typer.Option(None, "--rerun-save",  # noqa: UP045
+                                              help="write that stream to FILE.rrd (alone: "
+                                              "no viewer is started)"),
+    rerun_every: int = typer.Option(1000, "--rerun-every", min=1,
+                                    help="scans between two logs of the layers"),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="no summary"),
     **cfg: Any,
 ) -> None:
@@ -356,6 +363,8 @@ def _build_command(
       imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz   # Ctrl-C, then:
 
       imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz --resume long.ckpt.npz
+
+      imac build fr079_corrected.log.gz -o fr079.npz --rerun --rerun-save fr079.rrd
     """
     with _known_errors():
         overrides = {k[len("cfg_"):]: v for k, v in cfg.items()}
@@ -377,20 +386,37 @@ def _build_command(
         def stderr(s: str) -> None:
             typer.echo(s, err=True)
 
+        live = _live_stream(rerun, rerun_save)
         bar = _Progress(_progress_enabled(), sum(int(i["size"]) for i in input_identity(logs)))
         try:
             m = build_map(logs, output, config, reader_options=opts, fmt=fmt,
                           snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
                           echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
-                          checkpoint_every=checkpoint_every, resume=resume)
+                          checkpoint_every=checkpoint_every, resume=resume,
+                          observer=live, observe_every=rerun_every)
         finally:
             bar.close()
+            if live is not None:
+                live.close()
+                if rerun_save is not None and not quiet:
+                    stderr(f"rerun recording ({live.logs} logs) -> {rerun_save}")
         cfg_path = output.with_suffix(".config.json")
         from .mapfile import atomic_write
 
         with atomic_write(cfg_path, "w") as fh:
             json.dump(m.config.to_dict(), fh, indent=2, sort_keys=True)
             fh.write("\n")
+
+
+def _live_stream(rerun: bool, save: Path | None) -> Any:
+    """The Rerun stream of ``--rerun`` / ``--rerun-save`` (None without either)."""
+    if not rerun and save is None:
+        return None
+    if save is not None and save.suffix != ".rrd":
+        raise CliError(f"--rerun-save {save} must end in .rrd")
+    from .live import RerunStream
+
+    return RerunStream(save=save, spawn=rerun)
 
 
 _build_command.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
