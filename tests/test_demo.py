@@ -22,3 +22,6 @@ def test_demo_short_run(tmp_path: Path) -> None:
     assert (out / "ros" / "layers_bag").is_dir()
     assert (out / "evaluation.json").stat().st_size > 100
     assert "static F1" in report
+    assert "](viewer.html)" in report
+    page = (out / "viewer.html").read_text()
+    assert 'id="imac-meta"' in page and "static_map" in page

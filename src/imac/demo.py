@@ -68,10 +68,14 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     figs = write_figures(m, output / "figures", snapshots=snaps,
                          snapshot_labels=[f"after {s.n_scans:,} scans" for s in snaps],
                          without_recency=norec)
+    from .viewer import write_viewer
+
+    viewer = write_viewer(m, output / "viewer.html", title="imac demo map")
+    echo(f"      viewer page -> {viewer} (open it in a browser: imac view works offline)")
     echo("[6/6] writing the report")
     report = output / "report.md"
     text = _report(m, norec, result, result_norec, figs, exported, output,
-                   time.perf_counter() - t0, n, seed)
+                   time.perf_counter() - t0, n, seed, viewer)
     with atomic_write(report, "w") as fh:
         fh.write(text)
     echo(f"done in {time.perf_counter() - t0:.0f} s")
@@ -79,7 +83,7 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
 
 
 def _report(m, norec, result, result_norec, figs, exported, output: Path, seconds: float,
-            n: int, seed: int) -> str:  # type: ignore[no-untyped-def]
+            n: int, seed: int, viewer: Path) -> str:  # type: ignore[no-untyped-def]
     s = m.summary()
     rel = lambda p: Path(p).relative_to(output).as_posix()  # noqa: E731
     lines = [
@@ -97,6 +101,11 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
         f"Map: {s['width']} x {s['height']} cells at {s['resolution']} m, "
         f"{s['observed_cells']:,} observed, {s['gated_cells']:,} with at least "
         f"{s['min_observations']} observations.",
+        "",
+        f"**Look at the map**: [`{rel(viewer)}`]({rel(viewer)}), one self-contained page "
+        "(open it in a browser, offline): every layer by name with its legend, pan and zoom",
+        "to single cells, and a cell inspector (counts, rates, class, stationary probability,",
+        "mixing time, predicted occupancy). `imac view maps/demo.npz` serves the same page.",
         "",
         "## Evaluation (recency weighting on, the default)",
         "",
