@@ -31,9 +31,10 @@ browser:
 demo: $(STAMP)
 	$(BIN)/imac demo -o demo_output
 
-bench: $(STAMP)
+bench: $(STAMP) browser
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/viewer_load.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -37,9 +37,11 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
             layer_name=names[0], units=units)]
     if fmt == "png":
         from . import write_png_map_layer
+        from .legend import write_png_legend
 
         path = output if output.suffix == ".png" else output.with_suffix(".png")
-        return [Path(write_png_map_layer(m, names[0], str(path), scale=scale))]
+        png = Path(write_png_map_layer(m, names[0], str(path), scale=scale))
+        return [png, write_png_legend(m, names[0], png)]
     if fmt == "bag":
         from . import write_map_bag
 

@@ -48,6 +48,8 @@ UNKNOWN_GREY_CMAP = (110, 160, 220)
 UNKNOWN_COLOUR_CMAP = (255, 255, 255)
 """Unknown cells on colour-map renders (white: not on viridis / magma)."""
 TRINARY_COLOURS = {100: (0, 0, 0), 0: (255, 255, 255), -1: (160, 160, 160)}
+COST_CMAP = "magma_r"
+"""Dynamics cost 0..100: 0 (static) near white, 100 black, as nav2 draws cost; unknown blue."""
 
 
 def write_npy_layer(array: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolution: float,
@@ -154,8 +156,9 @@ def render_layer(array: npt.ArrayLike, *, kind: Kind = "auto", cmap: str | None 
     Kinds: ``rate`` (per scan, log10 colour scale ``vmin..vmax``, default 1e-4..1, viridis),
     ``count`` (log scale 1..max), ``probability`` (0..1, grey by default, or viridis),
     ``classes`` (codes 0..6, :data:`imac.classes.CLASS_COLORS`), ``trinary`` (0 white,
-    100 black, -1 grey), ``cost`` (0..100, -1 unknown, magma). Unknown cells (NaN, -1) get
-    ``unknown_colour`` (default: light blue on grey renders, white on colour maps).
+    100 black, -1 grey), ``cost`` (0..100 on reversed magma: 0 near white, 100 black; -1
+    unknown light blue). Unknown cells (NaN, -1) get ``unknown_colour`` (default: light
+    blue on grey and cost renders, white on the other colour maps).
     """
     a = np.asarray(array)
     if a.ndim != 2:
@@ -181,7 +184,9 @@ def render_layer(array: npt.ArrayLike, *, kind: Kind = "auto", cmap: str | None 
     if k == "cost":
         known = f >= 0
         t = np.clip(f / 100.0, 0.0, 1.0)
-        name = cmap or "magma"
+        name = cmap or COST_CMAP
+        if unknown_colour is None:  # magma runs from black to near white: blue stands apart
+            unknown_colour = UNKNOWN_GREY_CMAP
     elif k == "rate":
         known = np.isfinite(f)
         lo = 1e-4 if vmin is None else vmin

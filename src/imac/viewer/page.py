@@ -147,9 +147,10 @@ def _encode(name: str, a: np.ndarray, gate: int) -> tuple[np.ndarray, dict[str, 
     if kind == "cost":
         known = f >= 0
         t = f / 100.0
-        cmap, lo, hi, log, unit = "magma", 0.0, 100.0, False, "cost 0..100"
+        cmap, lo, hi, log = "magma_r", 0.0, 100.0, False
+        unit = "cost 0..100: state changes per scan, 1e-4..1e-1 on a log scale"
         unknown_text = below_gate
-        colour_unknown = _UNKNOWN_ON_GREY  # magma runs through greys: blue stands apart
+        colour_unknown = _UNKNOWN_ON_GREY  # magma runs from black to near white: blue apart
     elif kind == "rate":
         known = np.isfinite(f)
         lo, hi = 1e-4, 1.0
@@ -189,7 +190,8 @@ def _encode(name: str, a: np.ndarray, gate: int) -> tuple[np.ndarray, dict[str, 
 
 def _blob(a: np.ndarray) -> str:
     data = np.ascontiguousarray(a).tobytes()
-    return base64.b64encode(gzip.compress(data, compresslevel=6, mtime=0)).decode("ascii")
+    packed = gzip.compress(data, compresslevel=1, mtime=0)  # 4x faster than 6, ~15 % larger
+    return base64.b64encode(packed).decode("ascii")
 
 
 def viewer_html(m: IMacMap, *, title: str | None = None,
