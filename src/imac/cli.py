@@ -531,11 +531,20 @@ def figures(
     """
     with _known_errors():
         from .plotting import write_figures
+        from .snapshots import same_scans_mismatch, snapshot_mismatch
 
         m = _load(map_path)
         snaps = [_load(p) for p in snapshot] + [m] if snapshot else None
+        for path, snap in zip(snapshot, snaps or []):
+            why = snapshot_mismatch(m, snap)
+            if why:
+                raise ImacError(f"{path}: not an earlier snapshot of {map_path}: {why}")
         labels = ([f"after {s.n_scans:,} scans" for s in snaps] if snaps else None)
         norec = _load(without_recency) if without_recency else None
+        why = same_scans_mismatch(m, norec) if norec is not None else None
+        if why:
+            raise ImacError(f"{without_recency}: not the scans of {map_path} without recency: "
+                            f"{why}")
         out = write_figures(m, output, snapshots=snaps, snapshot_labels=labels,
                             without_recency=norec, dpi=dpi)
         for p in out.values():
