@@ -71,16 +71,27 @@ def viewer_layers(m: IMacMap) -> list[str]:
     return first + [n for n in names if n not in first]
 
 
-def _kind(name: str, a: np.ndarray) -> str:
-    from ..export.layers import layer_kind
+def _spec(name: str) -> Any:
+    """The registry's entry of a layer (:data:`imac.layers.LAYERS`), None if it has none."""
+    try:
+        from ..layers import layer_spec
+    except ImportError:  # pragma: no cover - a map package without the registry
+        return None
+    try:
+        return layer_spec(name)
+    except Exception:  # a layer the map computes that the registry does not list
+        return None
 
+
+def _kind(name: str, a: np.ndarray) -> str:
     if a.dtype == np.bool_:
         return "boolean"
     if name == "last_state":
         return "last_state"
     if name.startswith("activity_"):
         return "activity"
-    k = layer_kind(name)
+    spec = _spec(name)
+    k = spec.kind if spec is not None else "probability"
     if k == "probability" and not np.issubdtype(a.dtype, np.floating):
         from ..export.layers import _auto_kind
 
@@ -219,6 +230,9 @@ def viewer_html(m: IMacMap, *, title: str | None = None,
         idx, desc = _encode(name, a, gate)
         desc["palette"] = base64.b64encode(
             bytes(v for c in desc["palette"] for v in c)).decode("ascii")
+        spec = _spec(name)
+        if spec is not None:
+            desc["description"] = f"{spec.description} [{spec.unit}]"
         layer_meta.append({"name": name, "blob": add(idx[::-1]), **desc})
     st = m.state
     counter = st.alpha_entry.dtype.name

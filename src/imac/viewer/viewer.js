@@ -316,6 +316,7 @@
     inp.addEventListener("change", () => setLayer(l.name));
     lab.appendChild(inp); lab.appendChild(document.createTextNode(" " + l.name));
     lab.dataset.layer = l.name;
+    if (l.description) lab.title = l.description;
     list.appendChild(lab);
   }
   async function loadCells() {
