@@ -136,3 +136,24 @@ def test_cli_view_html(tmp_path, room_map, capsys):
     assert main(["view", str(tmp_path / "missing.npz"), "--html", str(out)]) == 1
     assert "missing.npz" in capsys.readouterr().err
     assert main(["view", str(tmp_path / "m.npz"), "--port", "70000"]) == 2
+
+
+def test_cli_view_serves_until_ctrl_c(tmp_path, room_map):
+    import signal
+    import subprocess
+    import sys
+
+    room_map.save(tmp_path / "m.npz")
+    p = subprocess.Popen([sys.executable, "-c", "import sys; from imac.cli import main; "
+                          "sys.exit(main(sys.argv[1:]))", "view", str(tmp_path / "m.npz"),
+                          "--no-browser"], stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stderr.readline()
+        url = re.search(r"http://127\.0\.0\.1:\d+/", line).group(0)
+        with urllib.request.urlopen(url, timeout=10) as r:
+            assert _meta(r.read().decode())["height"] == room_map.shape[0]
+        p.send_signal(signal.SIGINT)
+        assert p.wait(20) == 130
+    finally:
+        if p.poll() is None:
+            p.kill()
