@@ -8,6 +8,8 @@ __all__ = [
     "InputError",
     "MapFileError",
     "MapSizeError",
+    "OutputError",
+    "ScanError",
     "UnknownLayerError",
 ]
 
@@ -30,6 +32,15 @@ class MapFileError(ImacError):
 
 class MapSizeError(ImacError):
     """A scan asked the map to grow beyond the configured cell budget."""
+
+
+class OutputError(ImacError):
+    """An output path cannot be used: it is an input or another output of the same command,
+    an existing file or folder the tool did not write, or a location that is not writable."""
+
+
+class ScanError(ImacError, ValueError):
+    """A scan or packed batch given to the Python API is malformed (types, shapes, values)."""
 
 
 class UnknownLayerError(ImacError, KeyError):
