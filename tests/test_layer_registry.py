@@ -103,7 +103,8 @@ def test_unknown_layer_names_are_refused(bad: str) -> None:
 
 
 def test_parametric_layer_takes_its_number() -> None:
-    m = IMacMap(MapConfig(resolution=0.1))
+    # an evidence gate the 24 scans pass (activity is NaN below it)
+    m = IMacMap(MapConfig(resolution=0.1, min_observations=10))
     # a cell that changes state: hit at 1 m, then passed on the way to 2 m, and so on
     m.integrate_many(beam_scans([1.0, 1.0, 1.0, 2.0, 2.0, 2.0] * 4, res=0.1))
     r, c = m.row_col(1.05, 0.05)

@@ -129,7 +129,8 @@ def _occupancy(m: IMacMap, n: int) -> np.ndarray:
 
 def _activity(m: IMacMap, n: int) -> np.ndarray:
     steps = 2.0**n if m.config.activity_power_of_two else float(n)
-    return _masked(queries.activity(*m.rates(), steps), _seen(m))
+    # below the evidence gate the rates are still the prior: unknown, not "active"
+    return _masked(queries.activity(*m.rates(), steps), _gated(m))
 
 
 def _dynamics_cost(m: IMacMap, n: int) -> np.ndarray:
@@ -180,7 +181,7 @@ LAYERS: tuple[Layer, ...] = (
           "5 semi-static occupied (door-like), 6 sensor noise", _classes),
     Layer("activity_<N>", "float64", _P, "probability", None, None,
           "P(the cell changes state within N scans) (2^N with activity_power_of_two); NaN "
-          "unobserved", _activity),
+          "below the evidence gate (min_observations)", _activity),
     Layer("observations", "uint32", "count", "count", None, None,
           "observations per cell (recency does not shrink it)",
           lambda m, n: m.state.observations.copy()),
