@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING, Any
 
 from .config import MapConfig
 from .errors import ConfigError, ImacError, MapSizeError, OutputError
-from .zarrstore import commit_store, is_store, save_store
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -145,6 +144,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
         register_temp(tmp)
         staged.append((tmp, target))
         return tmp
+
+    from .zarrstore import commit_store, is_store, save_store
 
     def save_staged(mm: IMacMap, target: Path) -> None:
         try:
