@@ -11,8 +11,17 @@ from imac.config import ROBUST
 def test_defaults_and_paper() -> None:
     p = MapConfig.paper()
     assert (p.resolution, p.max_range, p.n_limit, p.eta) == (0.05, 15.0, 10000.0, 2000 / 2001)
-    assert p.recency and not p.effective_events and p.static_threshold == 0.6
+    assert p.recency and p.static_threshold == 0.6
+    # the paper's implementation: effective events within two resolutions, sigma 0.1 m, on
+    # every event; forgetting on every update, as the defaults and robust
+    assert p.effective_events and not p.effective_exits_only
+    assert (p.effective_radius, p.effective_sigma) == (2, 0.1)
     assert MapConfig.preset("paper") == p
+    for preset in (MapConfig(), p, MapConfig.robust()):
+        assert preset.forgetting == "every_update"
+    # field for field MapConfig() but for the effective events
+    diff = {k for k, v in p.to_dict().items() if MapConfig().to_dict()[k] != v}
+    assert diff == {"effective_events", "effective_exits_only"}
     c = MapConfig(resolution=0.05, max_range=15.0, recency=False, n_limit=10000.0,
                   eta=2000 / 2001, effective_events=False)
     assert not c.recency

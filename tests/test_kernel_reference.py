@@ -17,14 +17,19 @@ from imac.reference import ReferenceMap, reference_beam_cells
 
 CONFIGS = {
     "basic": dict(recency=False),
-    "recency_at_limit": dict(recency=True, n_limit=6.0, eta=0.9),
+    "recency_at_limit": dict(recency=True, n_limit=6.0, eta=0.9, forgetting="at_limit"),
     "recency_every_update": dict(recency=True, n_limit=6.0, eta=0.9, forgetting="every_update"),
     "effective": dict(recency=False, effective_events=True),
     "effective_exits_only": dict(recency=False, effective_events=True,
                                  effective_exits_only=True),
     "effective_recency": dict(recency=True, n_limit=5.0, eta=0.8, effective_events=True,
                               effective_sigma=0.07),
+    "effective_recency_at_limit": dict(recency=True, n_limit=5.0, eta=0.8,
+                                       effective_events=True, effective_sigma=0.07,
+                                       forgetting="at_limit"),
     "float64": dict(recency=True, n_limit=4.0, eta=0.95, count_dtype="float64"),
+    "float64_at_limit": dict(recency=True, n_limit=4.0, eta=0.95, count_dtype="float64",
+                             forgetting="at_limit"),
 }
 
 
@@ -68,6 +73,24 @@ def test_kernel_matches_reference(name: str, seed: int) -> None:
         m.integrate_many(scans[a:b])
     ref.integrate_many(scans)
     assert m.n_scans == len(scans)
+    assert_same(m, ref)
+
+
+@pytest.mark.parametrize("forgetting", ["every_update", "at_limit"])
+def test_paper_preset_matches_reference(forgetting: str) -> None:
+    """MapConfig.paper() (effective events on every event, recency) equals the reference bit
+    for bit, with both forgetting readings; n_limit lowered so that the limit is reached."""
+    rng = np.random.default_rng(11)
+    cfg = MapConfig.paper(resolution=0.1, max_range=4.0, n_limit=8.0, forgetting=forgetting)
+    scans = random_scans(rng, 25, 40, res=0.1)
+    scans += [Scan(time=100.0 + k, pose=(0.5, 0.5, 0.0), angles=np.linspace(-3, 3, 30),
+                   ranges=np.where(np.arange(30) % (2 + k % 3) == 0, 1.0, 1.7))
+              for k in range(40)]
+    m = IMacMap(cfg)
+    ref = ReferenceMap(cfg)
+    m.integrate_many(scans[:9])
+    m.integrate_many(scans[9:])
+    ref.integrate_many(scans)
     assert_same(m, ref)
 
 
@@ -403,7 +426,7 @@ def test_deferred_free_observations_match_reference(name: str) -> None:
     and flushes before events, at the limit and at the end) give the reference's counters."""
     long = {
         "basic": dict(recency=False),
-        "recency_long": dict(recency=True, n_limit=60.0, eta=0.9),
+        "recency_long": dict(recency=True, n_limit=60.0, eta=0.9, forgetting="at_limit"),
         "recency_every_update_long": dict(recency=True, n_limit=60.0, eta=0.9,
                                           forgetting="every_update"),
         "float64_long": dict(recency=True, n_limit=150.0, eta=0.97, count_dtype="float64"),

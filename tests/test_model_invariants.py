@@ -90,7 +90,8 @@ def test_observation_count_not_shrunk_by_recency() -> None:
 
 def test_forgetting_at_limit_only_after_limit() -> None:
     seq = [True] * 3 + [False] * 5
-    cfg = MapConfig(resolution=0.1, max_range=2.0, recency=True, n_limit=100.0, eta=0.5)
+    cfg = MapConfig(resolution=0.1, max_range=2.0, recency=True, n_limit=100.0, eta=0.5,
+                    forgetting="at_limit")
     m = IMacMap(cfg)
     m.integrate_many(single_cell_scans(seq))
     _, _, ax, bx = cell_counts(m)

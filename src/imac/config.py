@@ -2,7 +2,8 @@
 
 Every field is flat (so that the CLI can offer each one as a flag) and has a unit in its
 docstring. ``MapConfig()`` is the public contract's basic model (no effective events);
-``MapConfig.paper()`` gives the values of Saarinen et al. (IROS 2012);
+``MapConfig.paper()`` is what Saarinen et al. (IROS 2012) ran (their values, recency forgetting
+on every update and effective events on every event);
 ``MapConfig.preset("robust")`` adds exits-only effective events and the class thresholds
 calibrated for them, the setting measured to help on simulated ground truth and on real logs
 (docs/EVALUATION.md), and is what ``imac build`` and ``imac demo`` use unless told otherwise.
@@ -37,10 +38,15 @@ class MapConfig:
         recency: enable recency weighting.
         n_limit: observation limit of the active state's pair.
         eta: forgetting factor of the inactive pair (closer to 1 forgets slower).
-        forgetting: when the inactive pair forgets. ``"at_limit"`` (default, the SPEC's
-            reading): only on updates where the active pair hit ``n_limit``.
-            ``"every_update"``: on every update of the active pair (the other reading of the
-            paper's text, "limit the active state, forget the inactive one").
+        forgetting: when the inactive pair forgets. ``"every_update"`` (default, SPEC 4): on
+            every update of the active pair, as the paper's text puts no condition on it
+            ("limit the active state, forget the inactive one") and as the authors' code does
+            (``performRecencyFiltering`` in perception_oru's ``EventCounterData.hpp``).
+            ``"at_limit"``: only on updates where the active pair hit ``n_limit`` (a reading
+            of the text's layout under which recency does nothing until one state of a cell
+            was seen 10,000 times). One difference from the authors' code: on a change of
+            state they forget the pair of the state left, this project the other one (SPEC
+            4's "inactive" is the pair not being updated).
 
     Effective events (SPEC 5):
         effective_events: weight an event by ``1 - exp(-d^2 / sigma^2)`` where ``d`` is the
@@ -94,7 +100,8 @@ class MapConfig:
     recency: bool = True
     n_limit: float = 10000.0
     eta: float = 2000.0 / 2001.0
-    forgetting: Forgetting = "at_limit"
+    # SPEC 4: the paper and the authors' code forget on every update ("at_limit" the option)
+    forgetting: Forgetting = "every_update"
     # off: the public contract's default (the basic model of SPEC 3). Exits-only effective
     # events were measured to help, with and without pose noise (docs/EVALUATION.md): they are
     # the "robust" preset, which the CLI uses by default
@@ -185,14 +192,31 @@ class MapConfig:
 
     @classmethod
     def paper(cls, **overrides: Any) -> MapConfig:
-        """The values of the paper: 15 m range, recency with N_limit 10000, eta 2000/2001."""
+        """What the paper (Saarinen et al., IROS 2012) ran: 5 cm cells, 15 m range, recency with
+        N_limit 10000 and eta 2000/2001 forgetting on every update, and effective events
+        "within threshold of two times the grid resolution and sigma = 0.1 m" on every event
+        (entries and exits).
+
+        It differs from :class:`MapConfig` () in ``effective_events=True`` and
+        ``effective_exits_only=False`` only; the class thresholds are the defaults' (the
+        paper gives none: its Table I is qualitative). The weight is SPEC 5's reading
+        ``w = 1 - exp(-d^2 / sigma^2)``, a repair of the printed ``exp(-d^2 / sigma^2)``:
+        read literally, the printed formula weighs an event most when a cell in the state
+        being left is nearest (a border that shifted by one cell would count almost fully)
+        and zero when none is near (a real change would never count), the opposite of what
+        the paper says effective events are for. Measured: weighting entries too pulls a
+        flickering wall face's static occupancy towards 0.5, so this preset's static map is
+        much sparser than ``robust``'s (docs/EVALUATION.md).
+        """
         base: dict[str, Any] = {
             "resolution": 0.05,
             "max_range": 15.0,
             "recency": True,
             "n_limit": 10000.0,
             "eta": 2000.0 / 2001.0,
-            "effective_events": False,
+            "forgetting": "every_update",
+            "effective_events": True,
+            "effective_exits_only": False,
             "effective_sigma": 0.1,
             "effective_radius": 2,
             "min_observations": 100,
