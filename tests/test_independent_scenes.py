@@ -351,10 +351,17 @@ def test_door_rates(config):
     leaf = face(m, DOOR_POSE, walls, LEAF)
     assert leaf.sum() >= 15
     le, lx = m.layer("lambda_entry")[leaf], m.layer("lambda_exit")[leaf]
-    assert 0.3 < np.median(le) < 0.4  # measured 0.336 (edge cells up to 0.62)
-    assert np.all(le > 0.3)
     assert np.all(lx < 0.15)  # measured 0.028-0.096
-    assert (m.layer("static_map")[leaf] == 100).all()
+    if config == "paper":
+        # effective events on every event (the paper's implementation): an entry beside a
+        # cell this scan saw free weighs 1 - exp(-d^2 / sigma^2) <= 0.63, so lambda_entry is
+        # discounted (measured median 0.175) and the leaf leaves the static map
+        assert 0.1 < np.median(le) < 0.3
+        assert (m.layer("static_map")[leaf] == 100).mean() < 0.5
+    else:
+        assert 0.3 < np.median(le) < 0.4  # measured 0.336 (edge cells up to 0.62)
+        assert np.all(le > 0.3)
+        assert (m.layer("static_map")[leaf] == 100).all()
     # a flickering surface as much as a door (imac.sim.archetypes leaves it out): measured
     # class 2 (static occupied) on every leaf face cell with robust, 14 of 18 door-like (5)
     # and 4 static occupied with MapConfig() / paper; assert only that it is not a mover
@@ -383,9 +390,17 @@ def test_flicker_fence_rates_and_static_map(config):
     cells = face(m, FENCE_POSE, walls, FENCE)
     assert cells.sum() >= 70
     le, lx = m.layer("lambda_entry")[cells], m.layer("lambda_exit")[cells]
-    assert np.all((le > 0.4) & (le < 0.6) & (lx > 0.4) & (lx < 0.6))
+    assert np.all((lx > 0.4) & (lx < 0.6))
     assert (m.layer("static_map")[cells] == 0).all()
-    assert classes_of(m, cells)[NOISE] / cells.sum() >= 0.9
+    if config == "paper":
+        # effective events on every event: the fence appears with its free front cells one
+        # cell away in the same scan, so each entry weighs 1 - exp(-0.05^2 / 0.1^2) = 0.221
+        # and lambda_entry is 0.5 * 0.221 = 0.11: Table I's "entry low, exit high", dynamic
+        assert np.all((le > 0.09) & (le < 0.13))
+        assert classes_of(m, cells)[DYNAMIC] / cells.sum() >= 0.9
+    else:
+        assert np.all((le > 0.4) & (le < 0.6))
+        assert classes_of(m, cells)[NOISE] / cells.sum() >= 0.9
 
 
 def _aligned(maps, name):
