@@ -134,6 +134,8 @@ _CONFIG_HELP = {
     "eta": "recency: forgetting factor of the inactive state",
     "forgetting": "recency: inactive pair forgets 'at_limit' or 'every_update'",
     "effective_events": "weight events by distance to same-state cells (pose noise)",
+    "flicker_occupancy": "static_map: also occupied if le/(le+lx) >= this and ... (1: off)",
+    "flicker_exit": "... lambda_exit >= this: a wall face flickering under pose noise [1/scan]",
     "effective_sigma": "effective events: sigma [m]",
     "effective_radius": "effective events: search radius [cells]",
     "effective_exits_only": "effective events weigh exits only (off: SPEC 5, every event)",

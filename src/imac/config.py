@@ -68,6 +68,14 @@ class MapConfig:
             for ``occupancy`` and ``classes``, and a state seen fewer times is "not revealed".
         static_threshold: ``static_occupancy`` at or above this is occupied (100) in
             ``static_map``, below it free (0); never-observed cells are unknown (-1).
+        flicker_occupancy, flicker_exit: the flicker rule of ``static_map`` (a wall face
+            under pose and range noise, :func:`imac.queries.flicker_occupied`): a cell whose
+            stationary occupancy ``le / (le + lx)`` is at or above ``flicker_occupancy`` (0..1)
+            and whose ``lambda_exit`` is at or above ``flicker_exit`` (per scan) is occupied in
+            ``static_map`` too. ``flicker_occupancy = 1`` disables it (``MapConfig()`` and
+            ``paper()``: Eq. 11 alone); on in the ``robust`` preset (0.6 and 0.01), measured
+            on real corrected logs and simulated pose noise (docs/REAL_DATA.md,
+            docs/EVALUATION.md).
         last_state_prior: the current-occupancy prior, ``(0.2, 0.8)`` after an occupied
             observation for the default 0.8.
         activity_power_of_two: ``activity_N`` uses ``2**N`` steps (the authors' code) instead
@@ -111,6 +119,9 @@ class MapConfig:
     effective_exits_only: bool = True
     min_observations: int = 100
     static_threshold: float = 0.6
+    # the flicker rule of static_map: off here (the contract's Eq. 11), on in robust
+    flicker_occupancy: float = 1.0
+    flicker_exit: float = 0.01
     last_state_prior: float = 0.8
     activity_power_of_two: bool = False
     # calibrated on simulated truth (the overlap rule) for these defaults (no effective
@@ -173,6 +184,8 @@ class MapConfig:
              f"effective_radius must be 0..10 cells, got {self.effective_radius}")
         need(self.min_observations >= 0, "min_observations must be >= 0")
         need(0.5 <= self.static_threshold < 1, "static_threshold must be in [0.5, 1)")
+        need(0.5 <= self.flicker_occupancy <= 1, "flicker_occupancy must be in [0.5, 1]")
+        need(0 < self.flicker_exit <= 1, "flicker_exit must be in (0, 1]")
         need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
         for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied",
                      "door_occupancy"):
@@ -289,6 +302,10 @@ PRESETS = ("default", "basic", "paper", "robust")
 #: full pallet slots into doors; docs/EVALUATION.md, "Table I archetypes (session 4)")
 ROBUST: dict[str, Any] = {
     "effective_events": True,
+    # the flicker rule: wall faces that flicker under pose noise stay in static_map
+    # (docs/REAL_DATA.md: FR079 static F1 0.75 -> 0.98 at 0.1 m)
+    "flicker_occupancy": 0.6,
+    "flicker_exit": 0.01,
     "effective_exits_only": True,
     "entry_static_free": 0.0,
     "entry_high": 0.3,
@@ -302,7 +319,8 @@ _FIELD_TYPES: dict[str, type] = {
     "resolution": float, "max_range": float, "recency": bool, "n_limit": float, "eta": float,
     "forgetting": str, "effective_events": bool, "effective_sigma": float,
     "effective_radius": int, "effective_exits_only": bool,
-    "min_observations": int, "static_threshold": float,
+    "min_observations": int, "static_threshold": float, "flicker_occupancy": float,
+    "flicker_exit": float,
     "last_state_prior": float, "activity_power_of_two": bool,
     "entry_static_free": float, "entry_high": float, "exit_low": float,
     "exit_static_occupied": float, "min_events": float, "door_occupancy": float,

@@ -370,8 +370,10 @@ class IMacMap:
         if name == "static_occupancy":
             return masked(queries.static_occupancy(le, lx))
         if name == "static_map":
-            p = queries.static_occupancy(le, lx)
-            out = np.where(p >= cfg.static_threshold, 100, 0).astype(np.int8)
+            occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
+            if cfg.flicker_occupancy < 1.0:
+                occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
+            out = np.where(occ, 100, 0).astype(np.int8)
             out[~seen] = -1
             return out
         if name == "occupancy":

@@ -15,6 +15,7 @@ __all__ = [
     "activity",
     "current_occupancy",
     "distance_to_stationary",
+    "flicker_occupied",
     "log_odds_to_probability",
     "predict",
     "rates",
@@ -112,6 +113,24 @@ def steps_to_converge(le: npt.ArrayLike, lx: npt.ArrayLike, eps: float = 0.01) -
 def static_occupancy(le: npt.ArrayLike, lx: npt.ArrayLike) -> Array:
     """``P_static(occ) = [(0.5, 0.5) P]_occ = 0.5 (1 + le - lx)`` (Eq. 11)."""
     return 0.5 * (1.0 + _f(le) - _f(lx))
+
+
+def flicker_occupied(le: npt.ArrayLike, lx: npt.ArrayLike, occupancy: float,
+                     exit_rate: float) -> npt.NDArray[np.bool_]:
+    """Cells that are occupied most of the time and leave the occupied state fast: the
+    stationary occupancy ``le / (le + lx)`` is at or above ``occupancy`` (0..1) and
+    ``lx`` at or above ``exit_rate`` (per scan).
+
+    A wall face under pose and range noise: hit in most scans, observed free by a beam that
+    grazes it or ends a few centimetres short in others, so its chain flickers on the timescale
+    of scans. An object that stands and leaves (a pallet, a parked vehicle, a shut door) leaves
+    the occupied state slowly (``lx`` of 1e-4..4e-3 per scan), a coin-flip cell is occupied half
+    the time and a passer-by rarely; none of them pass both tests.
+    """
+    le, lx = _f(le), _f(lx)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        stationary = le / (le + lx)
+    return (stationary >= occupancy) & (lx >= exit_rate)
 
 
 def current_occupancy(last_state: npt.ArrayLike, le: npt.ArrayLike, lx: npt.ArrayLike,
