@@ -79,7 +79,7 @@ def main() -> None:
         poses = np.tile([SENSOR[0], SENSOR[1], 0.0], (step, 1))
         offsets = np.arange(step + 1, dtype=np.int64) * n
         angles = np.tile(ANGLES, step)
-        for name, m in maps.items():
+        for m in maps.values():
             m.integrate_arrays(poses, offsets, angles, ranges, np.zeros(step),
                                np.full(step, np.inf))
         t_axis.append(k0 + step)
@@ -106,9 +106,9 @@ def main() -> None:
     ax.axvspan(6000, 7500, color="tab:orange", alpha=0.1)
     ax.set_xlabel("scans")
     ax.set_ylabel("static occupancy of the pallet face (median)")
-    ax.set_ylim(0.4, 1.02)
+    ax.set_ylim(0.0, 1.02)
     ax.set_title("Recency (Fig. 7): a pallet that stands from scan 3,000 on becomes static")
-    ax.legend(fontsize=7, loc="center right")
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     args.out.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out / "fig7_pallet_series.png", dpi=110)

@@ -137,3 +137,28 @@ def test_current_occupancy() -> None:
 def test_static_occupancy_formula(le: float, lx: float) -> None:
     u = np.array([0.5, 0.5]) @ q.transition_matrix(le, lx)
     assert float(q.static_occupancy(le, lx)) == pytest.approx(u[1])
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(1e-6, 1.0), st.floats(1e-6, 1.0), st.floats(0.5, 1.0), st.floats(1e-4, 1.0))
+def test_flicker_occupied_is_its_two_tests(le: float, lx: float, occ: float, ex: float) -> None:
+    """The flicker rule against its definition through the stationary distribution (Eq. 10),
+    not the closed form: occupied most of the time and leaving the occupied state fast."""
+    p = q.stationary_distribution(np.array(le), np.array(lx))[..., 1]
+    want = bool(p >= occ - 1e-12) and lx >= ex
+    got = bool(q.flicker_occupied(le, lx, occ, ex))
+    if abs(float(p) - occ) > 1e-9:  # away from the boundary, exact
+        assert got == want
+
+
+def test_flicker_rule_keeps_wall_faces_and_drops_slow_objects() -> None:
+    """Rates measured on FR079's wall faces (le 0.21, lx 0.09: out of Eq. 11's static map)
+    pass; a pallet slot (1e-4, 3e-5), a door shut most of the time (1/20, 1/280), a coin-flip
+    cell (0.5, 0.5) and a passer-by (1/27, 1/3) do not."""
+    le = np.array([0.21, 1e-4, 1 / 20, 0.5, 1 / 27])
+    lx = np.array([0.09, 3e-5, 1 / 280, 0.5, 1 / 3])
+    assert (q.static_occupancy(le, lx)[0] < 0.6)
+    assert q.flicker_occupied(le, lx, 0.6, 0.01).tolist() == [True, False, False, False, False]
+    # monotone in both thresholds
+    assert not q.flicker_occupied(le, lx, 0.75, 0.01)[0]
+    assert not q.flicker_occupied(le, lx, 0.6, 0.1)[0]

@@ -73,7 +73,7 @@ class MapConfig:
             stationary occupancy ``le / (le + lx)`` is at or above ``flicker_occupancy`` (0..1)
             and whose ``lambda_exit`` is at or above ``flicker_exit`` (per scan) is occupied in
             ``static_map`` too. ``flicker_occupancy = 1`` disables it (``MapConfig()`` and
-            ``paper()``: Eq. 11 alone); on in the ``robust`` preset (0.6 and 0.01), measured
+            ``paper()``: Eq. 11 alone); on in the ``robust`` preset (0.6 and 0.1), measured
             on real corrected logs and simulated pose noise (docs/REAL_DATA.md,
             docs/EVALUATION.md).
         last_state_prior: the current-occupancy prior, ``(0.2, 0.8)`` after an occupied
@@ -302,10 +302,11 @@ PRESETS = ("default", "basic", "paper", "robust")
 #: full pallet slots into doors; docs/EVALUATION.md, "Table I archetypes (session 4)")
 ROBUST: dict[str, Any] = {
     "effective_events": True,
-    # the flicker rule: wall faces that flicker under pose noise stay in static_map
-    # (docs/REAL_DATA.md: FR079 static F1 0.75 -> 0.98 at 0.1 m)
+    # the flicker rule: wall faces that flicker under pose noise stay in static_map (chosen
+    # on demo:0 with and without 3 cm pose noise; docs/REAL_DATA.md: FR079 wall recall at
+    # 0.1 m 0.60 -> 0.84, docs/EVALUATION.md: static F1 under pose noise 0.83 -> 0.96)
     "flicker_occupancy": 0.6,
-    "flicker_exit": 0.01,
+    "flicker_exit": 0.1,
     "effective_exits_only": True,
     "entry_static_free": 0.0,
     "entry_high": 0.3,

@@ -561,14 +561,17 @@ def _touch_beam(x0, y0, u1, v1, resolution, i0, j0, width, touched_bytes):
 
 
 @nb.njit(**_JIT)
-def _sum_is_exact(b, p, par):
+def _sum_is_exact(b, p, par, ax, bx):
     """Whether ``p`` free observations may be applied to ``beta_entry = b`` as one sum ``b + p``.
 
-    True when no step would reach recency's limit or forget the other pair, and ``b`` is an
+    True when no step would reach recency's limit or change the other pair, and ``b`` is an
     integer whose sums stay below 2**24, where float32 (and float64) add integers exactly, so
-    one addition equals ``p`` additions of 1.
+    one addition equals ``p`` additions of 1. Forgetting on every update leaves an exit pair
+    ``(ax, bx)`` at the prior ``(1, 1)`` exactly as it is (``1 + 0 * eta``): the cells never
+    seen occupied, most of a map, keep the closed form under ``forgetting="every_update"``.
     """
-    return (not par.forget_every_update and b == math.floor(b) and b + p < 16777216.0
+    return ((not par.forget_every_update or (ax == 1.0 and bx == 1.0))
+            and b == math.floor(b) and b + p < 16777216.0
             and (not par.recency or b + p <= par.n_limit))
 
 
@@ -583,7 +586,7 @@ def _flush_free(c, p, st, par):
     that stays below the limit and below 2**24 (where float32 sums of integers are exact).
     """
     b = st.beta_entry[c]
-    if not _sum_is_exact(b, p, par):
+    if not _sum_is_exact(b, p, par, st.alpha_exit[c], st.beta_exit[c]):
         return False
     st.observations[c] += p
     # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
@@ -938,7 +941,7 @@ def integrate_prepared(st, scratch, win, beams, par):
             if s >= 2:
                 p = s - 1
                 b = beta_entry[c]
-                if _sum_is_exact(b, p, par):
+                if _sum_is_exact(b, p, par, alpha_exit[c], beta_exit[c]):
                     observations[c] += p
                     log_odds[c] = max(log_odds[c] + p * lo_miss, lo_min)
                     beta_entry[c] = b + p
