@@ -67,7 +67,7 @@ def test_real_walls_survive_real_poses(shared_data: Path, log: str) -> None:
         w = embed(walls, origin, m.shape, m.origin_cell)
         s = wall_scores(m.layer("static_map") == 100, w)
         g = wall_scores(m.layer("baseline_map") == 100, w)
-        assert s["recall"] >= RECALL_MIN[log.split("_")[0], res], (log, res, s)
+        assert s["recall"] >= RECALL_MIN[log.split("_", 1)[0], res], (log, res, s)
         assert s["f1"] >= 0.9, (log, res, s)
         assert s["f1"] > g["f1"], (log, res, s, g)
         # the contract's basic model (Eq. 11 alone) is what the rule repairs: below on FR079
