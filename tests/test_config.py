@@ -66,5 +66,4 @@ def test_contract_defaults_and_robust_preset() -> None:
     assert r.replace(**{k: getattr(d, k) for k in ROBUST}) == d  # nothing else differs
     assert MapConfig.robust(resolution=0.1).resolution == 0.1
     assert MapConfig.preset("basic") == MapConfig.preset("default") == d
-    from imac.cli import DEFAULT_PRESET
-    assert DEFAULT_PRESET == "robust"
+    # (the CLI builds with `robust` when no --preset is given: tests/test_cli.py)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -17,10 +16,10 @@ RECALL_MIN = {("fr079", 0.05): 0.9, ("fr079", 0.1): 0.8, ("intel", 0.05): 0.9,
               ("intel", 0.1): 0.9}
 
 
-def test_fr079_static_walls_agree_with_hit_counts(shared_data: Path) -> None:
+def test_fr079_static_walls_agree_with_hit_counts(laser_data: Path) -> None:
     m = IMacMap(MapConfig(resolution=0.05, max_range=15.0))
     hits = {}
-    src = open_scans(shared_data / "fr079_corrected.log.gz")
+    src = open_scans(laser_data / "fr079_corrected.log.gz")
     for b in iter_batches(src):
         m.integrate_arrays(*b.arrays())
         k = np.repeat(np.arange(b.n_scans), np.diff(b.offsets))
@@ -42,11 +41,19 @@ def test_fr079_static_walls_agree_with_hit_counts(shared_data: Path) -> None:
                                                                                 strict=True)])
     # every static-occupied cell is a cell the laser really hits often: sharp, no smear
     assert np.mean(frac >= 0.2) > 0.9
-    assert not math.isnan(frac.mean())
+    # ... and the static free cells seen as often as the gate asks are ones it rarely hits
+    rows, cols = np.nonzero((static == 0) & (obs >= 100))
+    assert rows.size > 5000
+    free_frac = np.array([hits.get((c + i0, r + j0), 0) / obs[r, c]
+                          for r, c in zip(rows, cols, strict=True)])
+    # (measured: 94.5 % of them below 0.2 and a median of 0, against a median of 1.3 hits
+    # per observation on the static-occupied cells; people and doors make the rest)
+    assert np.mean(free_frac < 0.2) > 0.9
+    assert np.median(free_frac) < 0.01
 
 
 @pytest.mark.parametrize("log", ["fr079_corrected.log.gz", "intel_corrected.log.gz"])
-def test_real_walls_survive_real_poses(shared_data: Path, log: str) -> None:
+def test_real_walls_survive_real_poses(laser_data: Path, log: str) -> None:
     """`imac build`'s preset (robust) against a plain hit/miss map of the same log, at 0.05 and
     0.1 m: the static map finds the walls (recall), keeps to them (F1), and beats the log-odds
     grid of the same build (docs/REAL_DATA.md has the table)."""
@@ -57,7 +64,7 @@ def test_real_walls_survive_real_poses(shared_data: Path, log: str) -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # Intel's backward timestamps
-        batches = list(iter_batches(open_scans(shared_data / log)))
+        batches = list(iter_batches(open_scans(laser_data / log)))
     for res in (0.05, 0.1):
         walls, origin = hit_miss_walls(batches, res)
         assert walls.sum() > 2000
