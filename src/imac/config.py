@@ -280,7 +280,10 @@ class MapConfig:
         Table I's archetypes (docs/EVALUATION.md, "Table I archetypes (session 4)"): keeps
         flickering wall faces in the static map (held-out static F1 with one-cell tolerance
         at 15k scans 0.970-0.986, the defaults 0.835-0.962; under 3 cm pose noise 0.85, the
-        defaults 0.46).
+        defaults 0.46), and the flicker rule of ``static_map`` (``flicker_occupancy`` 0.6,
+        ``flicker_exit`` 0.1), which keeps wall faces that flicker under pose error (held-out
+        demo:2 under 3 cm pose noise 0.83 -> 0.96; FR079's walls at 0.1 m found 0.60 -> 0.84,
+        docs/REAL_DATA.md).
         """
         base: dict[str, Any] = dict(ROBUST)
         base.update(overrides)
