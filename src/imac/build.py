@@ -37,7 +37,9 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
               echo: Callable[[str], None] | None = None,
               warn: Callable[[str], None] | None = None, checkpoint: Path | None = None,
               checkpoint_every: int = 0, resume: Path | None = None,
-              write_config: bool = True) -> IMacMap:
+              write_config: bool = True,
+              observer: Callable[[IMacMap, Any, Any], None] | None = None,
+              observe_every: int = 0) -> IMacMap:
     """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
 
     Outputs are all or none: the map, its effective configuration ``MAP.config.json``
@@ -54,6 +56,10 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     the scans integrated so far; a resume that differs in any of them is refused.
     ``progress`` is called with the scan count after every batch; ``echo`` receives the
     summary lines and ``warn`` (default: ``echo``) the readers' warnings.
+    ``observer(map, poses, batch)`` is called every ``observe_every`` scans (and after the
+    last one) with the live map, the ``(K, 3)`` poses integrated since its previous call and
+    the packed batch that ends with the latest scan (``imac build --rerun``,
+    :mod:`imac.live`).
 
     Raises:
         OutputError: an output path collides with an input or another output, or cannot be
@@ -156,6 +162,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     last_ckpt = m.n_scans
     seen = 0
     verified = skip == 0
+    since: list[Any] = []  # poses integrated since the observer's last call
+    piece = None
 
     def check_hash() -> None:
         if expect_hash and digest.hexdigest() != expect_hash:
@@ -192,11 +200,19 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                     marks = sorted({*pending, *(
                         range((n0 // checkpoint_every + 1) * checkpoint_every,
                               n0 + part.n_scans + 1, checkpoint_every)
-                        if checkpoint is not None and checkpoint_every > 0 else ())})
+                        if checkpoint is not None and checkpoint_every > 0 else ()), *(
+                        range((n0 // observe_every + 1) * observe_every,
+                              n0 + part.n_scans + 1, observe_every)
+                        if observer is not None and observe_every > 0 else ())})
                     for piece in _split_at(part, n0, marks):
                         if hashing:
                             digest.update(piece)
                         m.integrate_arrays(*piece.arrays())
+                        if observer is not None:
+                            since.append(piece.poses)
+                            if observe_every > 0 and m.n_scans % observe_every == 0:
+                                observer(m, _stacked(since), piece)
+                                since.clear()
                         if pending and m.n_scans >= pending[0]:
                             snap = snap_paths[pending.pop(0)]
                             save_staged(m.cropped() if crop else m, snap)
@@ -230,6 +246,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
             finally:
                 for sig, h in old_handlers.items():
                     signal.signal(sig, h)
+            if observer is not None and since:
+                observer(m, _stacked(since), piece)
             for w in caught:
                 warn(f"imac: warning: {w.message}")
         if m.n_scans == 0:
@@ -345,6 +363,12 @@ def _split_at(batch: Any, done: int, marks: Sequence[int]) -> list[Any]:
                            batch.range_max[lo:hi], batch.times[lo:hi]))
         lo = hi
     return parts
+
+
+def _stacked(poses: Sequence[Any]) -> Any:
+    import numpy as np
+
+    return np.concatenate(poses) if len(poses) > 1 else poses[0]
 
 
 def _source_stats(source: Any) -> dict[str, Any]:

@@ -358,6 +358,13 @@ def _build_command(
     resume: Optional[Path] = typer.Option(None, "--resume",  # noqa: UP045
                                           help="continue a build from its checkpoint (same "
                                           "inputs and options)"),
+    rerun: bool = typer.Option(False, "--rerun", help="stream the layers, pose and scan to "
+                               "a Rerun viewer while building (needs rerun-sdk)"),
+    rerun_save: Optional[Path] = typer.Option(None, "--rerun-save",  # noqa: UP045
+                                              help="write that stream to FILE.rrd (alone: "
+                                              "no viewer is started)"),
+    rerun_every: int = typer.Option(1000, "--rerun-every", min=1,
+                                    help="scans between two logs of the layers"),
     quiet: bool = typer.Option(False, "-q", "--quiet", help="no summary"),
     **cfg: Any,
 ) -> None:
@@ -374,6 +381,8 @@ def _build_command(
       imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz   # Ctrl-C, then:
 
       imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz --resume long.ckpt.npz
+
+      imac build fr079_corrected.log.gz -o fr079.npz --rerun --rerun-save fr079.rrd
     """
     with _known_errors():
         overrides = {k[len("cfg_"):]: v for k, v in cfg.items()}
@@ -397,14 +406,31 @@ def _build_command(
         def stderr(s: str) -> None:
             typer.echo(s, err=True)
 
+        live = _live_stream(rerun, rerun_save)
         bar = _Progress(_progress_enabled(), sum(int(i["size"]) for i in input_identity(logs)))
         try:
             build_map(logs, output, config, reader_options=opts, fmt=fmt,
-                          snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
-                          echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
-                          checkpoint_every=checkpoint_every, resume=resume)
+                      snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
+                      echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
+                      checkpoint_every=checkpoint_every, resume=resume,
+                      observer=live, observe_every=rerun_every)
         finally:
             bar.close()
+            if live is not None:
+                live.close()
+                if rerun_save is not None and not quiet:
+                    stderr(f"rerun recording ({live.logs} logs) -> {rerun_save}")
+
+
+def _live_stream(rerun: bool, save: Path | None) -> Any:
+    """The Rerun stream of ``--rerun`` / ``--rerun-save`` (None without either)."""
+    if not rerun and save is None:
+        return None
+    if save is not None and save.suffix != ".rrd":
+        raise CliError(f"--rerun-save {save} must end in .rrd")
+    from .live import RerunStream
+
+    return RerunStream(save=save, spawn=rerun)
 
 
 _build_command.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
@@ -520,11 +546,20 @@ def figures(
     """
     with _known_errors():
         from .plotting import write_figures
+        from .snapshots import same_scans_mismatch, snapshot_mismatch
 
         m = _load(map_path)
         snaps = [_load(p) for p in snapshot] + [m] if snapshot else None
+        for path, snap in zip(snapshot, snaps or []):
+            why = snapshot_mismatch(m, snap)
+            if why:
+                raise ImacError(f"{path}: not an earlier snapshot of {map_path}: {why}")
         labels = ([f"after {s.n_scans:,} scans" for s in snaps] if snaps else None)
         norec = _load(without_recency) if without_recency else None
+        why = same_scans_mismatch(m, norec) if norec is not None else None
+        if why:
+            raise ImacError(f"{without_recency}: not the scans of {map_path} without recency: "
+                            f"{why}")
         out = write_figures(m, output, snapshots=snaps, snapshot_labels=labels,
                             without_recency=norec, dpi=dpi)
         for p in out.values():
@@ -585,6 +620,41 @@ def evaluate(
 
             with atomic_write(json_out, "w") as fh:
                 fh.write(result.to_json())
+
+
+# ----------------------------------------------------------------------------------- view
+@app.command("view")
+def view(map_path: Path = typer.Argument(..., help="map file (.npz)"),
+         html_out: Optional[Path] = typer.Option(None, "--html",  # noqa: UP045
+                                                 help="write the page to this file and exit "
+                                                 "(no server, no browser)"),
+         port: int = typer.Option(0, "--port", min=0, max=65535,
+                                  help="port on 127.0.0.1 (0: a free one)"),
+         no_browser: bool = typer.Option(False, "--no-browser",
+                                         help="serve without opening a browser")) -> None:
+    """Look at a map in the browser: every layer, pan and zoom, a cell inspector.
+
+    One self-contained HTML page (it loads nothing from the network), served on
+    127.0.0.1 until Ctrl-C and opened in the default browser, or written with --html.
+
+    Examples:
+
+      imac view fr079.npz
+
+      imac view fr079.npz --html fr079.html
+    """
+    with _known_errors():
+        from .viewer import serve_viewer, viewer_html, write_viewer
+
+        m = _load(map_path)
+        if html_out is not None:
+            path = write_viewer(m, html_out, title=map_path.name)
+            typer.echo(f"viewer page ({path.stat().st_size / 1e6:.1f} MB) -> {path}")
+            return
+        page = viewer_html(m, title=map_path.name)
+        serve_viewer(page, port=port, open_browser=not no_browser,
+                     ready=lambda url: typer.echo(f"serving {map_path} on {url} "
+                                                  "(Ctrl-C to stop)", err=True))
 
 
 # ----------------------------------------------------------------------------------- demo
