@@ -563,14 +563,17 @@ def _touch_beam(x0, y0, u1, v1, resolution, i0, j0, width, touched_bytes):
 
 
 @nb.njit(**_JIT)
-def _sum_is_exact(b, p, par):
+def _sum_is_exact(b, p, par, ax, bx):
     """Whether ``p`` free observations may be applied to ``beta_entry = b`` as one sum ``b + p``.
 
-    True when no step would reach recency's limit or forget the other pair, and ``b`` is an
+    True when no step would reach recency's limit or change the other pair, and ``b`` is an
     integer whose sums stay below 2**24, where float32 (and float64) add integers exactly, so
-    one addition equals ``p`` additions of 1.
+    one addition equals ``p`` additions of 1. Forgetting on every update leaves an exit pair
+    ``(ax, bx)`` at the prior ``(1, 1)`` exactly as it is (``1 + 0 * eta``): the cells never
+    seen occupied, most of a map, keep the closed form under ``forgetting="every_update"``.
     """
-    return (not par.forget_every_update and b == math.floor(b) and b + p < 16777216.0
+    return ((not par.forget_every_update or (ax == 1.0 and bx == 1.0))
+            and b == math.floor(b) and b + p < 16777216.0
             and (not par.recency or b + p <= par.n_limit))
 
 
@@ -585,7 +588,7 @@ def _flush_free(c, p, st, par):
     that stays below the limit and below 2**24 (where float32 sums of integers are exact).
     """
     b = st.beta_entry[c]
-    if not _sum_is_exact(b, p, par):
+    if not _sum_is_exact(b, p, par, st.alpha_exit[c], st.beta_exit[c]):
         return False
     st.observations[c] += p
     # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
@@ -956,7 +959,7 @@ def _apply_pending(st, par, cmin, cmax, rc, rp, order, grp):
         if s >= 2:
             p = s - 1
             b = st.beta_entry[c]
-            if _sum_is_exact(b, p, par):
+            if _sum_is_exact(b, p, par, st.alpha_exit[c], st.beta_exit[c]):
                 st.observations[c] += p
                 st.log_odds[c] = max(st.log_odds[c] + p * par.lo_miss, par.lo_min)
                 st.beta_entry[c] = b + p

@@ -109,8 +109,12 @@ def _log_odds_probability(m: IMacMap) -> np.ndarray:
 
 
 def _static_map(m: IMacMap, n: int) -> np.ndarray:
-    p = queries.static_occupancy(*m.rates())
-    out = np.where(p >= m.config.static_threshold, 100, 0).astype(np.int8)
+    cfg = m.config
+    le, lx = m.rates()
+    occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
+    if cfg.flicker_occupancy < 1.0:
+        occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
+    out = np.where(occ, 100, 0).astype(np.int8)
     out[~_seen(m)] = -1
     return out
 
@@ -170,7 +174,9 @@ LAYERS: tuple[Layer, ...] = (
           "0.5 (1 + lambda_entry - lambda_exit), Eq. 11; NaN unobserved",
           lambda m, n: _masked(queries.static_occupancy(*m.rates()), _seen(m))),
     Layer("static_map", "int8", "0 free / 100 occupied / -1 unknown", "trinary", "trinary",
-          "static_threshold", "static occupancy >= static_threshold is occupied",
+          "static_threshold", "static occupancy >= static_threshold is occupied (and, when "
+          "flicker_occupancy < 1, the flicker rule: le / (le + lx) >= flicker_occupancy and "
+          "lambda_exit >= flicker_exit)",
           _static_map),
     Layer("occupancy", "float64", _P, "probability", "trinary", _T,
           "current P(occupied) from the last state (prior last_state_prior); NaN below "
