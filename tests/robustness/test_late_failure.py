@@ -132,13 +132,18 @@ def test_sigterm_is_like_ctrl_c(tmp_path: Path, with_checkpoint: bool) -> None:
         for _ in range(40):
             fh.write(_log(500))
     ck, out = tmp_path / "ck.npz", tmp_path / "o.npz"
-    args = [sys.executable, "-m", "imac.cli", "build", str(log), "-o", str(out)]
+    args = [sys.executable, "-m", "imac.cli", "build", str(log), "-o", str(out),
+            "--snapshots", "100"]
     if with_checkpoint:
         args += ["--checkpoint", str(ck), "--checkpoint-every", "100"]
     proc = subprocess.Popen(args, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     time.sleep(1.0)
-    while with_checkpoint and not ck.exists() and proc.poll() is None and time.time() < deadline:
+    def started() -> bool:  # the build is under way: a checkpoint, or a staged snapshot
+        return ck.exists() if with_checkpoint else any(
+            p.name.startswith(".o_scan100.npz.") for p in tmp_path.iterdir())
+
+    while not started() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.05)
     if proc.poll() is not None:
         pytest.skip("the build finished before it could be stopped")
