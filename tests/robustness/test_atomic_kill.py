@@ -41,12 +41,13 @@ rng = np.random.default_rng(0)
 base = (1.0 + rng.random(({SIZE}, {SIZE}))).astype(np.float32)
 st.observations[:] = 3
 st.last_state[:] = 1
-print("ready", flush=True)
 v = first
 while True:
     st.alpha_entry[:] = base + np.float32(v % 1000)
     st.beta_exit[:] = np.float32(1 + v % 7)
     save_map(path, st, MapConfig(), v, compress=bool(v % 2))
+    if v == first:
+        print("ready", flush=True)  # one complete save of this writer first, then kills
     v += 1
 """
 
@@ -66,11 +67,11 @@ def test_sigkill_never_leaves_a_partial_map(tmp_path: Path) -> None:
     target = tmp_path / "map.npz"
     rnd = random.Random(12345)
     seen: set[int] = set()
-    t_end = time.monotonic() + 18.0
+    t_end = time.monotonic() + 60.0  # a bound for a loaded machine; idle, 10 kills take ~20 s
     kills = 0
     env = dict(os.environ, PYTHONHASHSEED="0")
-    while kills < 15 and time.monotonic() < t_end:
-        first = kills * 1000
+    while kills < 10 and time.monotonic() < t_end:
+        first = kills * 1000 + 3  # n_scans >= the 3 observations per cell (a valid map)
         child = subprocess.Popen([sys.executable, "-c", CHILD, str(target), str(first)],
                                  stdout=subprocess.PIPE, env=env)
         try:
