@@ -129,3 +129,17 @@ def test_revealed_rates_keep_the_prior_below_the_gate() -> None:
     le, lx = revealed_rates(ae, be, ax, bx, 100)
     assert le.tolist() == [1.0, 3.0 / 101.0, 2.0 / 200.0, 1.0]
     assert lx.tolist() == [2.0 / 101.0, 1.0, 9.0 / 300.0, 1.0]
+
+
+def test_occupied_state_revealed_at_exactly_the_gate() -> None:
+    """A cell often entered and never left: static occupied once its occupied state has been
+    seen ``min_observations`` times, sensor noise (unrevealed exit: prior rate, high) one
+    observation before."""
+    t = ClassThresholds(entry_static_free=0.0, entry_high=0.25, exit_low=0.1,
+                        exit_static_occupied=0.05, min_observations=100, min_events=2.0,
+                        door_occupancy=1.0)
+    # free state: 400 observations, 200 entries (lambda_entry 0.5: high)
+    at_gate = classify([201], [401], [1], [101], [500], t)[0]
+    below = classify([201], [401], [1], [100], [500], t)[0]
+    assert at_gate == CellClass.STATIC_OCCUPIED
+    assert below == CellClass.SENSOR_NOISE

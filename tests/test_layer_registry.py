@@ -147,3 +147,40 @@ def test_readme_lists_every_layer() -> None:
         stem = spec.name.split("_")[0] + "_" if spec.name.startswith(("alpha", "beta")) \
             else spec.name
         assert f"`{stem}" in readme, spec.name
+
+
+def test_dynamics_cost_is_the_change_rate_on_a_log_scale() -> None:
+    """0..100 over 1e-4..1e-1 expected state changes per scan, ``2 le lx / (le + lx)``; 0
+    where a state is unrevealed; -1 below the evidence gate (values set on the counters)."""
+    m = IMacMap(MapConfig(resolution=0.1, min_observations=10))
+    m.integrate_many(beam_scans([1.0] * 12, res=0.1))
+    st = m.state
+    cells = [(0, 1), (0, 2), (0, 3), (0, 4), (0, 5)]
+    # (alpha_entry, beta_entry, alpha_exit, beta_exit): changes per scan
+    counters = [(2.0, 201.0, 2.0, 21.0),     # le 0.00995, lx 0.0952 -> 0.018 -> 75.2
+                (11.0, 101.0, 11.0, 101.0),  # 0.109 each -> 0.109 -> 100 (clipped)
+                (1.0, 1001.0, 1.0, 1001.0),  # 1e-3 each -> 1e-3 -> 33.3
+                (2.0, 101.0, 2.0, 1.5),      # occupied unrevealed (beta_exit - 1 < 1) -> 0
+                (1.0, 1e5, 1.0, 1e5)]        # 1e-5 -> below the scale -> 0
+    r0, c0 = m.row_col(0.5, 0.05)
+    for (dr, dc), (ae, be, ax, bx) in zip(cells, counters, strict=True):
+        r, c = r0 + dr, c0 + dc - 3
+        st.alpha_entry[r, c], st.beta_entry[r, c] = ae, be
+        st.alpha_exit[r, c], st.beta_exit[r, c] = ax, bx
+        st.observations[r, c] = 500
+    cost = m.layer("dynamics_cost")
+    want = []
+    for ae, be, ax, bx in counters:
+        le, lx = ae / be, ax / bx
+        ch = 2 * le * lx / (le + lx)
+        revealed = be - 1 >= 10 and bx - 1 >= 1
+        want.append(round(min(max((math.log10(ch) + 4) / 3, 0.0), 1.0) * 100) if revealed
+                    else 0)
+    got = [int(cost[r0 + dr, c0 + dc - 3]) for dr, dc in cells]
+    assert got == want == [75, 100, 33, 0, 0]
+    st.observations[r0, c0 - 2] = 9  # below the gate
+    assert m.layer("dynamics_cost")[r0, c0 - 2] == -1
+    assert np.isnan(m.layer("occupancy")[r0, c0 - 2])
+    st.observations[r0, c0 - 2] = 10  # at the gate
+    assert m.layer("dynamics_cost")[r0, c0 - 2] >= 0
+    assert np.isfinite(m.layer("occupancy")[r0, c0 - 2])

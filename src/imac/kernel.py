@@ -92,9 +92,13 @@ _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 class Scratch(NamedTuple):
     """Scratch arrays the caller keeps between calls (sizes: see :func:`integrate_prepared`)."""
 
-    mark: np.ndarray  #: flat uint8, one byte per cell, all zero between calls
+    mark: np.ndarray  #: flat uint8, one byte per cell, all below ``stamp[0]`` between calls
     touched: np.ndarray  #: int64, at least the largest per-scan step count plus one
     live: np.ndarray  #: int64, at least the largest beam count of a scan
+    #: int64 ``[gen, row_lo, row_hi]``: the next scan's mark and the rows marked since the
+    #: marks were last cleared (``[2, 2**62, -1]`` with a zeroed ``mark``); kept across
+    #: calls that keep observations pending, so that they clear marks as rarely as batches
+    stamp: np.ndarray
 
 
 class Window(NamedTuple):
@@ -575,7 +579,7 @@ def _sum_is_exact(b, p, par):
 
 
 @nb.njit(**_JIT)
-def _flush_free(c, p, st, par):
+def _flush_free(c, p, beta_entry, observations, log_odds, par):
     """Apply ``p`` deferred free observations of a cell in the free state, if a closed form
     is exact; return whether it did (otherwise nothing is changed, see :func:`_replay_free`).
 
@@ -583,14 +587,16 @@ def _flush_free(c, p, st, par):
     miss, ``beta_entry + 1`` with recency's limit and forgetting). The closed forms: the clamped
     log-odds of ``p`` misses (a negative increment), and ``beta_entry + p`` for an integer count
     that stays below the limit and below 2**24 (where float32 sums of integers are exact).
+    It takes the three arrays it writes rather than the state bundle: numba reference-counts
+    every array an uninlined call is passed, and this one is called per pending run.
     """
-    b = st.beta_entry[c]
+    b = beta_entry[c]
     if not _sum_is_exact(b, p, par):
         return False
-    st.observations[c] += p
+    observations[c] += p
     # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
-    st.log_odds[c] = max(st.log_odds[c] + p * par.lo_miss, par.lo_min)
-    st.beta_entry[c] = b + p
+    log_odds[c] = max(log_odds[c] + p * par.lo_miss, par.lo_min)
+    beta_entry[c] = b + p
     return True
 
 
@@ -681,8 +687,9 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
             flat uint32 (recency does not shrink it); ``log_odds`` flat int16, the baseline
             clamped log-odds grid fed the same observations, in fixed point (1/1000 nat, see
             :data:`imac.state.LOG_ODDS_SCALE`).
-        scratch: :class:`Scratch`. ``mark`` is all zero on entry and on return (inside: a
-            scan's marks are ``gen`` free and ``gen + 1`` occupied, see the loop). (Per call,
+        scratch: :class:`Scratch`. ``mark`` is all below ``stamp[0]`` on entry (inside: a
+            scan's marks are ``gen`` free and ``gen + 1`` occupied, see the loop), and all
+            zero on return unless ``keep_pending``. (Per call,
             the kernel also allocates the line states of :func:`_scan_intervals`, 16 bytes
             per row and column of the window, and two interval buffers the size of
             ``touched``, grown for a scan with more runs.)
@@ -751,9 +758,11 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
     r2max = radius * radius
     res2 = resolution * resolution
     # Marks are stamped with the scan: free ``gen``, occupied ``gen + 1``, smaller is an earlier
-    # scan's. Calls that do not defer clear the scan's cells after it (gen stays 2); calls
+    # scan's (or an earlier call's: ``scratch.stamp``). Calls that do not defer clear the
+    # scan's cells after it (gen stays); calls
     # that defer do not list every cell, so they clear the rows marked since the last clear
-    # when gen would overflow and at the end.
+    # when gen would overflow and at the end (calls that keep observations pending: only
+    # when gen would overflow, as a batch does).
     table = _DEFERRED if defer else _NOT_DEFERRED
     lo_r = np.full(height, _EMPTY_LO, np.int64)
     hi_r = np.full(height, _EMPTY_HI, np.int64)
@@ -766,9 +775,9 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
     bkey = np.empty(live.size, np.int64)
     bk = np.empty(live.size, np.float64)
     bnq = np.empty(live.size, np.int64)
-    gen = np.int64(2)
-    row_lo = np.int64(2**62)
-    row_hi = np.int64(-1)
+    gen = scratch.stamp[0]
+    row_lo = scratch.stamp[1]
+    row_hi = scratch.stamp[2]
     for k in range(poses.shape[0]):
         sxm = poses[k, 0]
         sym = poses[k, 1]
@@ -843,7 +852,7 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
                 # free seen with 125 pending (the intervals deferred every other free-in-free
                 # observation): the run is full, apply the 126 now
                 last_state[c] = 0
-                if not _flush_free(c, 126, st, par):
+                if not _flush_free(c, 126, beta_entry, observations, log_odds, par):
                     # no closed form (at recency's limit): replayed after this scan's loop,
                     # with the others (a cell is seen once per scan: the order is kept)
                     rc[nr] = c
@@ -852,7 +861,7 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
                 continue
             if s >= 2:
                 # the pending run goes first (an event, or an observation that was not deferred)
-                if not _flush_free(c, s - 1, st, par):
+                if not _flush_free(c, s - 1, beta_entry, observations, log_odds, par):
                     one_c[0] = c
                     one_p[0] = s - 1
                     _replay_free(one_c, one_p, 1, one_o, grp, st, par)
@@ -932,10 +941,18 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
         else:
             for t in range(n):
                 mark[touched[t]] = 0
-    if defer and row_hi >= 0:
-        mark[row_lo * width:(row_hi + 1) * width] = 0
-        cmin = min(cmin, row_lo * width)
-        cmax = max(cmax, (row_hi + 1) * width - 1)
+    if row_hi >= 0:
+        if defer:
+            cmin = min(cmin, row_lo * width)
+            cmax = max(cmax, (row_hi + 1) * width - 1)
+        if not keep_pending:
+            mark[row_lo * width:(row_hi + 1) * width] = 0
+            gen = np.int64(2)
+            row_lo = np.int64(2**62)
+            row_hi = np.int64(-1)
+    scratch.stamp[0] = gen
+    scratch.stamp[1] = row_lo
+    scratch.stamp[2] = row_hi
     if defer and not keep_pending:
         _apply_pending(st, par, cmin, cmax, rc, rp, order, grp)
         cmin = np.int64(2**62)

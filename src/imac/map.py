@@ -110,7 +110,8 @@ class IMacMap:
         w = state.window
         self._view = state.kernel_view()
         self._win = kernel.Window(w.i0, w.j0, w.width, w.height, w.resolution)
-        self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+        self._stamp = np.array([2, 2**62, -1], np.int64)  # see kernel.Scratch
+        self._scratch = kernel.Scratch(self._mark, self._touched, self._live, self._stamp)
 
     def _apply_pending(self) -> None:
         """Apply the free observations that one-scan calls left deferred (see
@@ -244,7 +245,7 @@ class IMacMap:
                 self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
             if self._live.size < most_beams:
                 self._live = np.empty(max(most_beams, 2 * self._live.size), np.int64)
-            self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+            self._scratch = kernel.Scratch(self._mark, self._touched, self._live, self._stamp)
         # Calls of few scans (online use) defer free observations of free cells across calls
         # (the kernel's deferral, left pending in last_state until the state is read or the
         # window moves; later calls handle pending cells as they do within a call): one scan
