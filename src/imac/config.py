@@ -2,7 +2,8 @@
 
 Every field is flat (so that the CLI can offer each one as a flag) and has a unit in its
 docstring. ``MapConfig()`` is the public contract's basic model (no effective events);
-``MapConfig.paper()`` gives the values of Saarinen et al. (IROS 2012);
+``MapConfig.paper()`` is what Saarinen et al. (IROS 2012) ran (their values, recency forgetting
+on every update and effective events on every event);
 ``MapConfig.preset("robust")`` adds exits-only effective events and the class thresholds
 calibrated for them, the setting measured to help on simulated ground truth and on real logs
 (docs/EVALUATION.md), and is what ``imac build`` and ``imac demo`` use unless told otherwise.
@@ -42,10 +43,15 @@ class MapConfig:
         recency: enable recency weighting.
         n_limit: observation limit of the active state's pair.
         eta: forgetting factor of the inactive pair (closer to 1 forgets slower).
-        forgetting: when the inactive pair forgets. ``"at_limit"`` (default, the SPEC's
-            reading): only on updates where the active pair hit ``n_limit``.
-            ``"every_update"``: on every update of the active pair (the other reading of the
-            paper's text, "limit the active state, forget the inactive one").
+        forgetting: when the inactive pair forgets. ``"every_update"`` (default, SPEC 4): on
+            every update of the active pair, as the paper's text puts no condition on it
+            ("limit the active state, forget the inactive one") and as the authors' code does
+            (``performRecencyFiltering`` in perception_oru's ``EventCounterData.hpp``).
+            ``"at_limit"``: only on updates where the active pair hit ``n_limit`` (a reading
+            of the text's layout under which recency does nothing until one state of a cell
+            was seen 10,000 times). One difference from the authors' code: on a change of
+            state they forget the pair of the state left, this project the other one (SPEC
+            4's "inactive" is the pair not being updated).
 
     Effective events (SPEC 5):
         effective_events: weight an event by ``1 - exp(-d^2 / sigma^2)`` where ``d`` is the
@@ -67,6 +73,14 @@ class MapConfig:
             for ``occupancy`` and ``classes``, and a state seen fewer times is "not revealed".
         static_threshold: ``static_occupancy`` at or above this is occupied (100) in
             ``static_map``, below it free (0); never-observed cells are unknown (-1).
+        flicker_occupancy, flicker_exit: the flicker rule of ``static_map`` (a wall face
+            under pose and range noise, :func:`imac.queries.flicker_occupied`): a cell whose
+            stationary occupancy ``le / (le + lx)`` is at or above ``flicker_occupancy`` (0..1)
+            and whose ``lambda_exit`` is at or above ``flicker_exit`` (per scan) is occupied in
+            ``static_map`` too. ``flicker_occupancy = 1`` disables it (``MapConfig()`` and
+            ``paper()``: Eq. 11 alone); on in the ``robust`` preset (0.6 and 0.1), measured
+            on real corrected logs and simulated pose noise (docs/REAL_DATA.md,
+            docs/EVALUATION.md).
         last_state_prior: the current-occupancy prior, ``(0.2, 0.8)`` after an occupied
             observation for the default 0.8.
         activity_power_of_two: ``activity_N`` uses ``2**N`` steps (the authors' code) instead
@@ -104,8 +118,9 @@ class MapConfig:
         'recency: observation limit of the active state', ''))
     eta: float = field(default=2000.0 / 2001.0, metadata=_meta(
         'recency: forgetting factor of the inactive state', ''))
-    forgetting: Forgetting = field(default="at_limit", metadata=_meta(
-        "recency: inactive pair forgets 'at_limit' or 'every_update'", ''))
+    # SPEC 4: the paper and the authors' code forget on every update ("at_limit" the option)
+    forgetting: Forgetting = field(default="every_update", metadata=_meta(
+        "recency: inactive pair forgets 'every_update' or 'at_limit'", ''))
     # off: the public contract's default (the basic model of SPEC 3). Exits-only effective
     # events were measured to help, with and without pose noise (docs/EVALUATION.md): they are
     # the "robust" preset, which the CLI uses by default
@@ -121,6 +136,13 @@ class MapConfig:
         'evidence gate for occupancy / classes / revealed rates', ''))
     static_threshold: float = field(default=0.6, metadata=_meta(
         'static map: occupied at or above this static occupancy', ''))
+    # the flicker rule of static_map: off here (the contract's Eq. 11), on in robust
+    flicker_occupancy: float = field(default=1.0, metadata=_meta(
+        'static map: also occupied if le / (le + lx) >= this and lambda_exit >= '
+        'flicker_exit (1 = off)', ''))
+    flicker_exit: float = field(default=0.1, metadata=_meta(
+        'static map flicker rule: lambda_exit at or above this (a wall face under pose '
+        'noise)', '1/scan'))
     last_state_prior: float = field(default=0.8, metadata=_meta(
         'current occupancy: prior of the last observed state', ''))
     activity_power_of_two: bool = field(default=False, metadata=_meta(
@@ -197,6 +219,8 @@ class MapConfig:
              f"effective_radius must be 0..10 cells, got {self.effective_radius}")
         need(self.min_observations >= 0, "min_observations must be >= 0")
         need(0.5 <= self.static_threshold < 1, "static_threshold must be in [0.5, 1)")
+        need(0.5 <= self.flicker_occupancy <= 1, "flicker_occupancy must be in [0.5, 1]")
+        need(0 < self.flicker_exit <= 1, "flicker_exit must be in (0, 1]")
         need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
         for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied",
                      "door_occupancy"):
@@ -216,14 +240,31 @@ class MapConfig:
 
     @classmethod
     def paper(cls, **overrides: Any) -> MapConfig:
-        """The values of the paper: 15 m range, recency with N_limit 10000, eta 2000/2001."""
+        """What the paper (Saarinen et al., IROS 2012) ran: 5 cm cells, 15 m range, recency with
+        N_limit 10000 and eta 2000/2001 forgetting on every update, and effective events
+        "within threshold of two times the grid resolution and sigma = 0.1 m" on every event
+        (entries and exits).
+
+        It differs from :class:`MapConfig` () in ``effective_events=True`` and
+        ``effective_exits_only=False`` only; the class thresholds are the defaults' (the
+        paper gives none: its Table I is qualitative). The weight is SPEC 5's reading
+        ``w = 1 - exp(-d^2 / sigma^2)``, a repair of the printed ``exp(-d^2 / sigma^2)``:
+        read literally, the printed formula weighs an event most when a cell in the state
+        being left is nearest (a border that shifted by one cell would count almost fully)
+        and zero when none is near (a real change would never count), the opposite of what
+        the paper says effective events are for. Measured: weighting entries too pulls a
+        flickering wall face's static occupancy towards 0.5, so this preset's static map is
+        much sparser than ``robust``'s (docs/EVALUATION.md).
+        """
         base: dict[str, Any] = {
             "resolution": 0.05,
             "max_range": 15.0,
             "recency": True,
             "n_limit": 10000.0,
             "eta": 2000.0 / 2001.0,
-            "effective_events": False,
+            "forgetting": "every_update",
+            "effective_events": True,
+            "effective_exits_only": False,
             "effective_sigma": 0.1,
             "effective_radius": 2,
             "min_observations": 100,
@@ -239,7 +280,10 @@ class MapConfig:
         Table I's archetypes (docs/EVALUATION.md, "Table I archetypes (session 4)"): keeps
         flickering wall faces in the static map (held-out static F1 with one-cell tolerance
         at 15k scans 0.970-0.986, the defaults 0.835-0.962; under 3 cm pose noise 0.85, the
-        defaults 0.46).
+        defaults 0.46), and the flicker rule of ``static_map`` (``flicker_occupancy`` 0.6,
+        ``flicker_exit`` 0.1), which keeps wall faces that flicker under pose error (held-out
+        demo:2 under 3 cm pose noise 0.83 -> 0.96; FR079's walls at 0.1 m found 0.60 -> 0.84,
+        docs/REAL_DATA.md).
         """
         base: dict[str, Any] = dict(ROBUST)
         base.update(overrides)
@@ -297,6 +341,11 @@ PRESETS = ("default", "basic", "paper", "robust")
 #: full pallet slots into doors; docs/EVALUATION.md, "Table I archetypes (session 4)")
 ROBUST: dict[str, Any] = {
     "effective_events": True,
+    # the flicker rule: wall faces that flicker under pose noise stay in static_map (chosen
+    # on demo:0 with and without 3 cm pose noise; docs/REAL_DATA.md: FR079 wall recall at
+    # 0.1 m 0.60 -> 0.84, docs/EVALUATION.md: static F1 under pose noise 0.83 -> 0.96)
+    "flicker_occupancy": 0.6,
+    "flicker_exit": 0.1,
     "effective_exits_only": True,
     "entry_static_free": 0.0,
     "entry_high": 0.3,

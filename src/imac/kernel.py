@@ -567,19 +567,22 @@ def _touch_beam(x0, y0, u1, v1, resolution, i0, j0, width, touched_bytes):
 
 
 @nb.njit(**_JIT)
-def _sum_is_exact(b, p, par):
+def _sum_is_exact(b, p, par, ax, bx):
     """Whether ``p`` free observations may be applied to ``beta_entry = b`` as one sum ``b + p``.
 
-    True when no step would reach recency's limit or forget the other pair, and ``b`` is an
+    True when no step would reach recency's limit or change the other pair, and ``b`` is an
     integer whose sums stay below 2**24, where float32 (and float64) add integers exactly, so
-    one addition equals ``p`` additions of 1.
+    one addition equals ``p`` additions of 1. Forgetting on every update leaves an exit pair
+    ``(ax, bx)`` at the prior ``(1, 1)`` exactly as it is (``1 + 0 * eta``): the cells never
+    seen occupied, most of a map, keep the closed form under ``forgetting="every_update"``.
     """
-    return (not par.forget_every_update and b == math.floor(b) and b + p < 16777216.0
+    return ((not par.forget_every_update or (ax == 1.0 and bx == 1.0))
+            and b == math.floor(b) and b + p < 16777216.0
             and (not par.recency or b + p <= par.n_limit))
 
 
 @nb.njit(**_JIT)
-def _flush_free(c, p, beta_entry, observations, log_odds, par):
+def _flush_free(c, p, beta_entry, observations, log_odds, alpha_exit, beta_exit, par):
     """Apply ``p`` deferred free observations of a cell in the free state, if a closed form
     is exact; return whether it did (otherwise nothing is changed, see :func:`_replay_free`).
 
@@ -587,11 +590,12 @@ def _flush_free(c, p, beta_entry, observations, log_odds, par):
     miss, ``beta_entry + 1`` with recency's limit and forgetting). The closed forms: the clamped
     log-odds of ``p`` misses (a negative increment), and ``beta_entry + p`` for an integer count
     that stays below the limit and below 2**24 (where float32 sums of integers are exact).
-    It takes the three arrays it writes rather than the state bundle: numba reference-counts
-    every array an uninlined call is passed, and this one is called per pending run.
+    It takes the arrays it reads and writes rather than the state bundle: numba
+    reference-counts every array an uninlined call is passed, and this one is called per
+    pending run.
     """
     b = beta_entry[c]
-    if not _sum_is_exact(b, p, par):
+    if not _sum_is_exact(b, p, par, alpha_exit[c], beta_exit[c]):
         return False
     observations[c] += p
     # p clamped misses of a value in [lo_min, lo_max], lo_miss < 0 (MapConfig enforces it)
@@ -852,7 +856,8 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
                 # free seen with 125 pending (the intervals deferred every other free-in-free
                 # observation): the run is full, apply the 126 now
                 last_state[c] = 0
-                if not _flush_free(c, 126, beta_entry, observations, log_odds, par):
+                if not _flush_free(c, 126, beta_entry, observations, log_odds, alpha_exit,
+                                   beta_exit, par):
                     # no closed form (at recency's limit): replayed after this scan's loop,
                     # with the others (a cell is seen once per scan: the order is kept)
                     rc[nr] = c
@@ -861,7 +866,8 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
                 continue
             if s >= 2:
                 # the pending run goes first (an event, or an observation that was not deferred)
-                if not _flush_free(c, s - 1, beta_entry, observations, log_odds, par):
+                if not _flush_free(c, s - 1, beta_entry, observations, log_odds, alpha_exit,
+                                   beta_exit, par):
                     one_c[0] = c
                     one_p[0] = s - 1
                     _replay_free(one_c, one_p, 1, one_o, grp, st, par)
@@ -973,7 +979,7 @@ def _apply_pending(st, par, cmin, cmax, rc, rp, order, grp):
         if s >= 2:
             p = s - 1
             b = st.beta_entry[c]
-            if _sum_is_exact(b, p, par):
+            if _sum_is_exact(b, p, par, st.alpha_exit[c], st.beta_exit[c]):
                 st.observations[c] += p
                 st.log_odds[c] = max(st.log_odds[c] + p * par.lo_miss, par.lo_min)
                 st.beta_entry[c] = b + p
