@@ -96,7 +96,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                           n0 + part.n_scans + 1, checkpoint_every)
                     if checkpoint is not None and checkpoint_every > 0 else ())})
                 for piece in _split_at(part, n0, marks):
-                    m.integrate_arrays(*piece.arrays())
+                    m.integrate_arrays(*piece.arrays(), times=piece.times)
                     if pending and m.n_scans >= pending[0]:
                         snap = output.with_name(f"{output.stem}_scan{pending.pop(0)}.npz")
                         (m.cropped() if crop else m).save(snap)

@@ -83,6 +83,20 @@ class MapConfig:
         log_odds_hit, log_odds_miss: increments for an occupied / free observation.
         log_odds_min, log_odds_max: clamping bounds.
 
+    Time of day (the paper's future work: cyclic dynamics; :mod:`imac.timebins`):
+        time_bins: ``K`` bins of the day (0: one chain for all hours, today's model, bit for
+            bit). With ``K > 0`` a scan at Unix time ``t`` (s) falls in bin
+            ``floor(((t + time_utc_offset) mod time_period) / (time_period / K))`` and the
+            cells that saw events keep chain counters per bin (the whole-day chain is kept as
+            it is); ``layer(name, time=t)`` answers from the bin of ``t``.
+        time_period: length of the cycle in seconds (86400: a day; 604800 with 168 bins: a
+            week of hours).
+        time_utc_offset: seconds east of UTC of the local time the bins follow (3600: UTC+1).
+        time_split_p: significance (0..1] of the per-cell test that the bins differ: a cell
+            whose bins' occupied fractions pass a G-test of homogeneity at this level is
+            answered by the whole-day chain at every time; otherwise each bin by its own
+            counters. 1.0 keeps the bins apart in every cell that saw events.
+
     Storage and safety:
         count_dtype: dtype of the four counters (float32: 16 bytes per cell, exact counts
             up to 2**24 observations per state; float64 for longer logs without recency).
@@ -121,6 +135,11 @@ class MapConfig:
     log_odds_miss: float = -0.4
     log_odds_min: float = -2.0
     log_odds_max: float = 3.5
+    time_bins: int = 0
+    time_period: float = 86400.0
+    time_utc_offset: float = 0.0
+    # chosen on the development runs of imac.sim.daily (docs/EVALUATION.md, "Time of day")
+    time_split_p: float = 1e-3
     count_dtype: CountDtype = "float32"
     max_cells: int = 300_000_000
 
@@ -182,6 +201,10 @@ class MapConfig:
              f"count_dtype must be 'float32' or 'float64', got {self.count_dtype!r}")
         need(self.max_cells >= 1, "max_cells must be >= 1")
         need(self.min_events >= 0, "min_events must be >= 0")
+        need(0 <= self.time_bins <= 100_000, f"time_bins must be 0..100000, got {self.time_bins}")
+        need(self.time_period > 0, f"time_period must be > 0 s, got {self.time_period}")
+        need(0 < self.time_split_p <= 1, f"time_split_p must be in (0, 1], got "
+             f"{self.time_split_p}")
 
     @classmethod
     def paper(cls, **overrides: Any) -> MapConfig:
@@ -285,6 +308,7 @@ _FIELD_TYPES: dict[str, type] = {
     "log_odds_hit": float,
     "log_odds_miss": float,
     "log_odds_min": float, "log_odds_max": float, "count_dtype": str, "max_cells": int,
+    "time_bins": int, "time_period": float, "time_utc_offset": float, "time_split_p": float,
 }
 
 

@@ -8,6 +8,8 @@ demand, through :meth:`IMacMap.layer`.
 
 from __future__ import annotations
 
+import datetime as _dt
+import math
 import os
 import re
 from collections.abc import Iterable
@@ -25,8 +27,9 @@ from .geometry import GridWindow, grown_window, window_for_cells
 from .mapfile import load_map, save_map
 from .scan import Scan
 from .state import LOG_ODDS_SCALE, CellState
+from .timebins import TimeBins, bin_segments
 
-__all__ = ["LAYER_NAMES", "CellChain", "IMacMap"]
+__all__ = ["LAYER_NAMES", "TIME_LAYERS", "CellChain", "IMacMap", "unix_time"]
 
 LAYER_NAMES = (
     "lambda_entry",
@@ -48,8 +51,19 @@ LAYER_NAMES = (
     "revealed_free",
     "revealed_occupied",
     "dynamics_cost",
+    "time_fallback",
 )
-"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
+"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``;
+``time_fallback`` only with a ``time``)."""
+
+#: layers that ``layer(name, time=t)`` answers from the bin of ``t`` (the others do not
+#: depend on the time of day and are the same at every time)
+TIME_LAYERS = ("lambda_entry", "lambda_exit", "stationary_occupied", "static_occupancy",
+               "static_map", "occupancy", "classes", "activity_<N>", "dynamics_cost",
+               "observations", "alpha_entry", "beta_entry", "alpha_exit", "beta_exit",
+               "revealed_free", "revealed_occupied", "time_fallback")
+
+TimeLike = float | int | _dt.datetime
 
 _ACTIVITY = re.compile(r"^activity_(\d+)$")
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
@@ -68,6 +82,13 @@ class CellChain:
     observations_occupied: float
     last_state: int
     class_code: int
+    #: ``(K, 2)`` rates answering in each time bin (None: a map without bins)
+    bin_rates: np.ndarray | None = None
+    #: ``(bins, period s, utc_offset s)`` of the map's time bins
+    time_spec: tuple[int, float, float] | None = None
+    #: Unix time (s) of the map's last scan and its scans per second (for ``predict_at``)
+    last_time: float = math.nan
+    scans_per_second: float = math.nan
 
     @property
     def class_name(self) -> str:
@@ -87,6 +108,35 @@ class CellChain:
         if start is None:
             start = [0.0, 1.0] if self.last_state == 1 else [1.0, 0.0]
         return queries.predict(start, self.lambda_entry, self.lambda_exit, n)
+
+    def predict_at(self, t_future: TimeLike, start: npt.ArrayLike | None = None, *,
+                   now: TimeLike | None = None, scans_per_second: float | None = None
+                   ) -> np.ndarray:
+        """Distribution ``(P(free), P(occupied))`` at Unix time ``t_future`` (s, or an aware
+        datetime), stepping the chain of each time bin between ``now`` (default: the map's
+        last scan) and ``t_future``: ``u P_b1^n1 P_b2^n2 ...`` with ``n`` the scans spent in
+        each bin at ``scans_per_second`` (default: the log's mean rate). ``start`` defaults to
+        the last observed state. Needs a map built with ``time_bins > 0``."""
+        if self.bin_rates is None or self.time_spec is None:
+            raise ValueError("predict_at needs a map built with time_bins > 0 "
+                             "(MapConfig(time_bins=24) or imac build --time-bins 24)")
+        if start is None:
+            start = [0.0, 1.0] if self.last_state == 1 else [1.0, 0.0]
+        t0 = self.last_time if now is None else unix_time(now)
+        t1 = unix_time(t_future)
+        rate = self.scans_per_second if scans_per_second is None else float(scans_per_second)
+        if not (math.isfinite(t0) and math.isfinite(rate) and rate > 0):
+            raise ValueError("predict_at needs now= and scans_per_second= (the map holds "
+                             "no scan times)")
+        if t1 < t0:
+            raise ValueError(f"t_future {t1} lies before now {t0}")
+        bins, period, offset = self.time_spec
+        segs = bin_segments(t0, t1, bins, period, offset)
+        # whole scans: the cumulative count rounded, so the total is the span's
+        edges = np.rint(np.cumsum([0.0] + [s for _, s in segs]) * rate).astype(np.int64)
+        steps = np.diff(edges)
+        rates = self.bin_rates[[b for b, _ in segs]] if segs else np.zeros((0, 2))
+        return queries.predict_through(start, rates, steps)
 
     def steps_to_converge(self, eps: float = 0.01) -> float:
         """Scans until ``(1, 0) P^k`` lies within ``eps`` of stationary (inf: never)."""
@@ -112,6 +162,10 @@ class IMacMap:
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
         self.n_scans = 0
+        cfg = self.config
+        self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
+                               cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit)
+                      if cfg.time_bins > 0 else None)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -165,13 +219,13 @@ class IMacMap:
 
         count = 0
         for batch in batches_from_scans(scans):
-            self.integrate_arrays(*batch.arrays())
+            self.integrate_arrays(*batch.arrays(), times=batch.times)
             count += batch.n_scans
         return count
 
     def integrate_arrays(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                          ranges: np.ndarray, range_min: np.ndarray,
-                         range_max: np.ndarray) -> None:
+                         range_max: np.ndarray, times: np.ndarray | None = None) -> None:
         """Integrate a packed batch of scans (the fast path that readers may call directly).
 
         Args:
@@ -179,6 +233,9 @@ class IMacMap:
             offsets: ``(K + 1,)`` int64 beam offsets; scan ``k`` owns ``offsets[k]:offsets[k+1]``.
             angles, ranges: ``(B,)`` float64 beam bearings (rad) and ranges (m).
             range_min, range_max: ``(K,)`` per-scan sensor limits (m).
+            times: ``(K,)`` Unix times (s) of the scans; needed (and only read) when the map
+                has time bins (``time_bins > 0``): the batch is cut at bin boundaries and
+                each part integrated as a batch of its own.
         """
         cfg = self.config
         poses = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
@@ -198,6 +255,28 @@ class IMacMap:
         far = np.abs(poses[:, :2]).max(axis=1) > _MAX_COORD_CELLS * cfg.resolution
         if far.any():
             self._raise_far(poses, int(np.flatnonzero(far)[0]))
+        if self._bins is None:
+            self._integrate_checked(poses, offsets, angles, ranges, range_min, limit)
+            return
+        if times is None:
+            raise ValueError("a map with time_bins > 0 needs the scans' times "
+                             "(integrate_arrays(..., times=...))")
+        times = np.ascontiguousarray(times, np.float64).reshape(-1)
+        if times.shape != (k,) or not np.all(np.isfinite(times)):
+            raise ValueError(f"batch of {k} scans needs {k} finite times, got {times.size}")
+        for lo, hi, b in self._bins.runs(times):
+            a, e = int(offsets[lo]), int(offsets[hi])
+            self._bins.begin(self._state, b)
+            self._integrate_checked(poses[lo:hi], offsets[lo:hi + 1] - a, angles[a:e],
+                                    ranges[a:e], range_min[lo:hi], limit[lo:hi])
+            self._bins.count_scans(b, times[lo:hi])
+
+    def _integrate_checked(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                           ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray
+                           ) -> None:
+        """Integrate a checked batch (one kernel call; with bins, scans of one bin)."""
+        cfg = self.config
+        k = poses.shape[0]
         nb = ranges.shape[0]
         ex = np.empty(nb)
         ey = np.empty(nb)
@@ -270,8 +349,16 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
+        bins = self._bins
+        open_bin = -1
+        if bins is not None:  # the interval ends where the window moves
+            open_bin = bins._open
+            bins.close(self._state)
+            bins.moved_to(self._state, new)
         self._state = self._state.moved_to(new)
         self._mark = np.zeros(new.n_cells, np.uint8)
+        if bins is not None and open_bin >= 0:
+            bins.begin(self._state, open_bin)
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                       ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
@@ -310,15 +397,33 @@ class IMacMap:
         """A copy holding only the bounding box of observed cells plus ``margin`` cells."""
         out = IMacMap(self.config)
         out.n_scans = self.n_scans
+        bins = self._closed_bins()
         box = self._state.observed_box()
         if box is None:
+            if bins is not None:
+                out._bins = bins.copy()
+                out._bins.moved_to(self._state, out.window)
             return out
         imin, imax, jmin, jmax = box
         win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
                                self.resolution)
+        if bins is not None:
+            out._bins = bins.copy()
+            out._bins.moved_to(self._state, win)
         out._state = self._state.moved_to(win)
         out._mark = np.zeros(win.n_cells, np.uint8)
         return out
+
+    def _closed_bins(self) -> TimeBins | None:
+        """The time bins with the open interval closed (queries and saves read them)."""
+        if self._bins is not None:
+            self._bins.close(self._state)
+        return self._bins
+
+    @property
+    def time_bins(self) -> TimeBins | None:
+        """The per-bin state (:class:`imac.timebins.TimeBins`), None without bins."""
+        return self._closed_bins()
 
     # ------------------------------------------------------------------- queries
     def rates(self) -> tuple[np.ndarray, np.ndarray]:
@@ -326,15 +431,51 @@ class IMacMap:
         st = self._state
         return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
 
-    def layer(self, name: str) -> np.ndarray:
+    def layer(self, name: str, time: TimeLike | None = None) -> np.ndarray:
         """A grid-shaped layer by name (see :data:`LAYER_NAMES`); unknown float cells are NaN.
 
         Rates and probabilities are per scan and dimensionless; ``static_map`` and
         ``baseline_map`` are int8 0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes
         of :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
         0..100 (how dynamic a cell is, -1 unknown).
+
+        ``time`` (a map built with ``time_bins > 0``): a Unix time in seconds or an aware
+        ``datetime``; the layers of :data:`TIME_LAYERS` are then computed from the chain of
+        the time bin holding it. Where that bin never observed the cell, or the cell's bins
+        do not differ (see :mod:`imac.timebins`), the whole-day chain answers;
+        ``time_fallback`` (bool) marks those cells. The evidence gate (``min_observations``)
+        of ``occupancy`` and ``classes`` counts the bin's observations where the bin answers.
+        Without ``time`` every layer is the whole-day one, as on a map without bins.
         """
-        st = self._state
+        if time is not None:
+            return self._layer_at(name, time)
+        return self._layer(name, self._state)
+
+    def time_bin(self, time: TimeLike) -> int:
+        """The time bin (0..K-1) holding ``time`` (Unix s or an aware datetime)."""
+        bins = self._need_bins()
+        return int(bins.bin_of(unix_time(time)))
+
+    def _need_bins(self) -> TimeBins:
+        bins = self._closed_bins()
+        if bins is None:
+            raise ValueError("this map was built without time bins (time_bins=0): a layer at "
+                             "a time needs MapConfig(time_bins=24) or imac build --time-bins 24")
+        return bins
+
+    def _layer_at(self, name: str, time: TimeLike) -> np.ndarray:
+        bins = self._need_bins()
+        b = int(bins.bin_of(unix_time(time)))
+        c = bins.counters_at(self._state, b, self.config.time_split_p)
+        if name == "time_fallback":
+            return c.fallback.copy()
+        view = _StateView(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit,
+                          self._state.last_state, c.observations, self._state.log_odds)
+        return self._layer(name, view)
+
+    def _layer(self, name: str, st: Any) -> np.ndarray:
+        if name == "time_fallback":
+            raise ValueError("layer 'time_fallback' needs a time (layer(name, time=t))")
         cfg = self.config
         seen = st.observations > 0
         gated = st.observations >= max(cfg.min_observations, 1)
@@ -360,7 +501,7 @@ class IMacMap:
         if name == "classes":
             return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
                             st.observations, ClassThresholds.from_config(cfg))
-        le, lx = self.rates()
+        le, lx = queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
         if name == "lambda_entry":
             return masked(le)
         if name == "lambda_exit":
@@ -378,7 +519,7 @@ class IMacMap:
             cur = queries.current_occupancy(st.last_state, le, lx, cfg.last_state_prior)
             return masked(cur, gated)
         if name == "dynamics_cost":
-            return self._dynamics_cost(le, lx, gated)
+            return self._dynamics_cost(st, le, lx, gated)
         match = _ACTIVITY.match(name)
         if match:
             n = int(match.group(1))
@@ -386,14 +527,14 @@ class IMacMap:
             return masked(queries.activity(le, lx, steps))
         raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
 
-    def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
+    def _dynamics_cost(self, st: Any, le: np.ndarray, lx: np.ndarray, gated: np.ndarray
+                       ) -> np.ndarray:
         """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
 
         The expected state changes per scan at stationarity, ``2 le lx / (le + lx)``, on a log
         scale from 1e-4 (0) to 1e-1 (100); static cells (either state unrevealed, i.e. a prior
         rate) score 0. -1 where the evidence gate is not met.
         """
-        st = self._state
         revealed = ((st.beta_entry - 1.0) >= self.config.min_observations) & (
             (st.beta_exit - 1.0) >= 1.0)
         changes = 2.0 * le * lx / (le + lx)
@@ -417,8 +558,27 @@ class IMacMap:
             "min_observations": self.config.min_observations,
             "max_observations": int(obs.max()) if obs.size else 0,
             "classes": {CLASS_NAMES[i]: int(hist[i]) for i in range(len(CLASS_NAMES))},
+            "bytes_per_cell": self.nbytes() / max(w * h, 1),
+            "time_bins": self._time_summary(),
             "config": self.config.to_dict(),
         }
+
+    def nbytes(self) -> int:
+        """Bytes of the map's state (cell arrays and per-bin state; no scratch)."""
+        st = self._state
+        n = sum(a.nbytes for a in st.arrays().values())
+        return n + (self._bins.nbytes() if self._bins is not None else 0)
+
+    def _time_summary(self) -> dict[str, Any] | None:
+        bins = self._closed_bins()
+        if bins is None:
+            return None
+        split = bins.split_cells(self.config.time_split_p)
+        return {"bins": bins.bins, "period_s": bins.period, "utc_offset_s": bins.utc_offset,
+                "scans_per_bin": bins.scans.tolist(), "cells_with_bins": bins.n_slots,
+                "cells_whose_bins_differ": int(split.sum()),
+                "bin_bytes": bins.nbytes(), "first_time": bins.first_time,
+                "last_time": bins.last_time}
 
     def cell(self, x: float, y: float) -> CellChain:
         """The chain of the cell holding world point ``(x, y)`` (m)."""
@@ -430,22 +590,32 @@ class IMacMap:
         ae, be = float(st.alpha_entry[row, col]), float(st.beta_entry[row, col])
         ax, bx = float(st.alpha_exit[row, col]), float(st.beta_exit[row, col])
         code = int(self.layer("classes")[row, col])
+        extra: dict[str, Any] = {}
+        bins = self._closed_bins()
+        if bins is not None:
+            span = bins.last_time - bins.first_time
+            extra = dict(
+                bin_rates=bins.cell_rates(st, row, col, self.config.time_split_p),
+                time_spec=(bins.bins, bins.period, bins.utc_offset), last_time=bins.last_time,
+                scans_per_second=(self.n_scans - 1) / span if span > 0 else math.nan)
         return CellChain(row, col, ae / be, ax / bx, int(st.observations[row, col]), be - 1.0,
-                         bx - 1.0, int(st.last_state[row, col]), code)
+                         bx - 1.0, int(st.last_state[row, col]), code, **extra)
 
     # ---------------------------------------------------------------------- files
     def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> None:
         """Write the map to a ``.npz`` file atomically (see :mod:`imac.mapfile`)."""
-        save_map(path, self._state, self.config, self.n_scans, compress=compress)
+        save_map(path, self._state, self.config, self.n_scans, compress=compress,
+                 bins=self._closed_bins())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
         """Read a map written by :meth:`save` (validated; no pickle)."""
-        state, config, n_scans = load_map(path)
+        state, config, n_scans, bins = load_map(path, with_bins=True)
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
         m._state = state
+        m._bins = bins
         m._mark = np.zeros(state.window.n_cells, np.uint8)
         m.n_scans = n_scans
         return m
@@ -454,6 +624,34 @@ class IMacMap:
         h, w = self.shape
         return (f"IMacMap({w}x{h} cells at {self.resolution} m, origin {self.origin}, "
                 f"{self.n_scans} scans)")
+
+
+@dataclass(frozen=True)
+class _StateView:
+    """The arrays a layer reads, for one time bin (counters of the bin, the rest shared)."""
+
+    alpha_entry: np.ndarray
+    beta_entry: np.ndarray
+    alpha_exit: np.ndarray
+    beta_exit: np.ndarray
+    last_state: np.ndarray
+    observations: np.ndarray
+    log_odds: np.ndarray
+
+
+def unix_time(t: TimeLike) -> float:
+    """Unix seconds of ``t``: a number (s) or a timezone-aware ``datetime``."""
+    if isinstance(t, _dt.datetime):
+        if t.tzinfo is None or t.utcoffset() is None:
+            raise ValueError(f"time {t.isoformat()} has no time zone; give an aware datetime "
+                             "(e.g. tzinfo=datetime.timezone.utc) or Unix seconds")
+        return t.timestamp()
+    if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
+        raise TypeError(f"time must be Unix seconds or an aware datetime, got {t!r}")
+    v = float(t)
+    if not math.isfinite(v):
+        raise ValueError(f"time {t!r} is not finite")
+    return v
 
 
 def _log_odds_params(cfg: MapConfig) -> tuple[int, int, int, int]:

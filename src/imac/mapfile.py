@@ -15,7 +15,18 @@ resolution          float64 scalar                cell size in metres
 n_scans             int64 scalar                  scans integrated
 format_version      int64 scalar                  this module's :data:`FORMAT_VERSION`
 config              str scalar                    the :class:`MapConfig` as JSON
+time_cells          int64 ``[S]``                 (time bins) flat ``row * W + col`` of the
+                                                  cells with per-bin counters, increasing
+time_counts         counter dtype ``[S, K, 4]``   (time bins) their counters per bin:
+                                                  ``alpha_entry, beta_entry, alpha_exit,
+                                                  beta_exit``
+time_scans          int64 ``[K]``                 (time bins) scans integrated per bin
+time_span           float64 ``[2]``               (time bins) Unix times (s) of the first and
+                                                  last scan (NaN when none)
 ==================  ===========================  ==========================================
+
+Version 2 added the ``time_*`` keys (present when ``config.time_bins > 0``); files of
+version 1 (no time bins) still load, as maps without bins.
 """
 
 from __future__ import annotations
@@ -39,11 +50,15 @@ from .config import MapConfig
 from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
+from .timebins import TimeBins
 
 __all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arrays",
            "remove_stale_temps", "save_map", "temp_prefix", "write_npz"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""The version :func:`save_map` writes; :data:`READABLE_VERSIONS` are read."""
+
+READABLE_VERSIONS = (1, 2)
 
 _DTYPES: dict[str, tuple[str, ...]] = {
     "alpha_entry": ("float32", "float64"),
@@ -158,7 +173,8 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
-             *, compress: bool = True, extra: dict[str, Any] | None = None) -> None:
+             *, compress: bool = True, extra: dict[str, Any] | None = None,
+             bins: TimeBins | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
@@ -175,6 +191,15 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         format_version=np.int64(FORMAT_VERSION),
         config=np.array(config.to_json()),
     )
+    if bins is not None:
+        flat = bins.slot.reshape(-1)
+        cells = np.flatnonzero(flat >= 0)
+        payload.update(
+            time_cells=cells.astype(np.int64),
+            time_counts=bins.counts[flat[cells]],
+            time_scans=bins.scans.astype(np.int64),
+            time_span=np.array([bins.first_time, bins.last_time], np.float64),
+        )
     for key, value in (extra or {}).items():
         if key in payload:
             raise ValueError(f"extra key {key!r} clashes with a map key")
@@ -194,8 +219,9 @@ def write_npz(fh: Any, arrays: dict[str, np.ndarray], *, compress: bool = True) 
                 np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
-def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
-    """Read and validate a map file; return ``(state, config, n_scans)``.
+def load_map(path: str | os.PathLike[str], *, with_bins: bool = False) -> Any:
+    """Read and validate a map file; return ``(state, config, n_scans)``, and with
+    ``with_bins`` also the :class:`TimeBins` (None for a map without bins).
 
     Raises:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
@@ -213,11 +239,11 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     if "format_version" not in data:
         raise MapFileError(f"{p}: not an imac map file (no format_version)")
     version = _scalar(p, data, "format_version", np.integer)
-    if version != FORMAT_VERSION:
+    if version not in READABLE_VERSIONS:
         newer = " (written by a newer imac)" if version > FORMAT_VERSION else ""
         raise MapFileError(
             f"{p}: map format version {version}{newer} is not supported "
-            f"(this imac reads version {FORMAT_VERSION})"
+            f"(this imac reads versions {', '.join(map(str, READABLE_VERSIONS))})"
         )
     missing = [k for k in (*_DTYPES, "origin_cell", "resolution", "config") if k not in data]
     if missing:
@@ -256,11 +282,54 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
         raise MapFileError(f"{p}: n_scans {n_scans} is negative")
     window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
     state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
-    return state, config, n_scans
+    bins = _bins_of(p, data, config, state) if config.time_bins > 0 else None
+    if not with_bins:
+        return state, config, n_scans
+    return state, config, n_scans, bins
+
+
+_TIME_KEYS = ("time_cells", "time_counts", "time_scans", "time_span")
+
+
+def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: CellState
+             ) -> TimeBins:
+    """The per-bin state of a map with ``time_bins > 0``, validated."""
+    missing = [k for k in _TIME_KEYS if k not in data]
+    if missing:
+        raise MapFileError(f"{p}: config has time_bins={config.time_bins} but the file lacks "
+                           f"{', '.join(missing)}")
+    k = config.time_bins
+    shape = state.window.shape
+    cells, counts = data["time_cells"], data["time_counts"]
+    scans, span = data["time_scans"], data["time_span"]
+    n = cells.shape[0] if cells.ndim == 1 else -1
+    if cells.dtype != np.int64 or n < 0 or counts.shape != (n, k, 4):
+        raise MapFileError(f"{p}: time_cells / time_counts must be [S] int64 and "
+                           f"[S, {k}, 4], got {cells.shape} and {counts.shape}")
+    if counts.dtype != state.alpha_entry.dtype:
+        raise MapFileError(f"{p}: time_counts has dtype {counts.dtype}, the counters "
+                           f"{state.alpha_entry.dtype}")
+    if n and (cells[0] < 0 or cells[-1] >= shape[0] * shape[1] or np.any(np.diff(cells) <= 0)):
+        raise MapFileError(f"{p}: time_cells must be increasing cells of the window")
+    if not np.all(np.isfinite(counts)) or np.any(counts[..., (0, 2)] < 0) or np.any(
+            counts[..., (1, 3)] < 1.0 - 1e-6):
+        raise MapFileError(f"{p}: time_counts holds non-finite or negative counts")
+    if scans.shape != (k,) or not np.issubdtype(scans.dtype, np.integer) or np.any(scans < 0):
+        raise MapFileError(f"{p}: time_scans must be {k} counts")
+    if span.shape != (2,) or span.dtype != np.float64:
+        raise MapFileError(f"{p}: time_span must be two float64 times")
+    bins = TimeBins(k, config.time_period, config.time_utc_offset, shape,
+                    state.alpha_entry.dtype.name, recency=config.recency,
+                    n_limit=config.n_limit)
+    bins.slot.reshape(-1)[cells] = np.arange(n, dtype=np.int32)
+    bins.counts = np.ascontiguousarray(counts)
+    bins.scans = scans.astype(np.int64)
+    bins.first_time, bins.last_time = float(span[0]), float(span[1])
+    return bins
 
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
-               "format_version", "config")
+               "format_version", "config", *_TIME_KEYS)
 _MAX_CONFIG_BYTES = 1 << 20
 
 

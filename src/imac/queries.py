@@ -157,3 +157,17 @@ def activity(le: npt.ArrayLike, lx: npt.ArrayLike, n: npt.ArrayLike) -> Array:
 def log_odds_to_probability(log_odds: npt.ArrayLike) -> Array:
     """``p = 1 - 1 / (1 + exp(l))`` for log-odds ``l`` in nats."""
     return 1.0 / (1.0 + np.exp(-_f(log_odds)))
+
+
+def predict_through(u: npt.ArrayLike, rates: npt.ArrayLike, steps: npt.ArrayLike) -> Array:
+    """The distribution after stepping through chains in turn: ``u P_1^{n_1} P_2^{n_2} ...``.
+
+    ``rates`` is ``(M, 2)`` ``(lambda_entry, lambda_exit)`` of the chain of each segment (per
+    scan), ``steps`` the ``(M,)`` whole numbers of scans spent in each; the time-of-day
+    prediction steps the bins' chains this way. Returns shape ``(2,)``.
+    """
+    out = _f(u).reshape(2).copy()
+    r = _f(rates).reshape(-1, 2)
+    for (le, lx), n in zip(r, np.asarray(steps).reshape(-1), strict=True):
+        out = predict(out, le, lx, int(n))
+    return out

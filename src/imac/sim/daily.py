@@ -262,18 +262,22 @@ class HourlyTruth:
             cell; NaN where the cell is not one of the evaluated kinds.
         kind: ``(H, W)`` uint8: 0 other, 1 static structure, 2 floor, 3 door, 4 night pallet,
             5 other semi-static slot.
+        observed: ``(bins, H, W)`` int32 observations of the cell by noise-free rays of every
+            ``stride``-th scan in each hour (times ``stride``): where a cell-hour can be judged
+            (a pallet's inside is never seen while it stands there).
     """
 
     window: GridWindow
     hourly: np.ndarray
     kind: np.ndarray
+    observed: np.ndarray
 
     KINDS = ("other", "static", "floor", "door", "night_pallet", "slot")
 
 
 def hourly_truth(sim: SimResult, window: GridWindow | None = None, *, bins: int = 24,
-                 resolution: float = 0.1, step: float = 30.0, floor_margin: float = 0.8
-                 ) -> HourlyTruth:
+                 resolution: float = 0.1, step: float = 30.0, floor_margin: float = 0.8,
+                 stride: int = 4) -> HourlyTruth:
     """The truth per hour of day of a :func:`simulate_daily` run (see the module docstring).
 
     ``step`` (s) samples the schedules; ``floor_margin`` (m) keeps floor cells that far from
@@ -342,7 +346,35 @@ def hourly_truth(sim: SimResult, window: GridWindow | None = None, *, bins: int 
     hourly[:, kind == 2] = 0.0
     rows, cols = np.nonzero(kind >= 3)
     hourly[:, rows, cols] = per_rect[owner[rows, cols]].T
-    return HourlyTruth(win, hourly, kind)
+    return HourlyTruth(win, hourly, kind, _observed_per_bin(sim, win, bins, cfg.utc_offset,
+                                                            stride))
+
+
+def _observed_per_bin(sim: SimResult, win: GridWindow, bins: int, utc_offset: float,
+                      stride: int) -> np.ndarray:
+    """``(bins, H, W)`` observations by noise-free rays of every ``stride``-th scan."""
+    from .truth import _rays_kernel
+
+    h, w = win.shape
+    a = np.asarray(sim.angles, np.float64)
+    lz = sim.laser
+    idx = np.arange(0, sim.n_scans, max(int(stride), 1))
+    hour = np.floor(((sim.times[idx] + utc_offset) % 86400.0) / (86400.0 / bins)).astype(int)
+    out = np.zeros((bins, h, w), np.int32)
+    buf = np.zeros((h, w, 7), np.int64)
+    for b in range(bins):
+        sel = idx[hour == b]
+        if sel.size == 0:
+            continue
+        buf[:] = 0
+        buf[:, :, (0, 2, 4)] = -1
+        for s in range(0, sel.size, 8192):
+            part = sel[s:s + 8192]
+            true = cast_scans(sim.world, sim.true_poses[part], sim.times[part], a, lz.max_range)
+            _rays_kernel(sim.true_poses[part], np.cos(a), np.sin(a), true, float(lz.max_range),
+                         win.resolution, win.i0, win.j0, w, h, s, buf)
+        out[b] = (buf[:, :, 1] * stride).astype(np.int32)
+    return out
 
 
 def _dilate(mask: np.ndarray, r: int) -> np.ndarray:

@@ -375,9 +375,10 @@ class SimResult:
                        range_min=lz.range_min, range_max=lz.max_range)
 
     def integrate_into(self, imac_map: object, batch: int = 2000) -> None:
-        """Feed every scan to ``imac_map.integrate_arrays`` in batches."""
-        for args in self.batches(batch):
-            imac_map.integrate_arrays(*args)  # type: ignore[attr-defined]
+        """Feed every scan to ``imac_map.integrate_arrays`` in batches (with their times)."""
+        for s, args in zip(range(0, self.n_scans, batch), self.batches(batch), strict=True):
+            imac_map.integrate_arrays(  # type: ignore[attr-defined]
+                *args, times=self.times[s:s + batch])
 
 
 def simulate(preset_or_config: str | SimConfig, seed: int = 0, **overrides: object

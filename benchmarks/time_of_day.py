@@ -1,0 +1,177 @@
+"""Time of day: the binned chains against the whole-day map, per-hour counting and FreMEn.
+
+Runs of :func:`imac.sim.daily.simulate_daily` (3 days, Unix times across midnight) are built
+without bins and with 24 bins; each model's per-hour ``P(occupied)`` is compared with the
+truth per hour of day (:func:`imac.sim.daily.hourly_truth`) on the cell-hours the robot's
+noise-free rays observed (at least twice):
+
+- ``whole-day``: the time-independent map's ``stationary_occupied`` at every hour;
+- ``binned``: ``m.layer("stationary_occupied", time=t)`` (the per-cell test decides);
+- ``bins apart``: the same map with ``time_split_p=1`` (every cell that saw events answered
+  by its bins' own counters: the "24 independent chains" of the issue);
+- ``counting``: per-hour occupied fraction of the observations, ``o_b / (o_b + f_b)``;
+- ``FreMEn-n``: Krajnik et al.'s spectral model (ICRA 2014; the structure of ``CFrelement``
+  in github.com/gestom/fremen: mean ``gain``, spectrum of the states minus the mean's
+  "balance" at periods ``24 h / k``, the ``n`` strongest components kept,
+  ``gain + sum 2 |c| cos(2 pi t / T - phase)`` clipped to [0, 1]) computed from the same
+  per-hour observation counts (observation times at the hour's centre).
+
+Bytes per cell: the state of the map (``IMacMap.nbytes``) over its cells; for FreMEn the
+whole-day map plus, per cell with bins, ``gain`` and ``n`` (amplitude, phase, period) float32
+(what FreMEn keeps to predict).
+
+Usage: ``python benchmarks/time_of_day.py [--runs dev|held_out|all] [--days 3] [--json F]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+import numpy as np
+
+from imac import IMacMap, MapConfig
+from imac.sim.daily import DAILY_PRESETS, hourly_truth, simulate_daily
+
+RUNS = {
+    "dev": [("daily", 1), ("daily", 2)],
+    "quick": [("daily", 1)],
+    "held_out": [("daily_b", 11), ("daily_b", 12), ("daily", 13)],
+}
+FREMEN_ORDERS = (1, 2, 3, 4, 6)
+
+
+def bin_counts(m: IMacMap) -> tuple[np.ndarray, np.ndarray]:
+    """``(o, f)`` ``(K, H, W)``: observations from the occupied / free state per bin (cells
+    without bins: their whole-day counts spread evenly, which keeps their fraction)."""
+    bins = m.time_bins
+    assert bins is not None
+    st = m.state
+    k = bins.bins
+    o = np.repeat(((st.beta_exit - 1.0) / k)[None].astype(np.float64), k, axis=0)
+    f = np.repeat(((st.beta_entry - 1.0) / k)[None].astype(np.float64), k, axis=0)
+    flat = bins.slot.reshape(-1)
+    cells = np.flatnonzero(flat >= 0)
+    c = bins.counts[flat[cells]].astype(np.float64)
+    o.reshape(k, -1)[:, cells] = (c[:, :, 3] - 1.0).T
+    f.reshape(k, -1)[:, cells] = (c[:, :, 1] - 1.0).T
+    return o, f
+
+
+def counting(o: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Per-bin occupied fraction (NaN where a bin saw nothing)."""
+    n = o + f
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, o / n, np.nan)
+
+
+def fremen(o: np.ndarray, f: np.ndarray, order: int, period: float = 86400.0) -> np.ndarray:
+    """FreMEn's per-bin prediction from per-bin counts (see the module docstring)."""
+    k = o.shape[0]
+    t = (np.arange(k) + 0.5) * period / k
+    n = o + f
+    tot = n.sum(axis=0)
+    gain = np.where(tot > 0, o.sum(axis=0) / np.maximum(tot, 1e-12), np.nan)
+    periods = period / np.arange(1, k // 2 + 1)
+    amp = np.empty((periods.size, *o.shape[1:]))
+    phase = np.empty_like(amp)
+    for i, per in enumerate(periods):
+        w = 2 * np.pi * t / per
+        re = np.tensordot(np.cos(w), o - gain * n, axes=1)
+        im = np.tensordot(np.sin(w), o - gain * n, axes=1)
+        amp[i] = np.hypot(re, im) / np.maximum(tot, 1e-12)
+        phase[i] = np.arctan2(im, re)
+    best = np.argsort(-amp, axis=0)[:order]
+    out = np.repeat(gain[None], k, axis=0)
+    for j in range(order):
+        a = np.take_along_axis(amp, best[j:j + 1], 0)[0]
+        ph = np.take_along_axis(phase, best[j:j + 1], 0)[0]
+        per = periods[best[j]]
+        out += 2 * a[None] * np.cos(2 * np.pi * t[:, None, None] / per[None] - ph[None])
+    return np.clip(out, 0.0, 1.0)
+
+
+def hour_times(m: IMacMap, cfg_offset: float, first: float) -> np.ndarray:
+    """A Unix time in the middle of each local hour (the day of the first scan)."""
+    midnight = np.floor((first + cfg_offset) / 86400.0) * 86400.0 - cfg_offset
+    return midnight + (np.arange(24) + 0.5) * 3600.0
+
+
+def evaluate_run(preset: str, seed: int, days: float, base: MapConfig) -> dict[str, Any]:
+    """Every model on one run; returns the metrics."""
+    t0 = time.perf_counter()
+    sim = simulate_daily(preset, seed=seed, days=days)
+    flat = IMacMap(base)
+    sim.integrate_into(flat)
+    binned = IMacMap(base.replace(time_bins=24, time_utc_offset=DAILY_PRESETS[preset].utc_offset))
+    sim.integrate_into(binned)
+    truth = hourly_truth(sim, binned.window)
+    assert flat.window == binned.window
+    ts = hour_times(binned, DAILY_PRESETS[preset].utc_offset, float(sim.times[0]))
+    preds: dict[str, np.ndarray] = {}
+    preds["whole-day"] = np.repeat(flat.layer("stationary_occupied")[None], 24, axis=0)
+    preds["binned"] = np.stack([binned.layer("stationary_occupied", time=t) for t in ts])
+    binned.config = binned.config.replace(time_split_p=1.0)
+    preds["bins apart"] = np.stack([binned.layer("stationary_occupied", time=t) for t in ts])
+    binned.config = binned.config.replace(time_split_p=base.time_split_p)
+    o, f = bin_counts(binned)
+    preds["counting"] = counting(o, f)
+    for n in FREMEN_ORDERS:
+        preds[f"FreMEn-{n}"] = fremen(o, f, n)
+    cells = binned.shape[0] * binned.shape[1]
+    slots = binned.time_bins.n_slots
+    nbytes = {"whole-day": flat.nbytes() / cells, "binned": binned.nbytes() / cells,
+              "bins apart": binned.nbytes() / cells,
+              "counting": (flat.nbytes() + slots * 24 * 8 + cells * 4) / cells}
+    for n in FREMEN_ORDERS:
+        nbytes[f"FreMEn-{n}"] = (flat.nbytes() + slots * (4 + 12 * n) + cells * 4) / cells
+    seen = truth.observed >= 2
+    out: dict[str, Any] = {"preset": preset, "seed": seed, "days": days,
+                           "cells": cells, "cells_with_bins": slots, "models": {}}
+    for name, p in preds.items():
+        row: dict[str, float] = {"bytes_per_cell": nbytes[name]}
+        for kname, code in (("door", 3), ("night_pallet", 4), ("static", 1), ("floor", 2)):
+            sel = seen & (truth.kind == code)[None] & np.isfinite(p)
+            err = np.abs(p[sel] - truth.hourly[sel])
+            row[f"mae_{kname}"] = float(err.mean()) if err.size else float("nan")
+            row[f"n_{kname}"] = int(err.size)
+        sel = seen & np.isin(truth.kind, (3, 4))[None] & np.isfinite(p)
+        row["half_hour_right"] = float(np.mean((p[sel] > 0.5) == (truth.hourly[sel] > 0.5)))
+        out["models"][name] = row
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--runs", default="dev", choices=["dev", "quick", "held_out", "all"])
+    ap.add_argument("--days", type=float, default=3.0)
+    ap.add_argument("--preset", default="robust", choices=["robust", "default"])
+    ap.add_argument("--split-p", type=float, default=None)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    base = MapConfig.preset(args.preset, resolution=0.1)
+    if args.split_p is not None:
+        base = base.replace(time_split_p=args.split_p)
+    runs = RUNS["dev"] + RUNS["held_out"] if args.runs == "all" else RUNS[args.runs]
+    results = []
+    for preset, seed in runs:
+        r = evaluate_run(preset, seed, args.days, base)
+        results.append(r)
+        print(f"\n{preset} seed {seed}: {r['cells_with_bins']:,} of {r['cells']:,} cells with "
+              f"bins ({r['seconds']:.0f} s)")
+        print(f"{'model':12s} {'B/cell':>7s} {'door':>7s} {'pallet':>7s} {'>half':>7s} "
+              f"{'static':>7s} {'floor':>7s}")
+        for name, row in r["models"].items():
+            print(f"{name:12s} {row['bytes_per_cell']:7.1f} {row['mae_door']:7.3f} "
+                  f"{row['mae_night_pallet']:7.3f} {row['half_hour_right']:7.3f} "
+                  f"{row['mae_static']:7.3f} {row['mae_floor']:7.3f}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

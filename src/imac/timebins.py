@@ -1,0 +1,369 @@
+"""Time of day: per-bin chain counters of the cells that saw events (the one owner of them).
+
+The paper's future work ("the dynamics during the night time differs from the one during the
+day time ... several models, that will be active for certain time periods"). With
+``MapConfig.time_bins = K > 0`` a scan at Unix time ``t`` falls in bin
+``floor(((t + time_utc_offset) mod time_period) / (time_period / K))``.
+
+How the bins are filled without widening the kernel: :meth:`IMacMap.integrate_arrays` cuts
+every batch at bin boundaries, so each kernel call holds scans of one bin (the kernel flushes
+its deferred work at the end of a call, so the state between calls is complete). The whole-day
+chain is integrated as it always is. :class:`TimeBins` opens an *interval* when a bin starts
+(a snapshot of the observation count and last state of every cell and of the whole-day
+counters of the cells that already have bins) and closes it when the bin changes, the window
+grows, or the map is queried or saved: the change of the whole-day counters over the interval
+is what the bin's observations added, and is added to the bin's counters.
+
+- Only cells that saw an event (both states observed) get per-bin state ("slots"): a cell
+  that was only ever seen in one state cannot differ between bins, and the whole-day chain
+  answers for it. A cell gets its slot when an interval ends in which it saw its first event;
+  its counters before that interval follow from its observation count and last state (it was
+  seen in one state only), so that interval is counted exactly; observations of the cell in
+  earlier intervals (before it had a slot) are in no bin.
+- Exactness: a bin's counters equal what counting the bin's observations alone would give
+  while the cell's whole-day pairs are below ``n_limit``. Where a whole-day pair is at the
+  limit, its change is no count (recency rescales it): the bin then takes the observations
+  of that pair as the cell's new observations minus those of the other pair, and the events as
+  the change of ``alpha`` plus what the rescaling took (exact when the events come at the end
+  of the interval, close otherwise). Recency then applies per bin: a bin's active pair is
+  rescaled to ``n_limit`` when its ``beta`` passes it (the inactive pair's forgetting is not
+  replayed per bin).
+- Which answer a time gets (borrowing strength from the whole-day chain): per cell, a G-test
+  of homogeneity of the occupied fraction ``o_b / (o_b + f_b)`` over the observed bins
+  (``o_b``, ``f_b``: the bin's observations from the occupied / free state); if the bins do
+  not differ at level ``time_split_p``, every bin answers with the whole-day chain (no extra
+  noise where hours are alike), otherwise each observed bin answers with its own counters and
+  their priors (a bin that never observed the cell falls back to the whole-day chain).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .state import CellState
+
+__all__ = ["BinnedCounters", "TimeBins", "bin_of", "chi2_quantile"]
+
+
+def bin_of(times: np.ndarray | float, bins: int, period: float, utc_offset: float
+           ) -> np.ndarray:
+    """Bin index (int64) of Unix times ``times`` (s): ``floor(((t + off) mod P) / (P / K))``."""
+    t = np.asarray(times, np.float64)
+    phase = np.mod(t + utc_offset, period)
+    b = np.floor(phase / (period / bins)).astype(np.int64)
+    return np.clip(b, 0, bins - 1)
+
+
+def chi2_quantile(df: np.ndarray, p: float) -> np.ndarray:
+    """Upper ``p`` quantile of chi-square with ``df`` degrees of freedom (Wilson-Hilferty)."""
+    z = _normal_upper(p)
+    d = np.maximum(np.asarray(df, np.float64), 1.0)
+    return d * (1.0 - 2.0 / (9.0 * d) + z * np.sqrt(2.0 / (9.0 * d))) ** 3
+
+
+def _normal_upper(p: float) -> float:
+    """``z`` with ``P(Z > z) = p`` (bisection on erfc; p in (0, 1])."""
+    if p >= 1.0:
+        return -math.inf
+    lo, hi = -10.0, 10.0
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        if 0.5 * math.erfc(mid / math.sqrt(2.0)) > p:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True)
+class BinnedCounters:
+    """Dense counters answering for one bin (arrays shaped like the window).
+
+    ``alpha_entry ... beta_exit`` are the bin's own counters where the bin answers and the
+    whole-day counters elsewhere; ``observations`` the bin's observation count where it
+    answers (for the evidence gate) and the whole-day count elsewhere; ``fallback`` True where
+    the whole-day chain answers.
+    """
+
+    alpha_entry: np.ndarray
+    beta_entry: np.ndarray
+    alpha_exit: np.ndarray
+    beta_exit: np.ndarray
+    observations: np.ndarray
+    fallback: np.ndarray
+
+
+class TimeBins:
+    """Per-bin chain counters of the cells that saw events, and the interval bookkeeping.
+
+    Attributes:
+        bins, period, utc_offset: the binning (count, s, s).
+        slot: ``(H, W)`` int32 per cell of the window: its row in ``counts`` or -1.
+        counts: ``(S, K, 4)`` counters (``alpha_entry, beta_entry, alpha_exit, beta_exit``,
+            prior 1) of the ``S`` slotted cells in each of the ``K`` bins.
+        scans: ``(K,)`` int64 scans integrated per bin.
+        first_time, last_time: Unix times (s) of the first and last scan integrated (NaN
+            before any).
+    """
+
+    def __init__(self, bins: int, period: float, utc_offset: float, shape: tuple[int, int],
+                 count_dtype: str = "float32", *, recency: bool = True,
+                 n_limit: float = 10000.0) -> None:
+        self.bins = int(bins)
+        self.period = float(period)
+        self.utc_offset = float(utc_offset)
+        self.dtype = np.dtype(count_dtype)
+        self.recency = recency
+        self.n_limit = float(n_limit)
+        self.slot = np.full(shape, -1, np.int32)
+        self.counts = np.ones((0, self.bins, 4), self.dtype)
+        self.scans = np.zeros(self.bins, np.int64)
+        self.first_time = math.nan
+        self.last_time = math.nan
+        self._open = -1
+        self._obs0: np.ndarray | None = None
+        self._last0: np.ndarray | None = None
+        self._cnt0: np.ndarray | None = None
+        self._cells0: np.ndarray | None = None
+
+    # ------------------------------------------------------------ integration
+    def bin_of(self, times: np.ndarray | float) -> np.ndarray:
+        """Bin of Unix times ``times`` (s)."""
+        return bin_of(times, self.bins, self.period, self.utc_offset)
+
+    def runs(self, times: np.ndarray) -> list[tuple[int, int, int]]:
+        """``(lo, hi, bin)`` runs of consecutive scans of one bin (the batch cuts)."""
+        b = self.bin_of(times)
+        if b.size == 0:
+            return []
+        cut = np.flatnonzero(np.diff(b)) + 1
+        edges = [0, *cut.tolist(), b.size]
+        return [(edges[n], edges[n + 1], int(b[edges[n]])) for n in range(len(edges) - 1)]
+
+    def begin(self, state: CellState, b: int) -> None:
+        """Open an interval of bin ``b`` (closing the open one of another bin first)."""
+        if self._open == b:
+            return
+        self.close(state)
+        self._open = b
+        self._obs0 = state.observations.copy()
+        self._last0 = state.last_state.copy()
+        cells = np.flatnonzero(self.slot.reshape(-1) >= 0)
+        self._cells0 = cells
+        self._cnt0 = _gather(state, cells)
+
+    def count_scans(self, b: int, times: np.ndarray) -> None:
+        """Record ``times`` (s) as scans of bin ``b``."""
+        self.scans[b] += times.size
+        if times.size:
+            if math.isnan(self.first_time):
+                self.first_time = float(times[0])
+            self.last_time = float(times[-1])
+
+    def close(self, state: CellState) -> None:
+        """Close the open interval: add the whole-day counters' change to its bin."""
+        if self._open < 0:
+            return
+        b = self._open
+        assert self._obs0 is not None and self._last0 is not None
+        assert self._cnt0 is not None and self._cells0 is not None
+        flat_slot = self.slot.reshape(-1)
+        be = state.beta_entry.reshape(-1)
+        bx = state.beta_exit.reshape(-1)
+        new = np.flatnonzero((flat_slot < 0) & (be > 1.0) & (bx > 1.0))
+        if new.size:
+            start = self.counts.shape[0]
+            flat_slot[new] = np.arange(start, start + new.size, dtype=np.int32)
+            self.counts = np.concatenate(
+                [self.counts, np.ones((new.size, self.bins, 4), self.dtype)])
+        cells = np.concatenate([self._cells0, new])
+        before = np.concatenate([self._cnt0, self._unslotted_before(new)])
+        after = _gather(state, cells)
+        obs0 = self._obs0.reshape(-1)[cells].astype(np.float64)
+        d_obs = state.observations.reshape(-1)[cells].astype(np.float64) - obs0
+        # the first observation of a never-seen cell steps no pair
+        d_obs -= (obs0 == 0) & (d_obs > 0)
+        add = self._increments(before, after, d_obs)
+        rows = flat_slot[cells]
+        cur = self.counts[rows, b, :].astype(np.float64) + add
+        if self.recency:
+            for a, bb in ((0, 1), (2, 3)):
+                over = cur[:, bb] > self.n_limit
+                cur[over, a] *= self.n_limit / cur[over, bb]
+                cur[over, bb] = self.n_limit
+        self.counts[rows, b, :] = cur.astype(self.dtype)
+        self._open = -1
+        self._obs0 = self._last0 = self._cnt0 = self._cells0 = None
+
+    def _unslotted_before(self, cells: np.ndarray) -> np.ndarray:
+        """Whole-day counters at the interval's start of cells that had no slot then: seen
+        ``n`` times, always in one state (they saw no event), so only that state's pair moved:
+        ``beta = n`` (capped at ``n_limit``; ``alpha`` rescaled as recency does)."""
+        assert self._obs0 is not None and self._last0 is not None
+        out = np.ones((cells.size, 4))
+        n = self._obs0.reshape(-1)[cells].astype(np.float64)
+        last = self._last0.reshape(-1)[cells]
+        beta = np.maximum(n, 1.0)
+        alpha = np.ones(cells.size)
+        if self.recency:
+            over = beta > self.n_limit
+            alpha[over] = (self.n_limit / (self.n_limit + 1.0)) ** (beta[over] - self.n_limit)
+            beta[over] = self.n_limit
+        free = last == 0
+        occ = last == 1
+        out[free, 0], out[free, 1] = alpha[free], beta[free]
+        out[occ, 2], out[occ, 3] = alpha[occ], beta[occ]
+        return out
+
+    def _increments(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray
+                    ) -> np.ndarray:
+        """What the interval's observations added to each pair (see the module docstring)."""
+        d = after - before
+        if not self.recency:
+            return np.maximum(d, 0.0)
+        lim = self.n_limit * (1.0 - 1e-6)
+        at_e = after[:, 1] >= lim
+        at_x = after[:, 3] >= lim
+        k_e = np.maximum(d[:, 1], 0.0)
+        k_x = np.maximum(d[:, 3], 0.0)
+        k_e = np.where(at_e & ~at_x, np.maximum(d_obs - k_x, 0.0), k_e)
+        k_x = np.where(at_x & ~at_e, np.maximum(d_obs - k_e, 0.0), k_x)
+        both = at_e & at_x
+        share = after[:, 0] / np.maximum(after[:, 0] + after[:, 2], 1e-12)
+        k_e = np.where(both, d_obs * (1.0 - share), k_e)
+        k_x = np.where(both, d_obs * share, k_x)
+        r = self.n_limit / (self.n_limit + 1.0)
+        out = np.empty_like(d)
+        # beyond the limit alpha shrinks by r per update: add back what the rescaling took
+        out[:, 0] = np.where(at_e, d[:, 0] + before[:, 0] * (1.0 - r ** k_e), d[:, 0])
+        out[:, 2] = np.where(at_x, d[:, 2] + before[:, 2] * (1.0 - r ** k_x), d[:, 2])
+        out[:, 1] = k_e
+        out[:, 3] = k_x
+        return np.maximum(out, 0.0)
+
+    def moved_to(self, old: CellState, new_window: object) -> None:
+        """Follow the cell state into another window (grow or crop); no interval may be open."""
+        assert self._open < 0
+        from .geometry import GridWindow
+
+        w: GridWindow = new_window  # type: ignore[assignment]
+        o = old.window
+        slot = np.full(w.shape, -1, np.int32)
+        i_lo, i_hi = max(o.i0, w.i0), min(o.i0 + o.width, w.i0 + w.width)
+        j_lo, j_hi = max(o.j0, w.j0), min(o.j0 + o.height, w.j0 + w.height)
+        if i_lo < i_hi and j_lo < j_hi:
+            slot[j_lo - w.j0:j_hi - w.j0, i_lo - w.i0:i_hi - w.i0] = self.slot[
+                j_lo - o.j0:j_hi - o.j0, i_lo - o.i0:i_hi - o.i0]
+        keep = np.unique(slot[slot >= 0])
+        if keep.size != self.counts.shape[0]:  # cropped: renumber the slots kept
+            remap = np.full(self.counts.shape[0], -1, np.int32)
+            remap[keep] = np.arange(keep.size, dtype=np.int32)
+            self.counts = self.counts[keep]
+            slot = np.where(slot >= 0, remap[np.maximum(slot, 0)], -1).astype(np.int32)
+        self.slot = slot
+
+    def copy(self) -> TimeBins:
+        """A deep copy with no interval open (close first)."""
+        assert self._open < 0
+        out = TimeBins(self.bins, self.period, self.utc_offset, self.slot.shape,
+                       self.dtype.name, recency=self.recency, n_limit=self.n_limit)
+        out.slot = self.slot.copy()
+        out.counts = self.counts.copy()
+        out.scans = self.scans.copy()
+        out.first_time, out.last_time = self.first_time, self.last_time
+        return out
+
+    # ---------------------------------------------------------------- queries
+    @property
+    def n_slots(self) -> int:
+        """Cells holding per-bin counters."""
+        return int(self.counts.shape[0])
+
+    def nbytes(self) -> int:
+        """Bytes of the per-bin state (slot map and counters)."""
+        return int(self.slot.nbytes + self.counts.nbytes + self.scans.nbytes)
+
+    def split_cells(self, p: float) -> np.ndarray:
+        """``(S,)`` bool per slot: its bins differ (G-test of homogeneity at level ``p``)."""
+        if self.n_slots == 0:
+            return np.zeros(0, bool)
+        f = np.maximum(self.counts[:, :, 1].astype(np.float64) - 1.0, 0.0)
+        o = np.maximum(self.counts[:, :, 3].astype(np.float64) - 1.0, 0.0)
+        n = f + o
+        tot = n.sum(axis=1, keepdims=True)
+        p_occ = o.sum(axis=1, keepdims=True) / np.maximum(tot, 1e-12)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            g_o = np.where(o > 0, o * np.log(o / (n * p_occ)), 0.0)
+            g_f = np.where(f > 0, f * np.log(f / (n * (1.0 - p_occ))), 0.0)
+        g = 2.0 * (g_o + g_f).sum(axis=1)
+        df = (n > 0).sum(axis=1) - 1
+        if p >= 1.0:
+            return df >= 0
+        return (df >= 1) & (g > chi2_quantile(df, p))
+
+    def counters_at(self, state: CellState, b: int, p: float) -> BinnedCounters:
+        """The counters answering for bin ``b`` (whole-day where the bin does not)."""
+        ae = state.alpha_entry.astype(np.float64)
+        be = state.beta_entry.astype(np.float64)
+        ax = state.alpha_exit.astype(np.float64)
+        bx = state.beta_exit.astype(np.float64)
+        obs = state.observations.astype(np.int64)
+        fallback = np.ones(state.window.shape, bool)
+        if self.n_slots:
+            flat = self.slot.reshape(-1)
+            cells = np.flatnonzero(flat >= 0)
+            rows = flat[cells]
+            c = self.counts[rows, b, :].astype(np.float64)
+            seen = (c[:, 1] + c[:, 3]) > 2.0
+            use = self.split_cells(p)[rows] & seen
+            cells, c = cells[use], c[use]
+            for arr, k in ((ae, 0), (be, 1), (ax, 2), (bx, 3)):
+                arr.reshape(-1)[cells] = c[:, k]
+            obs.reshape(-1)[cells] = np.rint(c[:, 1] + c[:, 3] - 2.0).astype(np.int64)
+            fallback.reshape(-1)[cells] = False
+        return BinnedCounters(ae, be, ax, bx, obs, fallback)
+
+    def cell_rates(self, state: CellState, row: int, col: int, p: float) -> np.ndarray:
+        """``(K, 2)`` rates ``(lambda_entry, lambda_exit)`` answering in each bin for one cell."""
+        whole = np.array([state.alpha_entry[row, col] / state.beta_entry[row, col],
+                          state.alpha_exit[row, col] / state.beta_exit[row, col]], np.float64)
+        out = np.tile(whole, (self.bins, 1))
+        s = int(self.slot[row, col])
+        if s >= 0 and self.split_cells(p)[s]:
+            c = self.counts[s].astype(np.float64)
+            seen = (c[:, 1] + c[:, 3]) > 2.0
+            out[seen, 0] = c[seen, 0] / c[seen, 1]
+            out[seen, 1] = c[seen, 2] / c[seen, 3]
+        return out
+
+
+def _gather(state: CellState, cells: np.ndarray) -> np.ndarray:
+    """``(n, 4)`` float64 whole-day counters of flat cells ``cells``."""
+    return np.stack([state.alpha_entry.reshape(-1)[cells], state.beta_entry.reshape(-1)[cells],
+                     state.alpha_exit.reshape(-1)[cells], state.beta_exit.reshape(-1)[cells]],
+                    axis=1).astype(np.float64)
+
+
+def bin_segments(t_now: float, t_future: float, bins: int, period: float, utc_offset: float
+                 ) -> list[tuple[int, float]]:
+    """The bins between Unix times ``t_now`` and ``t_future`` (s) as ``(bin, seconds)`` in
+    order (the time spent in each bin visited; a bin visited twice appears twice)."""
+    out: list[tuple[int, float]] = []
+    width = period / bins
+    t = float(t_now)
+    while t < t_future:
+        b = int(bin_of(t, bins, period, utc_offset))
+        phase = (t + utc_offset) % period
+        end = t + ((b + 1) * width - phase)
+        if end <= t:  # rounding at a boundary
+            end = t + width * 1e-9
+        step = min(end, t_future) - t
+        if out and out[-1][0] == b:
+            out[-1] = (b, out[-1][1] + step)
+        else:
+            out.append((b, step))
+        t += step
+    return out
