@@ -3,7 +3,9 @@
 Runs of :func:`imac.sim.daily.simulate_daily` (3 days, Unix times across midnight) are built
 without bins and with 24 bins; each model's per-hour ``P(occupied)`` is compared with the
 truth per hour of day (:func:`imac.sim.daily.hourly_truth`) on the cell-hours the robot's
-noise-free rays observed (at least twice):
+noise-free rays observed (at least twice; door and pallet cells only where a laser sees
+them occupied while they stand, ``HourlyTruth.solid``: their faces; inner cells are never
+seen while the shape stands, and a cell it covers a sliver of is mostly seen free):
 
 - ``whole-day``: the time-independent map's ``stationary_occupied`` at every hour;
 - ``binned``: ``m.layer("stationary_occupied", time=t)`` (the per-cell test decides);
@@ -107,7 +109,7 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig) -> dict[s
     sim.integrate_into(flat)
     binned = IMacMap(base.replace(time_bins=24, time_utc_offset=DAILY_PRESETS[preset].utc_offset))
     sim.integrate_into(binned)
-    truth = hourly_truth(sim, binned.window)
+    truth = hourly_truth(sim, binned.window, stride=8)
     assert flat.window == binned.window
     ts = hour_times(binned, DAILY_PRESETS[preset].utc_offset, float(sim.times[0]))
     preds: dict[str, np.ndarray] = {}
@@ -128,16 +130,19 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig) -> dict[s
     for n in FREMEN_ORDERS:
         nbytes[f"FreMEn-{n}"] = (flat.nbytes() + slots * (4 + 12 * n) + cells * 4) / cells
     seen = truth.observed >= 2
+    solid = truth.solid()
     out: dict[str, Any] = {"preset": preset, "seed": seed, "days": days,
                            "cells": cells, "cells_with_bins": slots, "models": {}}
     for name, p in preds.items():
         row: dict[str, float] = {"bytes_per_cell": nbytes[name]}
         for kname, code in (("door", 3), ("night_pallet", 4), ("static", 1), ("floor", 2)):
             sel = seen & (truth.kind == code)[None] & np.isfinite(p)
+            if code in (3, 4):  # cells whose occupied state the laser can see: the faces
+                sel &= solid[None]
             err = np.abs(p[sel] - truth.hourly[sel])
             row[f"mae_{kname}"] = float(err.mean()) if err.size else float("nan")
             row[f"n_{kname}"] = int(err.size)
-        sel = seen & np.isin(truth.kind, (3, 4))[None] & np.isfinite(p)
+        sel = seen & (np.isin(truth.kind, (3, 4)) & solid)[None] & np.isfinite(p)
         row["half_hour_right"] = float(np.mean((p[sel] > 0.5) == (truth.hourly[sel] > 0.5)))
         out["models"][name] = row
     out["seconds"] = time.perf_counter() - t0
@@ -150,9 +155,10 @@ def main() -> None:
     ap.add_argument("--days", type=float, default=3.0)
     ap.add_argument("--preset", default="robust", choices=["robust", "default"])
     ap.add_argument("--split-p", type=float, default=None)
+    ap.add_argument("--resolution", type=float, default=0.05)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    base = MapConfig.preset(args.preset, resolution=0.1)
+    base = MapConfig.preset(args.preset, resolution=args.resolution)
     if args.split_p is not None:
         base = base.replace(time_split_p=args.split_p)
     runs = RUNS["dev"] + RUNS["held_out"] if args.runs == "all" else RUNS[args.runs]

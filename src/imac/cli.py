@@ -154,6 +154,10 @@ _CONFIG_HELP = {
     "activity_power_of_two": "activity_N uses 2**N steps (the authors' code)",
     "count_dtype": "counter dtype: float32 or float64",
     "max_cells": "refuse to grow the map beyond this many cells",
+    "time_bins": "time of day: bins of the period (0 = one chain for all hours; 24 = hours)",
+    "time_period": "time of day: length of the cycle [s] (86400 a day, 604800 a week)",
+    "time_utc_offset": "time of day: local time of the bins, seconds east of UTC [s]",
+    "time_split_p": "time of day: significance of the per-cell test that bins differ",
 }
 
 
@@ -424,6 +428,19 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz)"),
         typer.echo(f"observed     {summary['observed_cells']:,} cells "
                    f"({summary['gated_cells']:,} with >= {summary['min_observations']} "
                    f"observations); max {summary['max_observations']:,} per cell")
+        typer.echo(f"memory       {summary['bytes_per_cell']:.1f} bytes per cell")
+        tb = summary.get("time_bins")
+        if tb:
+            width = tb["period_s"] / tb["bins"]
+            typer.echo(f"time bins    {tb['bins']} of {width:g} s over a period of "
+                       f"{tb['period_s']:g} s, local time UTC{tb['utc_offset_s'] / 3600:+g} h; "
+                       f"{tb['cells_with_bins']:,} cells with bins "
+                       f"({tb['cells_whose_bins_differ']:,} whose bins differ)")
+            scans = tb["scans_per_bin"]
+            for b0 in range(0, len(scans), 6):
+                row = "  ".join(f"{b:>3}: {n:>8,}" for b, n in
+                                enumerate(scans[b0:b0 + 6], start=b0))
+                typer.echo(f"  scans      {row}")
         typer.echo("classes      (cells with enough observations)")
         for name, n in summary["classes"].items():
             typer.echo(f"  {name:<30} {n:>10,}")
@@ -454,6 +471,10 @@ def export(
     threshold: int = typer.Option(50, "--threshold", help="costmap keepout: dynamics cost "
                                   "(0..100) at or above which a cell is kept out"),
     scale: int = typer.Option(1, "--scale", help="png: pixels per cell"),
+    at_time: Optional[str] = typer.Option(None, "--time",  # noqa: UP045
+                                          help="the layer at this time (a map built with "
+                                          "--time-bins): ISO 8601 with a zone, e.g. "
+                                          "2026-03-02T14:00:00Z, or Unix seconds"),
 ) -> None:
     """Export a layer for ROS/nav2, numpy, a quick-look PNG or a ROS 2 bag.
 
@@ -468,9 +489,16 @@ def export(
       imac export map.npz --layer lambda_exit --format npy -o layers/lambda_exit
 
       imac export map.npz --layer static_map,occupancy --format bag -o maps/layers_bag
+
+      imac export map.npz --layer static_map --time 2026-03-02T14:00:00Z --format ros -o day
     """
     with _known_errors():
-        m = _load(map_path)
+        m: Any = _load(map_path)
+        if at_time is not None:
+            if m.time_bins is None:
+                raise CliError(f"{map_path}: --time needs a map built with --time-bins "
+                               "(this one has none)")
+            m = m.at(parse_time(at_time))
         names = [n.strip() for n in layer.split(",") if n.strip()]
         if fmt != "bag" and len(names) != 1:
             raise CliError("only --format bag takes several layers")
@@ -485,6 +513,40 @@ def export(
             typer.echo(str(p))
 
 
+def parse_time(text: str) -> float:
+    """Unix seconds of ``text``: a number (s) or ISO 8601 with a zone (``Z`` or ``+01:00``)."""
+    import datetime as dt
+
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    try:
+        t = dt.datetime.fromisoformat(text.replace("Z", "+00:00").replace("z", "+00:00"))
+    except ValueError:
+        raise CliError(f"--time {text!r}: not Unix seconds nor ISO 8601 "
+                       "(e.g. 2026-03-02T14:00:00Z)") from None
+    if t.tzinfo is None:
+        raise CliError(f"--time {text!r} has no time zone; add Z (UTC) or an offset "
+                       "such as +01:00")
+    return t.timestamp()
+
+
+def _parse_box(text: str | None) -> tuple[float, float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) == 2:
+        return (v[0], v[1], v[0], v[1])
+    if len(v) != 4 or v[0] > v[2] or v[1] > v[3]:
+        raise CliError(f"--cell {text!r}: expected X,Y or X0,Y0,X1,Y1 (m) with X0 <= X1, "
+                       "Y0 <= Y1")
+    return (v[0], v[1], v[2], v[3])
+
+
 # -------------------------------------------------------------------------------- figures
 @app.command("figures")
 def figures(
@@ -496,17 +558,33 @@ def figures(
                                                    help="the same log built with "
                                                    "--no-recency, for Fig. 7"),
     dpi: int = typer.Option(150, "--dpi", help="resolution of the PNGs"),
+    hourly: Optional[str] = typer.Option(None, "--hourly",  # noqa: UP045
+                                         help="a map with time bins: draw this layer bin by "
+                                         "bin (e.g. stationary_occupied: 24 small multiples)"),
+    cell: Optional[str] = typer.Option(None, "--cell",  # noqa: UP045
+                                       help="with --hourly: the per-bin curve of the cell at "
+                                       "X,Y or the mean over the region X0,Y0,X1,Y1 (m)"),
 ) -> None:
     """Draw the paper's figures (Fig. 4-8) and the class map as PNGs.
 
-    Example:
+    Examples:
 
       imac figures wh.npz -o figs --snapshot wh_scan20000.npz --without-recency wh_norec.npz
+
+      imac figures days.npz -o figs --hourly stationary_occupied --cell 12.5,23.9
     """
     with _known_errors():
         from .plotting import write_figures
 
         m = _load(map_path)
+        if hourly is not None:
+            from .plotting import write_hourly_figures
+
+            if m.time_bins is None:
+                raise CliError(f"{map_path}: --hourly needs a map built with --time-bins")
+            for p in write_hourly_figures(m, hourly, output, box=_parse_box(cell), dpi=dpi):
+                typer.echo(str(p))
+            return
         snaps = [_load(p) for p in snapshot] + [m] if snapshot else None
         labels = ([f"after {s.n_scans:,} scans" for s in snaps] if snaps else None)
         norec = _load(without_recency) if without_recency else None
@@ -520,7 +598,8 @@ def figures(
 @app.command("simulate")
 def simulate(
     preset: str = typer.Argument(..., help="tiny, demo, warehouse, warehouse_b, "
-                                 "warehouse_busy"),
+                                 "warehouse_busy, or daily / daily_b (3 days on wall-clock "
+                                 "schedules, Unix times; truth per hour of day)"),
     output: Path = typer.Option(..., "-o", "--output", help="folder to write into"),
     seed: int = typer.Option(0, "--seed", help="random seed"),
     scans: Optional[int] = typer.Option(None, "--scans",  # noqa: UP045

@@ -29,7 +29,7 @@ from .scan import Scan
 from .state import LOG_ODDS_SCALE, CellState
 from .timebins import TimeBins, bin_segments
 
-__all__ = ["LAYER_NAMES", "TIME_LAYERS", "CellChain", "IMacMap", "unix_time"]
+__all__ = ["LAYER_NAMES", "TIME_LAYERS", "CellChain", "IMacMap", "MapAtTime", "unix_time"]
 
 LAYER_NAMES = (
     "lambda_entry",
@@ -456,6 +456,12 @@ class IMacMap:
         bins = self._need_bins()
         return int(bins.bin_of(unix_time(time)))
 
+    def at(self, time: TimeLike) -> MapAtTime:
+        """A read-only view whose ``layer(name)`` is ``self.layer(name, time=time)`` (for code
+        that takes a map, such as the exporters); other attributes are the map's."""
+        self._need_bins()
+        return MapAtTime(self, unix_time(time))
+
     def _need_bins(self) -> TimeBins:
         bins = self._closed_bins()
         if bins is None:
@@ -624,6 +630,21 @@ class IMacMap:
         h, w = self.shape
         return (f"IMacMap({w}x{h} cells at {self.resolution} m, origin {self.origin}, "
                 f"{self.n_scans} scans)")
+
+
+class MapAtTime:
+    """A map seen at one time (see :meth:`IMacMap.at`)."""
+
+    def __init__(self, m: IMacMap, time: float) -> None:
+        self._map = m
+        self.time = time
+
+    def layer(self, name: str) -> np.ndarray:
+        """The layer at this view's time."""
+        return self._map.layer(name, time=self.time)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._map, name)
 
 
 @dataclass(frozen=True)

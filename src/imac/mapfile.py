@@ -20,6 +20,8 @@ time_cells          int64 ``[S]``                 (time bins) flat ``row * W + c
 time_counts         counter dtype ``[S, K, 4]``   (time bins) their counters per bin:
                                                   ``alpha_entry, beta_entry, alpha_exit,
                                                   beta_exit``
+time_pruned         int64 ``[P]``                 (time bins) flat cells whose bins were
+                                                  dropped as alike (never slotted again)
 time_scans          int64 ``[K]``                 (time bins) scans integrated per bin
 time_span           float64 ``[2]``               (time bins) Unix times (s) of the first and
                                                   last scan (NaN when none)
@@ -197,6 +199,7 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         payload.update(
             time_cells=cells.astype(np.int64),
             time_counts=bins.counts[flat[cells]],
+            time_pruned=np.flatnonzero(flat == -2).astype(np.int64),
             time_scans=bins.scans.astype(np.int64),
             time_span=np.array([bins.first_time, bins.last_time], np.float64),
         )
@@ -288,7 +291,7 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False) -> Any:
     return state, config, n_scans, bins
 
 
-_TIME_KEYS = ("time_cells", "time_counts", "time_scans", "time_span")
+_TIME_KEYS = ("time_cells", "time_counts", "time_pruned", "time_scans", "time_span")
 
 
 def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: CellState
@@ -321,6 +324,11 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
     bins = TimeBins(k, config.time_period, config.time_utc_offset, shape,
                     state.alpha_entry.dtype.name, recency=config.recency,
                     n_limit=config.n_limit)
+    pruned = data["time_pruned"]
+    if pruned.ndim != 1 or pruned.dtype != np.int64 or (pruned.size and (
+            pruned.min() < 0 or pruned.max() >= shape[0] * shape[1])):
+        raise MapFileError(f"{p}: time_pruned must be [P] int64 cells of the window")
+    bins.slot.reshape(-1)[pruned] = -2
     bins.slot.reshape(-1)[cells] = np.arange(n, dtype=np.int32)
     bins.counts = np.ascontiguousarray(counts)
     bins.scans = scans.astype(np.int64)

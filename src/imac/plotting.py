@@ -514,3 +514,108 @@ def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,
         finally:
             fig.clear()
     return written
+
+
+# --------------------------------------------------------------------------- time of day
+def _bin_times(m: IMacMap) -> tuple[np.ndarray, np.ndarray]:
+    """A Unix time inside each time bin (its middle, on the day of the map's first scan) and
+    the bins' start hours (h) in the period."""
+    bins = m.time_bins
+    assert bins is not None
+    width = bins.period / bins.bins
+    first = bins.first_time if np.isfinite(bins.first_time) else 0.0
+    start = np.floor((first + bins.utc_offset) / bins.period) * bins.period - bins.utc_offset
+    return start + (np.arange(bins.bins) + 0.5) * width, np.arange(bins.bins) * width / 3600.0
+
+
+def hourly_layer(m: IMacMap, name: str = "stationary_occupied", *, crop: bool = True,
+                 cols: int = 6) -> Figure:
+    """A layer bin by bin (24 small multiples for hourly bins), one colour scale."""
+    times, hours = _bin_times(m)
+    grids = [np.asarray(m.layer(name, time=t), np.float64) for t in times]
+    view = _view([m], crop)
+    rows = int(np.ceil(len(grids) / cols))
+    w, h = _panel_size(view)
+    fig = Figure(figsize=(0.45 * w * cols + 1.2, 0.45 * h * rows + 0.8), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True).ravel()
+    finite = [g[np.isfinite(g)] for g in grids]
+    lo = min((float(f.min()) for f in finite if f.size), default=0.0)
+    hi = max((float(f.max()) for f in finite if f.size), default=1.0)
+    if name in ("stationary_occupied", "static_occupancy", "occupancy"):
+        lo, hi = 0.0, 1.0
+    norm = Normalize(lo, hi if hi > lo else lo + 1.0)
+    im = None
+    for ax, g, hr in zip(axes, grids, hours, strict=False):
+        im = _imshow(ax, g, m, _cmap("viridis"), norm)
+        ax.set_title(f"{hr:05.2f} h".replace(".00 h", ":00"), fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if view is not None:
+            ax.set_xlim(view[0], view[1])
+            ax.set_ylim(view[2], view[3])
+    for ax in axes[len(grids):]:
+        ax.set_axis_off()
+    if im is not None:
+        fig.colorbar(im, ax=list(axes), shrink=0.6, label=name)
+    fig.suptitle(f"{name} by time of day (local, {len(grids)} bins)")
+    return fig
+
+
+def hourly_curve(m: IMacMap, box: tuple[float, float, float, float],
+                 name: str = "stationary_occupied") -> Figure:
+    """The per-bin value of a layer at one cell, or its mean over a region
+    ``(x0, y0, x1, y1)`` (m), beside the whole-day value."""
+    times, hours = _bin_times(m)
+    x0, y0, x1, y1 = box
+    r0, c0 = m.row_col(x0, y0)
+    r1, c1 = m.row_col(x1, y1)
+    hgt, wid = m.shape
+    if not (0 <= r0 <= r1 < hgt and 0 <= c0 <= c1 < wid):
+        raise ValueError(f"region {box} m lies outside the map extent {m.extent}")
+    sl = (slice(r0, r1 + 1), slice(c0, c1 + 1))
+
+    def mean(g: np.ndarray) -> float:
+        v = np.asarray(g, np.float64)[sl]
+        v = v[np.isfinite(v)]
+        return float(v.mean()) if v.size else float("nan")
+
+    vals = [mean(m.layer(name, time=t)) for t in times]
+    whole = mean(m.layer(name))
+    fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+    ax = fig.subplots()
+    width = hours[1] - hours[0] if len(hours) > 1 else 1.0
+    ax.step(np.append(hours, hours[-1] + width), np.append(vals, vals[-1]), where="post",
+            label="per time bin")
+    ax.axhline(whole, color="0.4", ls="--", label="whole day")
+    what = (f"cell ({x0:g}, {y0:g}) m" if box[:2] == box[2:]
+            else f"region ({x0:g}, {y0:g})-({x1:g}, {y1:g}) m")
+    ax.set_title(f"{name} at {what}")
+    ax.set_xlabel("local time [h]")
+    ax.set_ylabel(name)
+    ax.set_xlim(0, hours[-1] + width)
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def write_hourly_figures(m: IMacMap, name: str, out_dir: str | os.PathLike[str], *,
+                         box: tuple[float, float, float, float] | None = None,
+                         dpi: float = 150) -> list[Path]:
+    """Write ``hourly_<name>.png`` (the layer bin by bin) and, with ``box``,
+    ``hourly_<name>_curve.png`` (its per-bin curve there); return the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    m.layer(name, time=_bin_times(m)[0][0])  # an unknown name fails before drawing
+    jobs = [(f"hourly_{name}", lambda: hourly_layer(m, name))]
+    if box is not None:
+        jobs.append((f"hourly_{name}_curve", lambda: hourly_curve(m, box, name)))
+    written = []
+    for stem, make in jobs:
+        fig = make()
+        try:
+            path = out / f"{stem}.png"
+            _save_atomic(fig, path, dpi)
+            written.append(path)
+        finally:
+            fig.clear()
+    return written

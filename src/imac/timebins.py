@@ -28,6 +28,10 @@ is what the bin's observations added, and is added to the bin's counters.
   of the interval, close otherwise). Recency then applies per bin: a bin's active pair is
   rescaled to ``n_limit`` when its ``beta`` passes it (the inactive pair's forgetting is not
   replayed per bin).
+- Memory: once per period (when the bins wrap around) the slots of cells whose bins look
+  alike with plenty of evidence (:data:`PRUNE_MIN_OBS`, :data:`PRUNE_P`) are freed for good
+  (marked -2: never slotted again; the whole-day chain answers for them at every time), so
+  per-bin state stays where bins differ or may still turn out to.
 - Which answer a time gets (borrowing strength from the whole-day chain): per cell, a G-test
   of homogeneity of the occupied fraction ``o_b / (o_b + f_b)`` over the observed bins
   (``o_b``, ``f_b``: the bin's observations from the occupied / free state); if the bins do
@@ -45,7 +49,14 @@ import numpy as np
 
 from .state import CellState
 
-__all__ = ["BinnedCounters", "TimeBins", "bin_of", "chi2_quantile"]
+__all__ = ["PRUNE_MIN_OBS", "PRUNE_P", "BinnedCounters", "TimeBins", "bin_of",
+           "chi2_quantile"]
+
+#: a cell's bins are dropped (its slot freed for good, the whole-day chain answers) once it has
+#: this many observations per observed bin and its bins look alike: the G statistic below the
+#: upper ``PRUNE_P`` quantile (0.5: below the median of what identical bins would give)
+PRUNE_MIN_OBS = 20.0
+PRUNE_P = 0.5
 
 
 def bin_of(times: np.ndarray | float, bins: int, period: float, utc_offset: float
@@ -101,7 +112,8 @@ class TimeBins:
 
     Attributes:
         bins, period, utc_offset: the binning (count, s, s).
-        slot: ``(H, W)`` int32 per cell of the window: its row in ``counts`` or -1.
+        slot: ``(H, W)`` int32 per cell of the window: its row in ``counts``, -1 (no bins)
+            or -2 (bins dropped: alike).
         counts: ``(S, K, 4)`` counters (``alpha_entry, beta_entry, alpha_exit, beta_exit``,
             prior 1) of the ``S`` slotted cells in each of the ``K`` bins.
         scans: ``(K,)`` int64 scans integrated per bin.
@@ -124,6 +136,7 @@ class TimeBins:
         self.first_time = math.nan
         self.last_time = math.nan
         self._open = -1
+        self._last_bin = -1
         self._obs0: np.ndarray | None = None
         self._last0: np.ndarray | None = None
         self._cnt0: np.ndarray | None = None
@@ -148,6 +161,9 @@ class TimeBins:
         if self._open == b:
             return
         self.close(state)
+        if 0 <= b < self._last_bin:  # the bins wrapped around: a period ended
+            self.prune()
+        self._last_bin = b
         self._open = b
         self._obs0 = state.observations.copy()
         self._last0 = state.last_state.copy()
@@ -173,7 +189,7 @@ class TimeBins:
         flat_slot = self.slot.reshape(-1)
         be = state.beta_entry.reshape(-1)
         bx = state.beta_exit.reshape(-1)
-        new = np.flatnonzero((flat_slot < 0) & (be > 1.0) & (bx > 1.0))
+        new = np.flatnonzero((flat_slot == -1) & (be > 1.0) & (bx > 1.0))
         if new.size:
             start = self.counts.shape[0]
             flat_slot[new] = np.arange(start, start + new.size, dtype=np.int32)
@@ -244,6 +260,33 @@ class TimeBins:
         out[:, 3] = k_x
         return np.maximum(out, 0.0)
 
+    def prune(self) -> int:
+        """Free the slots of cells whose bins look alike with plenty of evidence (see the
+        module docstring); return how many. No interval may be open."""
+        assert self._open < 0
+        if self.n_slots == 0:
+            return 0
+        f = np.maximum(self.counts[:, :, 1].astype(np.float64) - 1.0, 0.0)
+        o = np.maximum(self.counts[:, :, 3].astype(np.float64) - 1.0, 0.0)
+        n = f + o
+        seen = (n > 0).sum(axis=1)
+        g, df = _g_statistic(o, f)
+        alike = (seen >= 2) & (n.sum(axis=1) >= PRUNE_MIN_OBS * seen) & (
+            g < chi2_quantile(df, PRUNE_P))
+        if not alike.any():
+            return 0
+        flat = self.slot.reshape(-1)
+        cells = np.flatnonzero(flat >= 0)
+        rows = flat[cells]
+        flat[cells[alike[rows]]] = -2
+        keep = np.flatnonzero(~alike)
+        remap = np.full(self.n_slots, -1, np.int32)
+        remap[keep] = np.arange(keep.size, dtype=np.int32)
+        live = cells[~alike[rows]]
+        flat[live] = remap[flat[live]]
+        self.counts = np.ascontiguousarray(self.counts[keep])
+        return int(alike.sum())
+
     def moved_to(self, old: CellState, new_window: object) -> None:
         """Follow the cell state into another window (grow or crop); no interval may be open."""
         assert self._open < 0
@@ -262,7 +305,7 @@ class TimeBins:
             remap = np.full(self.counts.shape[0], -1, np.int32)
             remap[keep] = np.arange(keep.size, dtype=np.int32)
             self.counts = self.counts[keep]
-            slot = np.where(slot >= 0, remap[np.maximum(slot, 0)], -1).astype(np.int32)
+            slot = np.where(slot >= 0, remap[np.maximum(slot, 0)], slot).astype(np.int32)
         self.slot = slot
 
     def copy(self) -> TimeBins:
@@ -272,6 +315,7 @@ class TimeBins:
                        self.dtype.name, recency=self.recency, n_limit=self.n_limit)
         out.slot = self.slot.copy()
         out.counts = self.counts.copy()
+        out._last_bin = self._last_bin
         out.scans = self.scans.copy()
         out.first_time, out.last_time = self.first_time, self.last_time
         return out
@@ -292,14 +336,7 @@ class TimeBins:
             return np.zeros(0, bool)
         f = np.maximum(self.counts[:, :, 1].astype(np.float64) - 1.0, 0.0)
         o = np.maximum(self.counts[:, :, 3].astype(np.float64) - 1.0, 0.0)
-        n = f + o
-        tot = n.sum(axis=1, keepdims=True)
-        p_occ = o.sum(axis=1, keepdims=True) / np.maximum(tot, 1e-12)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            g_o = np.where(o > 0, o * np.log(o / (n * p_occ)), 0.0)
-            g_f = np.where(f > 0, f * np.log(f / (n * (1.0 - p_occ))), 0.0)
-        g = 2.0 * (g_o + g_f).sum(axis=1)
-        df = (n > 0).sum(axis=1) - 1
+        g, df = _g_statistic(o, f)
         if p >= 1.0:
             return df >= 0
         return (df >= 1) & (g > chi2_quantile(df, p))
@@ -338,6 +375,18 @@ class TimeBins:
             out[seen, 0] = c[seen, 0] / c[seen, 1]
             out[seen, 1] = c[seen, 2] / c[seen, 3]
         return out
+
+
+def _g_statistic(o: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """G statistic of homogeneity of ``o / (o + f)`` over the bins (axis 1) and its degrees
+    of freedom (observed bins - 1), per row."""
+    n = f + o
+    tot = n.sum(axis=1, keepdims=True)
+    p_occ = o.sum(axis=1, keepdims=True) / np.maximum(tot, 1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g_o = np.where(o > 0, o * np.log(o / (n * p_occ)), 0.0)
+        g_f = np.where(f > 0, f * np.log(f / (n * (1.0 - p_occ))), 0.0)
+    return 2.0 * (g_o + g_f).sum(axis=1), (n > 0).sum(axis=1) - 1
 
 
 def _gather(state: CellState, cells: np.ndarray) -> np.ndarray:

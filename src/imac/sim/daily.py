@@ -265,14 +265,26 @@ class HourlyTruth:
         observed: ``(bins, H, W)`` int32 observations of the cell by noise-free rays of every
             ``stride``-th scan in each hour (times ``stride``): where a cell-hour can be judged
             (a pallet's inside is never seen while it stands there).
+        hits: ``(bins, H, W)`` int32 hits of those rays per hour (times ``stride``).
     """
 
     window: GridWindow
     hourly: np.ndarray
     kind: np.ndarray
     observed: np.ndarray
+    hits: np.ndarray
 
     KINDS = ("other", "static", "floor", "door", "night_pallet", "slot")
+
+    def solid(self, present: float = 0.95, ratio: float = 0.5) -> np.ndarray:
+        """``(H, W)`` cells a laser sees occupied while their shape stands: over the hours
+        the truth has them present at least ``present`` of the time, at least ``ratio`` of the
+        noise-free rays' observations are hits (a door's or pallet's face cells; inner cells
+        are never seen, and a cell the shape covers only a sliver of is mostly seen free)."""
+        on = self.hourly >= present
+        obs = np.where(on, self.observed, 0).sum(axis=0)
+        hit = np.where(on, self.hits, 0).sum(axis=0)
+        return (obs > 0) & (hit >= ratio * np.maximum(obs, 1))
 
 
 def hourly_truth(sim: SimResult, window: GridWindow | None = None, *, bins: int = 24,
@@ -346,13 +358,14 @@ def hourly_truth(sim: SimResult, window: GridWindow | None = None, *, bins: int 
     hourly[:, kind == 2] = 0.0
     rows, cols = np.nonzero(kind >= 3)
     hourly[:, rows, cols] = per_rect[owner[rows, cols]].T
-    return HourlyTruth(win, hourly, kind, _observed_per_bin(sim, win, bins, cfg.utc_offset,
-                                                            stride))
+    observed, hits = _observed_per_bin(sim, win, bins, cfg.utc_offset, stride)
+    return HourlyTruth(win, hourly, kind, observed, hits)
 
 
 def _observed_per_bin(sim: SimResult, win: GridWindow, bins: int, utc_offset: float,
-                      stride: int) -> np.ndarray:
-    """``(bins, H, W)`` observations by noise-free rays of every ``stride``-th scan."""
+                      stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(bins, H, W)`` observations and hits by noise-free rays of every ``stride``-th
+    scan."""
     from .truth import _rays_kernel
 
     h, w = win.shape
@@ -361,6 +374,7 @@ def _observed_per_bin(sim: SimResult, win: GridWindow, bins: int, utc_offset: fl
     idx = np.arange(0, sim.n_scans, max(int(stride), 1))
     hour = np.floor(((sim.times[idx] + utc_offset) % 86400.0) / (86400.0 / bins)).astype(int)
     out = np.zeros((bins, h, w), np.int32)
+    hits = np.zeros((bins, h, w), np.int32)
     buf = np.zeros((h, w, 7), np.int64)
     for b in range(bins):
         sel = idx[hour == b]
@@ -374,7 +388,8 @@ def _observed_per_bin(sim: SimResult, win: GridWindow, bins: int, utc_offset: fl
             _rays_kernel(sim.true_poses[part], np.cos(a), np.sin(a), true, float(lz.max_range),
                          win.resolution, win.i0, win.j0, w, h, s, buf)
         out[b] = (buf[:, :, 1] * stride).astype(np.int32)
-    return out
+        hits[b] = (buf[:, :, 3] * stride).astype(np.int32)
+    return out, hits
 
 
 def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
