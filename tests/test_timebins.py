@@ -1,0 +1,212 @@
+"""Time of day: per-bin chains (imac.timebins) through the public API."""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imac import IMacMap, MapConfig, Scan
+from imac.queries import transition_matrix
+from imac.reference import ReferenceMap
+from imac.timebins import bin_of, bin_segments, chi2_quantile
+
+DATA = Path(__file__).parent / "data"
+T0 = 1772409600.0  # 2026-03-02 00:00:00 UTC
+
+
+def _scans(seed: int, n_first: int = 40, n_rest: int = 400, period: float = 86400.0,
+           bins: int = 24) -> list[Scan]:
+    """One beam along +x; its range toggles between three ends in the first hour (every
+    toggling cell sees its first events there), then follows an hour-dependent pattern
+    (hours 8-17 long: the cells before the far end free; else random) over two days."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_first):
+        out.append(Scan(time=T0 + 30.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                        ranges=[[0.3, 0.5, 0.7][k % 3]]))
+    ts = np.sort(rng.uniform(T0 + 3600.0, T0 + 2 * period, n_rest))
+    for t in ts:
+        hour = int(bin_of(t, bins, period, 0.0))
+        r = 0.7 if (8 <= hour < 18 and rng.random() < 0.97) else float(rng.choice([0.3, 0.5,
+                                                                                 0.7]))
+        out.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0], ranges=[r]))
+    return out
+
+
+def _per_bin_reference(cfg: MapConfig, scans: list[Scan]) -> dict[tuple[int, int], np.ndarray]:
+    """Counting every cell's observations bin by bin in plain Python: ``(K, 4)`` counters
+    (prior 1) per lattice cell, the active pair being that of the previous state."""
+    ref = ReferenceMap(cfg)
+    last: dict[tuple[int, int], int] = {}
+    out: dict[tuple[int, int], np.ndarray] = {}
+    for s in scans:
+        b = int(bin_of(s.time, cfg.time_bins, cfg.time_period, cfg.time_utc_offset))
+        for key, o in ref.observations_of(s).items():
+            prev = last.get(key, -1)
+            c = out.setdefault(key, np.ones((cfg.time_bins, 4)))
+            if prev == 0:
+                c[b, 1] += 1
+                c[b, 0] += o == 1
+            elif prev == 1:
+                c[b, 3] += 1
+                c[b, 2] += o == 0
+            last[key] = o
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bin_counters_equal_counting_each_bins_observations(seed: int) -> None:
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    scans = _scans(seed)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    ref = _per_bin_reference(cfg, scans)
+    bins = m.time_bins
+    assert bins is not None
+    slotted = 0
+    for (i, j), counts in ref.items():
+        r, c = j - m.origin_cell[1], i - m.origin_cell[0]
+        s = int(bins.slot[r, c])
+        events = counts[:, (0, 2)].sum() - 2 * cfg.time_bins
+        if events == 0:
+            assert s == -1  # never changed: no per-bin state
+            continue
+        slotted += 1
+        np.testing.assert_array_equal(bins.counts[s].astype(np.float64), counts)
+    assert slotted >= 2
+    assert bins.scans.sum() == len(scans)
+
+
+def test_whole_day_chain_is_the_same_with_and_without_bins() -> None:
+    scans = _scans(5)
+    plain = IMacMap(MapConfig(resolution=0.1))
+    plain.integrate_many(scans)
+    binned = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    binned.integrate_many(scans)
+    for name, arr in plain.state.arrays().items():
+        np.testing.assert_array_equal(arr, binned.state.arrays()[name], err_msg=name)
+    for name in ("stationary_occupied", "classes", "static_map"):
+        np.testing.assert_array_equal(plain.layer(name), binned.layer(name))
+
+
+def _scene_map(**over: object) -> tuple[IMacMap, list[Scan]]:
+    cfg = MapConfig(resolution=0.1, time_bins=24, **over)  # type: ignore[arg-type]
+    scans = _scans(3, n_rest=1500)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    return m, scans
+
+
+def test_a_cell_whose_hours_differ_answers_by_hour_and_a_static_one_by_the_day() -> None:
+    m, _ = _scene_map()
+    day = T0 + 12.5 * 3600.0
+    night = T0 + 2.5 * 3600.0
+    r, c = m.row_col(0.55, 0.05)  # free by day, changing at night
+    assert not m.layer("time_fallback", time=day)[r, c]
+    p_day = m.layer("stationary_occupied", time=day)[r, c]
+    p_night = m.layer("stationary_occupied", time=night)[r, c]
+    assert p_day < 0.2 < p_night
+    assert abs(m.layer("stationary_occupied")[r, c] - p_night) > 0.05
+    r0, c0 = m.row_col(0.15, 0.05)  # always free: the whole-day chain answers
+    assert m.layer("time_fallback", time=day)[r0, c0]
+    assert m.layer("stationary_occupied", time=day)[r0, c0] == m.layer(
+        "stationary_occupied")[r0, c0]
+
+
+def test_time_as_aware_datetime_equals_unix_seconds_and_naive_is_refused() -> None:
+    m, _ = _scene_map()
+    t = dt.datetime(2026, 3, 2, 14, 0, tzinfo=dt.timezone(dt.timedelta(hours=1)))
+    a = m.layer("lambda_entry", time=t)
+    b = m.layer("lambda_entry", time=t.timestamp())
+    np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="time zone"):
+        m.layer("lambda_entry", time=dt.datetime(2026, 3, 2, 14, 0))
+
+
+def test_a_time_on_a_map_without_bins_is_a_clear_error() -> None:
+    m = IMacMap(MapConfig(resolution=0.1))
+    m.integrate_many(_scans(0, n_rest=10))
+    with pytest.raises(ValueError, match="without time bins"):
+        m.layer("static_map", time=T0)
+    with pytest.raises(ValueError, match="needs a time"):
+        m.layer("time_fallback")
+
+
+def test_integrating_without_times_on_a_binned_map_is_refused() -> None:
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    with pytest.raises(ValueError, match="times"):
+        m.integrate_arrays(np.zeros((1, 3)), np.array([0, 1]), np.zeros(1), np.ones(1),
+                           np.zeros(1), np.full(1, np.inf))
+
+
+def test_bin_formula_with_utc_offset_and_week() -> None:
+    assert int(bin_of(0.0, 24, 86400.0, 3600.0)) == 1  # 01:00 local in UTC+1
+    assert int(bin_of(86399.0, 24, 86400.0, 0.0)) == 23
+    # 1970-01-01 was a Thursday: hour 0 of a week of hours starting then
+    assert int(bin_of(3 * 86400.0 + 7200.0, 168, 604800.0, 0.0)) == 74
+
+
+def test_bin_segments_cover_the_span() -> None:
+    segs = bin_segments(T0 + 1800.0, T0 + 3 * 3600.0 + 600.0, 24, 86400.0, 0.0)
+    assert [b for b, _ in segs] == [0, 1, 2, 3]
+    np.testing.assert_allclose([s for _, s in segs], [1800.0, 3600.0, 3600.0, 600.0])
+
+
+def test_predict_at_equals_products_of_the_bins_transition_matrices() -> None:
+    m, scans = _scene_map()
+    chain = m.cell(0.55, 0.05)
+    assert chain.bin_rates is not None
+    rate = 0.01  # scans per second
+    now = T0 + 5.25 * 3600.0
+    future = now + 5 * 3600.0 + 120.0
+    got = chain.predict_at(future, start=[1.0, 0.0], now=now, scans_per_second=rate)
+    u = np.array([1.0, 0.0])
+    # 0.75 h, 4 full hours, 0.25 h + 120 s: whole scans of the rounded running total
+    steps = {5: 27, 6: 36, 7: 36, 8: 36, 9: 36, 10: 10}
+    assert sum(steps.values()) == round((future - now) * rate)
+    for b, n in steps.items():
+        p = transition_matrix(*chain.bin_rates[b])
+        u = u @ np.linalg.matrix_power(p, n)
+    np.testing.assert_allclose(got, u, rtol=0, atol=1e-12)
+    # without bins it is an error
+    flat = IMacMap(MapConfig(resolution=0.1))
+    flat.integrate_many(scans)
+    with pytest.raises(ValueError, match="time_bins"):
+        flat.cell(0.55, 0.05).predict_at(future)
+
+
+def test_save_load_and_crop_keep_the_bins(tmp_path: Path) -> None:
+    m, _ = _scene_map()
+    p = tmp_path / "m.npz"
+    m.save(p)
+    back = IMacMap.load(p)
+    crop = m.cropped()
+    for t in (T0 + 3 * 3600.0, T0 + 13 * 3600.0):
+        a = m.layer("stationary_occupied", time=t)
+        np.testing.assert_array_equal(a, back.layer("stationary_occupied", time=t))
+        # the cropped window holds the same cells at the same lattice places
+        i0 = crop.origin_cell[0] - m.origin_cell[0]
+        j0 = crop.origin_cell[1] - m.origin_cell[1]
+        h, w = crop.shape
+        np.testing.assert_array_equal(a[j0:j0 + h, i0:i0 + w],
+                                      crop.layer("stationary_occupied", time=t))
+    assert back.time_bins is not None
+    np.testing.assert_array_equal(back.time_bins.scans, m.time_bins.scans)
+    assert back.summary()["time_bins"]["cells_with_bins"] == m.time_bins.n_slots
+
+
+def test_a_map_of_format_version_1_still_loads() -> None:
+    m = IMacMap.load(DATA / "map_v1.npz")
+    want = np.load(DATA / "map_v1_expected.npz")
+    assert m.time_bins is None
+    for name in want.files:
+        np.testing.assert_array_equal(m.layer(name), want[name], err_msg=name)
+
+
+def test_chi2_quantile_is_close_to_the_table() -> None:
+    # chi-square upper quantiles: df 1 p 0.05 -> 3.841, df 23 p 0.001 -> 49.73
+    assert abs(float(chi2_quantile(np.array(23), 1e-3)) - 49.73) < 0.5
+    assert abs(float(chi2_quantile(np.array(10), 0.05)) - 18.31) < 0.2
