@@ -21,7 +21,8 @@ Contenders, timed on the same scans in the same process, interleaved, medians of
   imac timed on the very same scans (``recency*``): the comparison of the issue. The other
   rows' ratios divide by OctoMap's rate on that sample.
 
-Then: end to end (write a simulated CARMEN log, read it with :mod:`imac.io`, integrate),
+Then: integration with 24 time bins against without (the same scans, side by side), end to
+end (write a simulated CARMEN log, read it with :mod:`imac.io`, integrate),
 linearity in the number of scans, bytes per cell, first-call time in a fresh process with a warm
 numba cache, and peak RSS of a 100-million-cell map. Prints compact tables.
 """
@@ -209,6 +210,47 @@ def section_kernel(n_scans: int, reps: int, oct_step: int, ref_scans: int) -> li
     return rows
 
 
+def section_time_bins(n_scans: int, reps: int) -> list[str]:
+    """Integration with 24 time bins against without, side by side on the same scans (the
+    default config), at the log's own rate (12.5 Hz from 23:59:00: each pass continues the log,
+    so a bin boundary every 3,600 s of scans) and stretched so that every pass covers a whole
+    day (the batches cut 24 times per pass and the bins wrap once: the worst case)."""
+    sim, args = packed_sim(n_scans, 541)
+    t0 = 1772495940.0  # 2026-03-02 23:59:00 UTC
+    real = t0 + sim.times
+    day = t0 + np.arange(sim.n_scans) * (86400.0 / sim.n_scans)
+    cfg = MapConfig()
+    fns = {}
+    ms = {}
+    for name, c, times in (("no bins", cfg, None), ("24 bins", cfg.replace(time_bins=24), real),
+                           ("24 bins/day", cfg.replace(time_bins=24), day)):
+        m = IMacMap(c)
+        m.integrate_arrays(*args, times=times)  # grows the window (not timed)
+        ms[name] = m
+
+        passes = [0]
+
+        def run(m=m, times=times, passes=passes) -> float:
+            # each pass continues the log where the last one ended, as a long log would
+            passes[0] += 1
+            shift = None if times is None else times + passes[0] * (
+                times[-1] - times[0] + (times[1] - times[0]))
+            t = time.perf_counter()
+            m.integrate_arrays(*args, times=shift)
+            return time.perf_counter() - t
+
+        fns[name] = run
+    med = median_time(fns, reps)
+    base = med["no bins"]
+    rows = [f"  {'':14s} {'scans/s':>9s} {'vs no bins':>11s} {'bytes/cell':>11s}"]
+    for name, t in med.items():
+        m = ms[name]
+        cells = m.shape[0] * m.shape[1]
+        rows.append(f"  {name:14s} {n_scans / t:9.0f} {base / t:10.2f}x "
+                    f"{m.nbytes() / cells:11.1f}")
+    return rows
+
+
 def section_memory(m: IMacMap) -> list[str]:
     st = m.state
     n = st.window.n_cells
@@ -334,9 +376,16 @@ def m_shape(far: float) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes (about a minute)")
+    ap.add_argument("--time-bins-only", action="store_true",
+                    help="only the time-bins section")
     opt = ap.parse_args()
     q = opt.quick
     import numba
+
+    if opt.time_bins_only:
+        print("time bins (steady state, medians of interleaved repetitions):", flush=True)
+        print("\n".join(section_time_bins(600 if q else 1500, 3 if q else 5)), flush=True)
+        return
 
     print(f"imac benchmark: numba {numba.__version__}, {os.cpu_count()} cpus, "
           f"{'quick' if q else 'full'} run", flush=True)
@@ -344,6 +393,8 @@ def main() -> None:
     rows = section_kernel(n_scans=600 if q else 1500, reps=3 if q else 5,
                           oct_step=30 if q else 10, ref_scans=2 if q else 4)
     print("\n".join(rows), flush=True)
+    print("time bins (steady state, medians of interleaved repetitions):", flush=True)
+    print("\n".join(section_time_bins(600 if q else 1500, 3 if q else 5)), flush=True)
     m = IMacMap(MapConfig())
     _, args = packed_sim(200, 541)
     m.integrate_arrays(*args)

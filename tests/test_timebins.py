@@ -210,3 +210,42 @@ def test_chi2_quantile_is_close_to_the_table() -> None:
     # chi-square upper quantiles: df 1 p 0.05 -> 3.841, df 23 p 0.001 -> 49.73
     assert abs(float(chi2_quantile(np.array(23), 1e-3)) - 49.73) < 0.5
     assert abs(float(chi2_quantile(np.array(10), 0.05)) - 18.31) < 0.2
+
+
+def test_cli_build_info_export_figures_with_time_bins(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from imac.cli import main
+    from imac.sim import write_carmen
+    from imac.sim.daily import simulate_daily
+
+    sim = simulate_daily("daily", seed=4, days=0.04, scan_period=4.0)  # 12:00-12:58 UTC
+    log = tmp_path / "d.log.gz"
+    write_carmen(log, sim)
+    out = tmp_path / "d.npz"
+    assert main(["build", str(log), "-o", str(out), "--time-bins", "24", "--resolution",
+                 "0.2", "-q"]) == 0
+    m = IMacMap.load(out)
+    assert m.config.time_bins == 24 and m.time_bins is not None
+    assert m.time_bins.scans[12] == sim.n_scans and m.time_bins.scans.sum() == sim.n_scans
+    capsys.readouterr()
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "time bins    24 of 3600 s" in text and "bytes per cell" in text
+    assert f"12: {sim.n_scans:>8,}" in text
+    assert main(["export", str(out), "--layer", "static_map", "--time",
+                 "2026-03-02T12:30:00Z", "--format", "npy", "-o", str(tmp_path / "a")]) == 0
+    at = np.load(tmp_path / "a.npy")
+    np.testing.assert_array_equal(at, m.layer("static_map", time=T0 + 12.5 * 3600.0))
+    assert main(["export", str(out), "--layer", "static_map", "--time", "2026-03-02T12:30",
+                 "--format", "npy", "-o", str(tmp_path / "b")]) == 1
+    assert "time zone" in capsys.readouterr().err
+    assert main(["figures", str(out), "-o", str(tmp_path / "f"), "--hourly",
+                 "stationary_occupied", "--cell", "10,10,14,12"]) == 0
+    assert (tmp_path / "f" / "hourly_stationary_occupied.png").stat().st_size > 0
+    assert (tmp_path / "f" / "hourly_stationary_occupied_curve.png").stat().st_size > 0
+    flat = tmp_path / "flat.npz"
+    assert main(["build", str(log), "-o", str(flat), "--resolution", "0.2", "-q"]) == 0
+    capsys.readouterr()
+    assert main(["export", str(flat), "--layer", "static_map", "--time", "1772454600",
+                 "--format", "npy", "-o", str(tmp_path / "c")]) == 1
+    assert "--time-bins" in capsys.readouterr().err

@@ -34,24 +34,24 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     output.mkdir(parents=True, exist_ok=True)
     preset = get_preset("demo")
     n = scans or preset.n_scans
-    echo(f"[1/6] simulating the demo warehouse: {n:,} scans (seed {seed})")
+    echo(f"[1/7] simulating the demo warehouse: {n:,} scans (seed {seed})")
     logp, truthp = simulate_to("demo", output / "sim", seed=seed, scans=n, resolution=0.05)
     marks = sorted({max(1, n // 10), max(2, n * 4 // 10)})
-    echo(f"[2/6] building the map from {logp.name} (snapshots at {marks})")
+    echo(f"[2/7] building the map from {logp.name} (snapshots at {marks})")
     config = MapConfig.robust(resolution=0.05, max_range=15.0)
     maps_dir = output / "maps"
     m = build_map([logp], maps_dir / "demo.npz", config, reader_options={},
                   snapshots=marks, echo=echo)
     norec = build_map([logp], maps_dir / "demo_no_recency.npz", config.replace(recency=False),
                       reader_options={}, echo=echo)
-    echo("[3/6] evaluating against the ground truth")
+    echo("[3/7] evaluating against the ground truth")
     result = evaluate(m, truthp)
     result_norec = evaluate(norec, truthp)
     with atomic_write(output / "evaluation.json", "w") as fh:
         json.dump({"recency": result.to_dict(), "no_recency": result_norec.to_dict()}, fh,
                   indent=2)
     echo(result.format_table())
-    echo("[4/6] exporting ROS maps, nav2 costmap masks and a ROS 2 bag")
+    echo("[4/7] exporting ROS maps, nav2 costmap masks and a ROS 2 bag")
     ros = output / "ros"
     exported = []
     for layer in ("static_map", "occupancy", "baseline_map"):
@@ -61,25 +61,65 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     exported += export_layers(m, [], "costmap", ros / "keepout_mask", kind="keepout")
     exported += export_layers(m, ["static_map", "occupancy", "dynamics_cost", "classes"],
                               "bag", ros / "layers_bag")
-    echo("[5/6] drawing the figures")
+    echo("[5/7] drawing the figures")
     from .map import IMacMap
 
     snaps = [IMacMap.load(maps_dir / f"demo_scan{k}.npz") for k in marks] + [m]
     figs = write_figures(m, output / "figures", snapshots=snaps,
                          snapshot_labels=[f"after {s.n_scans:,} scans" for s in snaps],
                          without_recency=norec)
-    echo("[6/6] writing the report")
+    echo("[6/7] time of day: a day of wall-clock schedules with 24 bins")
+    # a whole day for the full demo; a short demo (tests) takes a proportionally short one
+    hourly = _time_of_day(output, seed, echo, days=1.0 if scans is None else
+                          min(1.0, max(n / preset.n_scans, 0.05)))
+    echo("[7/7] writing the report")
     report = output / "report.md"
     text = _report(m, norec, result, result_norec, figs, exported, output,
-                   time.perf_counter() - t0, n, seed)
+                   time.perf_counter() - t0, n, seed, hourly)
     with atomic_write(report, "w") as fh:
         fh.write(text)
     echo(f"done in {time.perf_counter() - t0:.0f} s")
     return report
 
 
+def _time_of_day(output: Path, seed: int, echo: Callable[[str], None], days: float = 1.0
+                 ) -> dict[str, object]:
+    """A day of :mod:`imac.sim.daily` (door open 07-19 h, pallets at night) built with 24
+    time bins: the hour-by-hour strip and a door's per-hour curve."""
+    import numpy as np
+
+    from .map import IMacMap
+    from .plotting import write_hourly_figures
+    from .sim.daily import simulate_daily
+
+    sim = simulate_daily("daily", seed=seed, days=days, scan_period=4.0)
+    m = IMacMap(MapConfig.robust(resolution=0.1, time_bins=24))
+    sim.integrate_into(m)
+    m.save(output / "maps" / "daily_24bins.npz")
+    door = sim.world.doors[0].box
+    x = 0.5 * (door[0] + door[2])
+    box = (x - 0.5, door[1] - 0.15, x + 0.5, door[3])
+    figs = write_hourly_figures(m, "stationary_occupied", output / "figures", box=box)
+    s = m.summary()["time_bins"]
+    r0, c0 = m.row_col(box[0], box[1])
+    r1, c1 = m.row_col(box[2], box[3])
+    t0 = float(sim.times[0])
+    midnight = np.floor(t0 / 86400.0) * 86400.0
+    per_hour = []
+    for h in range(24):
+        v = m.layer("stationary_occupied", time=midnight + (h + 0.5) * 3600.0)
+        per_hour.append(float(np.nanmean(v[r0:r1 + 1, c0:c1 + 1])))
+    whole = float(np.nanmean(m.layer("stationary_occupied")[r0:r1 + 1, c0:c1 + 1]))
+    echo(f"      {sim.n_scans:,} scans; door P(occupied) 03:00 {per_hour[3]:.2f}, 12:00 "
+         f"{per_hour[12]:.2f} (whole day {whole:.2f})")
+    return {"figs": figs, "scans": sim.n_scans, "per_hour": per_hour, "whole": whole,
+            "box": box, "cells_with_bins": s["cells_with_bins"] if s else 0,
+            "bytes_per_cell": m.summary()["bytes_per_cell"]}
+
+
 def _report(m, norec, result, result_norec, figs, exported, output: Path, seconds: float,
-            n: int, seed: int) -> str:  # type: ignore[no-untyped-def]
+            n: int, seed: int, hourly: dict | None = None  # type: ignore[type-arg]
+            ) -> str:  # type: ignore[no-untyped-def]
     s = m.summary()
     rel = lambda p: Path(p).relative_to(output).as_posix()  # noqa: E731
     lines = [
@@ -125,6 +165,30 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
     }
     for key, path in figs.items():
         lines += [f"**{captions.get(key, key)}**", "", f"![{key}]({rel(path)})", ""]
+    if hourly:
+        b = hourly["box"]
+        lines += [
+            "## Time of day (24 bins)",
+            "",
+            f"A simulated day ({hourly['scans']:,} scans, one every 4 s, Unix times from 12:00 UTC across "
+            "midnight): the dock doors are open 07-19 h and shut at night, half of the pallet "
+            "slots hold a pallet from 22 h to 06 h, people work 08-18 h and one patrols at "
+            "night. Built with `MapConfig.robust(time_bins=24)` (`imac build --time-bins 24`); "
+            f"{hourly['cells_with_bins']:,} cells keep per-hour chains, "
+            f"{hourly['bytes_per_cell']:.1f} bytes per cell.",
+            "",
+            "| hour | " + " | ".join(f"{h:02d}" for h in range(0, 24, 2)) + " | whole day |",
+            "|---|" + "---|" * 13,
+            "| door P(occupied) | " + " | ".join(
+                f"{hourly['per_hour'][h]:.2f}" for h in range(0, 24, 2))  # type: ignore[index]
+            + f" | {hourly['whole']:.2f} |",
+            "",
+            f"(mean `stationary_occupied` over the door's cells, x {b[0]:.1f}..{b[2]:.1f} m, "
+            f"y {b[1]:.1f}..{b[3]:.1f} m, from `m.layer(name, time=t)`)",
+            "",
+        ]
+        for p in hourly["figs"]:  # type: ignore[attr-defined]
+            lines += [f"![{Path(p).stem}]({rel(p)})", ""]
     lines += ["## Exports", ""]
     lines += [f"- `{rel(p)}`" for p in exported]
     lines += ["", "Load `ros/static_map.yaml` with nav2's map_server; `ros/keepout_mask.yaml` "
