@@ -1,8 +1,10 @@
 """How tests/data/map_v1.npz was made, with the code of format version 1 (before time bins;
 run from the repository root with that code: `python tests/data/make_map_v1.py`)."""
 import numpy as np
+
 from imac import IMacMap, MapConfig
 from imac.sim import simulate
+
 sim = simulate("tiny", seed=3, n_scans=300)
 m = IMacMap(MapConfig(resolution=0.25))
 sim.integrate_into(m)

@@ -96,7 +96,7 @@ def _local_days(cfg: DailyConfig) -> tuple[float, int]:
     """Unix time of the local midnight before the start, and the number of days to cover."""
     t0 = cfg.start_unix + cfg.utc_offset
     midnight = math.floor(t0 / 86400.0) * 86400.0 - cfg.utc_offset
-    n = int(math.ceil((cfg.start_unix + cfg.days * 86400.0 - midnight) / 86400.0)) + 1
+    n = math.ceil((cfg.start_unix + cfg.days * 86400.0 - midnight) / 86400.0) + 1
     return midnight, n
 
 
@@ -334,10 +334,10 @@ def hourly_truth(sim: SimResult, window: GridWindow | None = None, *, bins: int 
         r = np.floor(p[:, 1] / res).astype(np.int64) - win.j0
         ok = (c >= 0) & (c < shape[1]) & (r >= 0) & (r < shape[0])
         swept[r[ok], c[ok]] = True
-    grow = int(math.ceil((floor_margin + 1.0) / res))
+    grow = math.ceil((floor_margin + 1.0) / res)
     near = _dilate(swept, grow)
     shapes = (n_static > 0) | (n_timed > 0)
-    near |= _dilate(shapes, int(math.ceil(floor_margin / res)))
+    near |= _dilate(shapes, math.ceil(floor_margin / res))
     kind = np.zeros(shape, np.uint8)
     kind[n_static > 0] = 1
     kind[~near] = 2
