@@ -171,9 +171,10 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
             "## Time of day (24 bins)",
             "",
             f"A simulated day ({hourly['scans']:,} scans, one every 4 s, Unix times from "
-            "12:00 UTC across midnight): the dock doors are open 07-19 h and shut at night, half of the pallet "
-            "slots hold a pallet from 22 h to 06 h, people work 08-18 h and one patrols at "
-            "night. Built with `MapConfig.robust(time_bins=24)` (`imac build --time-bins 24`); "
+            "12:00 UTC across midnight): the dock doors are open 07-19 h and shut at night, "
+            "half of the pallet slots hold a pallet from 22 h to 06 h, people work 08-18 h "
+            "and one patrols at night. Built with `MapConfig.robust(time_bins=24)` "
+            "(`imac build --time-bins 24`); "
             f"{hourly['cells_with_bins']:,} cells keep per-hour chains, "
             f"{hourly['bytes_per_cell']:.1f} bytes per cell.",
             "",
