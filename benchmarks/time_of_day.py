@@ -101,7 +101,43 @@ def hour_times(m: IMacMap, cfg_offset: float, first: float) -> np.ndarray:
     return midnight + (np.arange(24) + 0.5) * 3600.0
 
 
-def evaluate_run(preset: str, seed: int, days: float, base: MapConfig) -> dict[str, Any]:
+def hourly_maps(sim: Any, base: MapConfig, utc_offset: float) -> list[IMacMap]:
+    """24 independent maps, map ``h`` fed only the scans of hour ``h`` (local)."""
+    from imac.timebins import bin_of
+
+    hour = bin_of(sim.times, 24, 86400.0, utc_offset)
+    maps = []
+    for h in range(24):
+        m = IMacMap(base)
+        idx = np.flatnonzero(hour == h)
+        for a in range(0, idx.size, 2000):
+            sel = idx[a:a + 2000]
+            n = sim.angles.size
+            m.integrate_arrays(sim.poses[sel], np.arange(sel.size + 1, dtype=np.int64) * n,
+                               np.tile(sim.angles, sel.size),
+                               sim.ranges[sel].reshape(-1).astype(np.float64),
+                               np.full(sel.size, sim.laser.range_min),
+                               np.full(sel.size, sim.laser.max_range))
+        maps.append(m)
+    return maps
+
+
+def _on_window(m: IMacMap, layer: np.ndarray, window: Any) -> np.ndarray:
+    """``layer`` of ``m`` placed on ``window`` of the same lattice (NaN outside)."""
+    out = np.full(window.shape, np.nan)
+    i0, j0 = m.origin_cell
+    h, w = layer.shape
+    r0, c0 = j0 - window.j0, i0 - window.i0
+    rs, cs = max(r0, 0), max(c0, 0)
+    re_, ce = min(r0 + h, window.shape[0]), min(c0 + w, window.shape[1])
+    if rs < re_ and cs < ce:
+        out[rs:re_, cs:ce] = layer[rs - r0:re_ - r0, cs - c0:ce - c0]
+    return out
+
+
+def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
+                 with_hourly_maps: bool = False, only_hourly_maps: bool = False
+                 ) -> dict[str, Any]:
     """Every model on one run; returns the metrics."""
     t0 = time.perf_counter()
     sim = simulate_daily(preset, seed=seed, days=days)
@@ -114,7 +150,19 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig) -> dict[s
     ts = hour_times(binned, DAILY_PRESETS[preset].utc_offset, float(sim.times[0]))
     preds: dict[str, np.ndarray] = {}
     preds["whole-day"] = np.repeat(flat.layer("stationary_occupied")[None], 24, axis=0)
+    nbytes: dict[str, float] = {}
+    if with_hourly_maps or only_hourly_maps:
+        maps = hourly_maps(sim, base, DAILY_PRESETS[preset].utc_offset)
+        preds["24 maps"] = np.stack([_on_window(mh, mh.layer("stationary_occupied"),
+                                                binned.window) for mh in maps])
+        nbytes["24 maps"] = 24 * flat.nbytes() / (binned.shape[0] * binned.shape[1])
+    if only_hourly_maps:
+        preds = {k: preds[k] for k in ("whole-day", "24 maps")}
     preds["binned"] = np.stack([binned.layer("stationary_occupied", time=t) for t in ts])
+    cells = binned.shape[0] * binned.shape[1]
+    slots = binned.time_bins.n_slots
+    # the same map with nothing borrowed from the whole day: no per-cell test, and the cells
+    # without bins (never changed, or bins dropped as alike) answered by the whole day anyway
     binned.config = binned.config.replace(time_split_p=1.0)
     preds["bins apart"] = np.stack([binned.layer("stationary_occupied", time=t) for t in ts])
     binned.config = binned.config.replace(time_split_p=base.time_split_p)
@@ -122,11 +170,9 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig) -> dict[s
     preds["counting"] = counting(o, f)
     for n in FREMEN_ORDERS:
         preds[f"FreMEn-{n}"] = fremen(o, f, n)
-    cells = binned.shape[0] * binned.shape[1]
-    slots = binned.time_bins.n_slots
-    nbytes = {"whole-day": flat.nbytes() / cells, "binned": binned.nbytes() / cells,
-              "bins apart": binned.nbytes() / cells,
-              "counting": (flat.nbytes() + slots * 24 * 8 + cells * 4) / cells}
+    nbytes.update({"whole-day": flat.nbytes() / cells, "binned": binned.nbytes() / cells,
+                   "bins apart": binned.nbytes() / cells,
+                   "counting": (flat.nbytes() + slots * 24 * 8 + cells * 4) / cells})
     for n in FREMEN_ORDERS:
         nbytes[f"FreMEn-{n}"] = (flat.nbytes() + slots * (4 + 12 * n) + cells * 4) / cells
     seen = truth.observed >= 2
@@ -134,6 +180,8 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig) -> dict[s
     out: dict[str, Any] = {"preset": preset, "seed": seed, "days": days,
                            "cells": cells, "cells_with_bins": slots, "models": {}}
     for name, p in preds.items():
+        if only_hourly_maps and name not in ("whole-day", "24 maps"):
+            continue
         row: dict[str, float] = {"bytes_per_cell": nbytes[name]}
         for kname, code in (("door", 3), ("night_pallet", 4), ("static", 1), ("floor", 2)):
             sel = seen & (truth.kind == code)[None] & np.isfinite(p)
@@ -157,14 +205,22 @@ def main() -> None:
     ap.add_argument("--split-p", type=float, default=None)
     ap.add_argument("--resolution", type=float, default=0.05)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--hourly-maps", action="store_true",
+                    help="also 24 independent maps, one per hour of day")
+    ap.add_argument("--only-hourly-maps", action="store_true",
+                    help="only the whole-day map and the 24 independent maps")
+    ap.add_argument("--run", default=None, help="one run, PRESET:SEED")
     args = ap.parse_args()
     base = MapConfig.preset(args.preset, resolution=args.resolution)
     if args.split_p is not None:
         base = base.replace(time_split_p=args.split_p)
     runs = RUNS["dev"] + RUNS["held_out"] if args.runs == "all" else RUNS[args.runs]
+    if args.run:
+        name, seed = args.run.split(":")
+        runs = [(name, int(seed))]
     results = []
     for preset, seed in runs:
-        r = evaluate_run(preset, seed, args.days, base)
+        r = evaluate_run(preset, seed, args.days, base, args.hourly_maps, args.only_hourly_maps)
         results.append(r)
         print(f"\n{preset} seed {seed}: {r['cells_with_bins']:,} of {r['cells']:,} cells with "
               f"bins ({r['seconds']:.0f} s)")

@@ -209,10 +209,6 @@ LAYERS: tuple[Layer, ...] = (
     Layer("dynamics_cost", "int8", "cost 0..100 (-1 unknown)", "cost", "raw", None,
           "how often the cell changes state, log scale 1e-4..1e-1 changes per scan, for "
           "nav2 keepout / speed masks; -1 below min_observations", _dynamics_cost),
-    Layer("time_fallback", "bool", "flag", "probability", None, "time_split_p",
-          "only at a time (a map with time bins): where the whole-day chain answers (the "
-          "bin never observed the cell, or its bins do not differ)",
-          lambda m, n: m.time_fallback()),
 )
 
 _BY_NAME = {layer.name: layer for layer in LAYERS}

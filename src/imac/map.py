@@ -30,11 +30,16 @@ from .scan import Scan
 from .state import CellState
 from .timebins import TimeBins, bin_segments
 
-__all__ = ["LAYER_NAMES", "TIME_LAYERS", "CellChain", "IMacMap", "MapAtTime", "unix_time"]
+__all__ = ["LAYER_NAMES", "TIME_FALLBACK", "TIME_LAYERS", "CellChain", "IMacMap", "MapAtTime",
+           "unix_time"]
 
 LAYER_NAMES = layer_names()
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
-each one is: :data:`imac.layers.LAYERS`."""
+each one is: :data:`imac.layers.LAYERS`. At a time, also :data:`TIME_FALLBACK`."""
+
+TIME_FALLBACK = "time_fallback"
+"""The layer only a time has (a map with bins): bool, True where the whole-day chain answers
+at that time (the bin never observed the cell, or the cell's bins do not differ)."""
 
 #: layers that ``layer(name, time=t)`` answers from the bin of ``t`` (the others do not
 #: depend on the time of day and are the same at every time)
@@ -429,6 +434,8 @@ class IMacMap:
         """
         if time is not None:
             return self._layer_at(name, time)
+        if name == TIME_FALLBACK:
+            raise ValueError("layer 'time_fallback' needs a time (layer(name, time=t))")
         spec, n = resolve_layer(name)
         return spec.compute(self, n)
 
@@ -451,18 +458,16 @@ class IMacMap:
         return bins
 
     def _layer_at(self, name: str, time: TimeLike) -> np.ndarray:
-        spec, n = resolve_layer(name)
+        spec, n = resolve_layer(name) if name != TIME_FALLBACK else (None, 0)
         bins = self._need_bins()
         b = int(bins.bin_of(unix_time(time)))
         c = bins.counters_at(self._state, b, self.config.time_split_p)
+        if spec is None:
+            return c.fallback.copy()
         st = self._state
         view = _StateView(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit,
                           st.last_state, c.observations, st.log_odds)
-        return spec.compute(_MapAtBin(view, self.config, c.fallback), n)
-
-    def time_fallback(self) -> np.ndarray:
-        """Only at a time: ``layer("time_fallback", time=t)``."""
-        raise ValueError("layer 'time_fallback' needs a time (layer(name, time=t))")
+        return spec.compute(_MapAtBin(view, self.config), n)
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able summary: size, extent (m), counts, class histogram, config."""
@@ -563,17 +568,13 @@ class MapAtTime:
 class _MapAtBin:
     """What a layer's compute function reads, for one time bin."""
 
-    def __init__(self, state: _StateView, config: MapConfig, fallback: np.ndarray) -> None:
+    def __init__(self, state: _StateView, config: MapConfig) -> None:
         self.state = state
         self.config = config
-        self._fallback = fallback
 
     def rates(self) -> tuple[np.ndarray, np.ndarray]:
         st = self.state
         return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
-
-    def time_fallback(self) -> np.ndarray:
-        return self._fallback.copy()
 
 
 @dataclass(frozen=True)
