@@ -85,7 +85,7 @@ class DailyConfig:
 DAILY_PRESETS: dict[str, DailyConfig] = {
     "daily": DailyConfig(),
     "daily_b": DailyConfig(name="daily_b", base=SimConfig(
-        name="daily_b", width=30.0, height=40.0, n_rack_rows=6, aisle_width=3.2,
+        name="daily_b", width=30.0, height=30.0, n_rack_rows=6, aisle_width=3.2,
         rack_fraction=0.55, transpose=True, n_doors=2,
         laser=LaserSpec(n_beams=181, max_range=12.0, rate=0.5)), utc_offset=3600.0),
 }
