@@ -138,7 +138,9 @@ class MapConfig:
     time_bins: int = 0
     time_period: float = 86400.0
     time_utc_offset: float = 0.0
-    # chosen on the development runs of imac.sim.daily (docs/EVALUATION.md, "Time of day")
+    # a conventional strict level (observations of a cell are autocorrelated); on the runs of
+    # imac.sim.daily it changes nothing measurable against 1.0 (docs/EVALUATION.md,
+    # "Time of day"): the pruning of alike bins already leaves little to decide
     time_split_p: float = 1e-3
     count_dtype: CountDtype = "float32"
     max_cells: int = 300_000_000

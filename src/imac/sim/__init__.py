@@ -8,7 +8,8 @@ Example:
 See :mod:`imac.sim.presets` (presets, :func:`simulate`), :mod:`imac.sim.world` (geometry and
 schedules), :mod:`imac.sim.laser` (ray casting), :mod:`imac.sim.truth` (per-cell truth from
 geometry), :mod:`imac.sim.carmen_writer` (CARMEN ``ROBOTLASER1`` logs) and
-:mod:`imac.sim.archetypes` (Table I's textbook cells as one-cell observation patterns).
+:mod:`imac.sim.archetypes` (Table I's textbook cells as one-cell observation patterns) and
+:mod:`imac.sim.daily` (multi-day runs on wall-clock schedules with the truth per hour of day).
 """
 
 from __future__ import annotations
