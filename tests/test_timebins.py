@@ -249,3 +249,56 @@ def test_cli_build_info_export_figures_with_time_bins(tmp_path: Path,
     assert main(["export", str(flat), "--layer", "static_map", "--time", "1772454600",
                  "--format", "npy", "-o", str(tmp_path / "c")]) == 1
     assert "--time-bins" in capsys.readouterr().err
+
+
+def test_queries_and_checkpoints_mid_bin_do_not_change_the_bins(tmp_path: Path) -> None:
+    from imac.checkpoint import load_checkpoint, save_checkpoint
+
+    scans = _scans(7, n_rest=600)
+    cfg = MapConfig(resolution=0.1, time_bins=24)
+    whole = IMacMap(cfg)
+    whole.integrate_many(scans)
+    # the same scans one by one, with a query, a checkpoint and a resume in the middle of a bin
+    part = IMacMap(cfg)
+    cut = 300
+    for s in scans[:cut]:
+        part.integrate(s)
+        if s is scans[150]:
+            part.layer("stationary_occupied", time=s.time)
+    save_checkpoint(tmp_path / "ck.npz", part, [])
+    resumed, _ = load_checkpoint(tmp_path / "ck.npz")
+    resumed.integrate_many(scans[cut:])
+    whole, resumed = whole.cropped(), resumed.cropped()  # windows grow by batch: compare cells
+    assert whole.origin_cell == resumed.origin_cell
+    a, b = whole.time_bins, resumed.time_bins
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(a.slot >= 0, b.slot >= 0)
+    sel = a.slot >= 0
+    np.testing.assert_array_equal(a.counts[a.slot[sel]], b.counts[b.slot[sel]])
+    np.testing.assert_array_equal(a.scans, b.scans)
+    for name, arr in whole.state.arrays().items():
+        np.testing.assert_array_equal(arr, resumed.state.arrays()[name], err_msg=name)
+
+
+def test_window_growth_inside_a_bin_keeps_its_counts() -> None:
+    """Scans far apart grow the window in the middle of a bin's interval."""
+    rng = np.random.default_rng(3)
+    scans = []
+    for k in range(300):
+        x = 0.05 + (20.0 if k > 150 else 0.0)  # the second half far away: the window grows
+        scans.append(Scan(time=T0 + 10.0 * k, pose=(x, 0.05, 0.0), angles=[0.0],
+                          ranges=[float(rng.choice([0.3, 0.5, 0.7]))]))
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    m = IMacMap(cfg)
+    for s in scans:  # one by one: growth within the interval
+        m.integrate(s)
+    ref = _per_bin_reference(cfg, scans)
+    bins = m.time_bins
+    assert bins is not None
+    n = 0
+    for (i, j), counts in ref.items():
+        s = int(bins.slot[j - m.origin_cell[1], i - m.origin_cell[0]])
+        if counts[:, (0, 2)].sum() - 2 * cfg.time_bins > 0:
+            n += 1
+            np.testing.assert_array_equal(bins.counts[s].astype(np.float64), counts)
+    assert n >= 4

@@ -39,10 +39,14 @@ def input_identity(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, An
 def save_checkpoint(path: str | os.PathLike[str], m: IMacMap,
                     inputs: list[dict[str, Any]]) -> None:
     """Write a checkpoint atomically (uncompressed: it is written often and read once)."""
-    save_map(path, m.state, m.config, m.n_scans, compress=False, bins=m.time_bins, extra={
+    bins = m._bins  # as they stand, with the open interval saved beside them
+    extra: dict[str, Any] = {
         "checkpoint_scans": np.int64(m.n_scans),
         "checkpoint_inputs": np.array(json.dumps(inputs)),
-    })
+    }
+    if bins is not None:
+        extra.update(bins.interval_arrays())
+    save_map(path, m.state, m.config, m.n_scans, compress=False, bins=bins, extra=extra)
 
 
 def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, list[dict[str, Any]]]:
@@ -58,4 +62,8 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, list[dict[st
         raise MapFileError(f"{path}: damaged checkpoint") from None
     if n != m.n_scans:
         raise MapFileError(f"{path}: damaged checkpoint ({n} scans vs {m.n_scans})")
+    if m._bins is not None:  # the open interval of the build, continued exactly
+        keys = ("time_open", "time_last_bin", "time_obs0", "time_last0", "time_cells0",
+                "time_cnt0")
+        m._bins.restore_interval(read_arrays(path, keys))
     return m, inputs

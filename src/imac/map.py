@@ -335,15 +335,9 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
-        bins = self._bins
-        open_bin = -1
-        if bins is not None:  # the interval ends where the window moves
-            open_bin = bins._open
-            bins.close(self._state)
-            bins.moved_to(self._state, new)
+        if self._bins is not None:  # the slots and the open interval move with the cells
+            self._bins.moved_to(self._state, new)
         self._set_state(self._state.moved_to(new))
-        if bins is not None and open_bin >= 0:
-            bins.begin(self._state, open_bin)
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                       ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
@@ -399,10 +393,11 @@ class IMacMap:
         return out
 
     def _closed_bins(self) -> TimeBins | None:
-        """The time bins with the open interval closed (queries and saves read them)."""
-        if self._bins is not None:
-            self._bins.close(self._state)
-        return self._bins
+        """The time bins with the open interval counted, in a copy if one is open (queries and
+        saves read them; the live interval goes on)."""
+        if self._bins is None:
+            return None
+        return self._bins.closed(self._state)
 
     @property
     def time_bins(self) -> TimeBins | None:

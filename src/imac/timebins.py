@@ -288,12 +288,24 @@ class TimeBins:
         return int(alike.sum())
 
     def moved_to(self, old: CellState, new_window: object) -> None:
-        """Follow the cell state into another window (grow or crop); no interval may be open."""
-        assert self._open < 0
+        """Follow the cell state into another window (grow, or crop with no interval open):
+        the slots, and an open interval's snapshot, move with their cells."""
         from .geometry import GridWindow
 
         w: GridWindow = new_window  # type: ignore[assignment]
         o = old.window
+        if self._open >= 0:
+            assert self._obs0 is not None and self._last0 is not None
+            assert self._cells0 is not None
+            di, dj = o.i0 - w.i0, o.j0 - w.j0
+            assert di >= 0 and dj >= 0 and di + o.width <= w.width and dj + o.height <= w.height
+            obs0 = np.zeros(w.shape, self._obs0.dtype)
+            last0 = np.full(w.shape, -1, self._last0.dtype)
+            obs0[dj:dj + o.height, di:di + o.width] = self._obs0
+            last0[dj:dj + o.height, di:di + o.width] = self._last0
+            self._obs0, self._last0 = obs0, last0
+            rows, cols = np.divmod(self._cells0, max(o.width, 1))
+            self._cells0 = (rows + dj) * w.width + cols + di
         slot = np.full(w.shape, -1, np.int32)
         i_lo, i_hi = max(o.i0, w.i0), min(o.i0 + o.width, w.i0 + w.width)
         j_lo, j_hi = max(o.j0, w.j0), min(o.j0 + o.height, w.j0 + w.height)
@@ -309,16 +321,52 @@ class TimeBins:
         self.slot = slot
 
     def copy(self) -> TimeBins:
-        """A deep copy with no interval open (close first)."""
-        assert self._open < 0
+        """A deep copy (an open interval stays open in the copy, sharing its snapshot, which
+        neither changes)."""
         out = TimeBins(self.bins, self.period, self.utc_offset, self.slot.shape,
                        self.dtype.name, recency=self.recency, n_limit=self.n_limit)
         out.slot = self.slot.copy()
         out.counts = self.counts.copy()
-        out._last_bin = self._last_bin
         out.scans = self.scans.copy()
         out.first_time, out.last_time = self.first_time, self.last_time
+        out._last_bin = self._last_bin
+        out._open = self._open
+        out._obs0, out._last0 = self._obs0, self._last0
+        out._cnt0, out._cells0 = self._cnt0, self._cells0
         return out
+
+    def closed(self, state: CellState) -> TimeBins:
+        """The bins as they are now, the open interval counted, in a copy: reading the bins
+        (queries, saves) never moves an interval's boundary, so it cannot change what later
+        scans add."""
+        if self._open < 0:
+            return self
+        out = self.copy()
+        out.close(state)
+        return out
+
+    def interval_arrays(self) -> dict[str, np.ndarray]:
+        """The open interval (for a checkpoint: resuming continues it exactly)."""
+        if self._open < 0:
+            return {"time_open": np.int64(-1), "time_last_bin": np.int64(self._last_bin)}
+        assert self._obs0 is not None and self._last0 is not None
+        assert self._cnt0 is not None and self._cells0 is not None
+        return {"time_open": np.int64(self._open), "time_last_bin": np.int64(self._last_bin),
+                "time_obs0": self._obs0, "time_last0": self._last0,
+                "time_cells0": self._cells0.astype(np.int64), "time_cnt0": self._cnt0}
+
+    def restore_interval(self, data: dict[str, np.ndarray]) -> None:
+        """Reopen the interval :meth:`interval_arrays` saved."""
+        if "time_last_bin" in data:
+            self._last_bin = int(data["time_last_bin"])
+        b = int(data["time_open"]) if "time_open" in data else -1
+        if b < 0:
+            return
+        self._open = b
+        self._obs0 = np.ascontiguousarray(data["time_obs0"])
+        self._last0 = np.ascontiguousarray(data["time_last0"])
+        self._cells0 = np.ascontiguousarray(data["time_cells0"], np.int64)
+        self._cnt0 = np.ascontiguousarray(data["time_cnt0"], np.float64)
 
     # ---------------------------------------------------------------- queries
     @property
