@@ -10,9 +10,12 @@ every batch at bin boundaries, so each kernel call holds scans of one bin (the k
 its deferred work at the end of a call, so the state between calls is complete). The whole-day
 chain is integrated as it always is. :class:`TimeBins` opens an *interval* when a bin starts
 (a snapshot of the observation count and last state of every cell and of the whole-day
-counters of the cells that already have bins) and closes it when the bin changes, the window
-grows, or the map is queried or saved: the change of the whole-day counters over the interval
-is what the bin's observations added, and is added to the bin's counters.
+counters of the cells that already have bins) and closes it when the bin changes: the change
+of the whole-day counters over the interval is what the bin's observations added, and is
+added to the bin's counters. Queries and saves count the open interval in a copy
+(:meth:`TimeBins.closed`), window growth moves the snapshot with its cells, and checkpoints
+save it (:meth:`TimeBins.interval_arrays`), so an interval's boundary depends on the scan
+times only.
 
 - Only cells that saw an event (both states observed) get per-bin state ("slots"): a cell
   that was only ever seen in one state cannot differ between bins, and the whole-day chain
