@@ -18,7 +18,7 @@ import pytest
 from _robust import assert_one_error, run_cli
 
 from imac import IMacMap, MapConfig, MapFileError
-from imac.mapfile import write_npz
+from imac.mapfile import FORMAT_VERSION, write_npz
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +58,7 @@ def test_valid_payload_loads(payload: dict[str, np.ndarray], tmp_path: Path) -> 
 Edit = Callable[[dict[str, np.ndarray]], None]
 
 EDITS: dict[str, tuple[Edit, str]] = {
-    "version_2": (lambda d: d.update(format_version=np.int64(2)), "newer"),
+    "version_newer": (lambda d: d.update(format_version=np.int64(FORMAT_VERSION + 1)), "newer"),
     "version_0": (lambda d: d.update(format_version=np.int64(0)), "version 0"),
     "version_float": (lambda d: d.update(format_version=np.float64(1.0)), "format_version"),
     "version_array": (lambda d: d.update(format_version=np.array([1, 1])), "format_version"),
