@@ -98,7 +98,8 @@ def _time_of_day(output: Path, seed: int, echo: Callable[[str], None], days: flo
     m.save(output / "maps" / "daily_24bins.npz")
     door = sim.world.doors[0].box
     x = 0.5 * (door[0] + door[2])
-    box = (x - 0.5, door[1] - 0.15, x + 0.5, door[3])
+    face = door[1] + 0.02  # the row of cells holding the door's inner face (what a laser sees)
+    box = (x - 0.5, face, x + 0.5, face)
     figs = write_hourly_figures(m, "stationary_occupied", output / "figures", box=box)
     s = m.summary()["time_bins"]
     r0, c0 = m.row_col(box[0], box[1])
@@ -184,8 +185,10 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
                 f"{hourly['per_hour'][h]:.2f}" for h in range(0, 24, 2))  # type: ignore[index]
             + f" | {hourly['whole']:.2f} |",
             "",
-            f"(mean `stationary_occupied` over the door's cells, x {b[0]:.1f}..{b[2]:.1f} m, "
-            f"y {b[1]:.1f}..{b[3]:.1f} m, from `m.layer(name, time=t)`)",
+            f"(mean `stationary_occupied` over the cells of the door's inner face, x "
+            f"{b[0]:.1f}..{b[2]:.1f} m at y {b[1]:.2f} m, from `m.layer(name, time=t)`; the "
+            "run starts at 12:00, so the first afternoon's hours are answered by the whole "
+            "day for cells that had not changed yet)",
             "",
         ]
         for p in hourly["figs"]:  # type: ignore[attr-defined]

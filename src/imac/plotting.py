@@ -584,8 +584,8 @@ def hourly_curve(m: IMacMap, box: tuple[float, float, float, float],
     ax.step(np.append(hours, hours[-1] + width), np.append(vals, vals[-1]), where="post",
             label="per time bin")
     ax.axhline(whole, color="0.4", ls="--", label="whole day")
-    what = (f"cell ({x0:g}, {y0:g}) m" if box[:2] == box[2:]
-            else f"region ({x0:g}, {y0:g})-({x1:g}, {y1:g}) m")
+    what = (f"cell ({x0:.2f}, {y0:.2f}) m" if box[:2] == box[2:]
+            else f"region ({x0:.2f}, {y0:.2f})-({x1:.2f}, {y1:.2f}) m")
     ax.set_title(f"{name} at {what}")
     ax.set_xlabel("local time [h]")
     ax.set_ylabel(name)
