@@ -109,8 +109,12 @@ def _log_odds_probability(m: IMacMap) -> np.ndarray:
 
 
 def _static_map(m: IMacMap, n: int) -> np.ndarray:
-    p = queries.static_occupancy(*m.rates())
-    out = np.where(p >= m.config.static_threshold, 100, 0).astype(np.int8)
+    cfg = m.config
+    le, lx = m.rates()
+    occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
+    if cfg.flicker_occupancy < 1.0:
+        occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
+    out = np.where(occ, 100, 0).astype(np.int8)
     out[~_seen(m)] = -1
     return out
 
@@ -129,7 +133,8 @@ def _occupancy(m: IMacMap, n: int) -> np.ndarray:
 
 def _activity(m: IMacMap, n: int) -> np.ndarray:
     steps = 2.0**n if m.config.activity_power_of_two else float(n)
-    return _masked(queries.activity(*m.rates(), steps), _seen(m))
+    # below the evidence gate the rates are still the prior: unknown, not "active"
+    return _masked(queries.activity(*m.rates(), steps), _gated(m))
 
 
 def _dynamics_cost(m: IMacMap, n: int) -> np.ndarray:
@@ -169,7 +174,9 @@ LAYERS: tuple[Layer, ...] = (
           "0.5 (1 + lambda_entry - lambda_exit), Eq. 11; NaN unobserved",
           lambda m, n: _masked(queries.static_occupancy(*m.rates()), _seen(m))),
     Layer("static_map", "int8", "0 free / 100 occupied / -1 unknown", "trinary", "trinary",
-          "static_threshold", "static occupancy >= static_threshold is occupied",
+          "static_threshold", "static occupancy >= static_threshold is occupied (and, when "
+          "flicker_occupancy < 1, the flicker rule: le / (le + lx) >= flicker_occupancy and "
+          "lambda_exit >= flicker_exit)",
           _static_map),
     Layer("occupancy", "float64", _P, "probability", "trinary", _T,
           "current P(occupied) from the last state (prior last_state_prior); NaN below "
@@ -180,7 +187,7 @@ LAYERS: tuple[Layer, ...] = (
           "5 semi-static occupied (door-like), 6 sensor noise", _classes),
     Layer("activity_<N>", "float64", _P, "probability", None, None,
           "P(the cell changes state within N scans) (2^N with activity_power_of_two); NaN "
-          "unobserved", _activity),
+          "below the evidence gate (min_observations)", _activity),
     Layer("observations", "uint32", "count", "count", None, None,
           "observations per cell (recency does not shrink it)",
           lambda m, n: m.state.observations.copy()),
