@@ -237,7 +237,7 @@ def test_cli_build_info_export_figures_with_time_bins(tmp_path: Path,
     at = np.load(tmp_path / "a.npy")
     np.testing.assert_array_equal(at, m.layer("static_map", time=T0 + 12.5 * 3600.0))
     assert main(["export", str(out), "--layer", "static_map", "--time", "2026-03-02T12:30",
-                 "--format", "npy", "-o", str(tmp_path / "b")]) == 1
+                 "--format", "npy", "-o", str(tmp_path / "b")]) == 2  # a usage error
     assert "time zone" in capsys.readouterr().err
     assert main(["figures", str(out), "-o", str(tmp_path / "f"), "--hourly",
                  "stationary_occupied", "--cell", "10,10,14,12"]) == 0
@@ -247,7 +247,7 @@ def test_cli_build_info_export_figures_with_time_bins(tmp_path: Path,
     assert main(["build", str(log), "-o", str(flat), "--resolution", "0.2", "-q"]) == 0
     capsys.readouterr()
     assert main(["export", str(flat), "--layer", "static_map", "--time", "1772454600",
-                 "--format", "npy", "-o", str(tmp_path / "c")]) == 1
+                 "--format", "npy", "-o", str(tmp_path / "c")]) == 2
     assert "--time-bins" in capsys.readouterr().err
 
 
