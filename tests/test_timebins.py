@@ -265,7 +265,7 @@ def test_queries_and_checkpoints_mid_bin_do_not_change_the_bins(tmp_path: Path) 
         part.integrate(s)
         if s is scans[150]:
             part.layer("stationary_occupied", time=s.time)
-    save_checkpoint(tmp_path / "ck.npz", part, [])
+    save_checkpoint(tmp_path / "ck.npz", part, {"inputs": [], "options": {}, "scan_hash": ""})
     resumed, _ = load_checkpoint(tmp_path / "ck.npz")
     resumed.integrate_many(scans[cut:])
     whole, resumed = whole.cropped(), resumed.cropped()  # windows grow by batch: compare cells
