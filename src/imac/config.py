@@ -102,6 +102,20 @@ class MapConfig:
         log_odds_hit, log_odds_miss: increments for an occupied / free observation.
         log_odds_min, log_odds_max: clamping bounds.
 
+    Time of day (the paper's future work: cyclic dynamics; :mod:`imac.timebins`):
+        time_bins: ``K`` bins of the day (0: one chain for all hours, today's model, bit for
+            bit). With ``K > 0`` a scan at Unix time ``t`` (s) falls in bin
+            ``floor(((t + time_utc_offset) mod time_period) / (time_period / K))`` and the
+            cells that saw events keep chain counters per bin (the whole-day chain is kept as
+            it is); ``layer(name, time=t)`` answers from the bin of ``t``.
+        time_period: length of the cycle in seconds (86400: a day; 604800 with 168 bins: a
+            week of hours).
+        time_utc_offset: seconds east of UTC of the local time the bins follow (3600: UTC+1).
+        time_split_p: significance (0..1] of the per-cell test that the bins differ: a cell
+            whose bins' occupied fractions pass a G-test of homogeneity at this level is
+            answered by the whole-day chain at every time; otherwise each bin by its own
+            counters. 1.0 keeps the bins apart in every cell that saw events.
+
     Storage and safety:
         count_dtype: dtype of the four counters (float32: 16 bytes per cell, exact counts
             up to 2**24 observations per state; float64 for longer logs without recency).
@@ -172,6 +186,17 @@ class MapConfig:
         'baseline grid: lower clamp', 'nat'))
     log_odds_max: float = field(default=3.5, metadata=_meta(
         'baseline grid: upper clamp', 'nat'))
+    time_bins: int = field(default=0, metadata=_meta(
+        'time of day: bins of the period (0 = one chain for all hours; 24 = hours)', ''))
+    time_period: float = field(default=86400.0, metadata=_meta(
+        'time of day: length of the cycle (86400 a day, 604800 a week)', 's'))
+    time_utc_offset: float = field(default=0.0, metadata=_meta(
+        'time of day: local time of the bins, seconds east of UTC', 's'))
+    # a conventional strict level (observations of a cell are autocorrelated); on the runs of
+    # imac.sim.daily it changes nothing measurable against 1.0 (docs/EVALUATION.md,
+    # "Time of day"): the pruning of alike bins already leaves little to decide
+    time_split_p: float = field(default=1e-3, metadata=_meta(
+        'time of day: significance of the per-cell test that bins differ', ''))
     count_dtype: CountDtype = field(default="float32", metadata=_meta(
         'counter dtype: float32 or float64', ''))
     max_cells: int = field(default=300_000_000, metadata=_meta(
@@ -237,6 +262,10 @@ class MapConfig:
              f"count_dtype must be 'float32' or 'float64', got {self.count_dtype!r}")
         need(self.max_cells >= 1, "max_cells must be >= 1")
         need(self.min_events >= 0, "min_events must be >= 0")
+        need(0 <= self.time_bins <= 100_000, f"time_bins must be 0..100000, got {self.time_bins}")
+        need(self.time_period > 0, f"time_period must be > 0 s, got {self.time_period}")
+        need(0 < self.time_split_p <= 1, f"time_split_p must be in (0, 1], got "
+             f"{self.time_split_p}")
 
     @classmethod
     def paper(cls, **overrides: Any) -> MapConfig:
