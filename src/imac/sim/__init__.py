@@ -7,7 +7,8 @@ Example:
 
 See :mod:`imac.sim.presets` (presets, :func:`simulate`), :mod:`imac.sim.world` (geometry and
 schedules), :mod:`imac.sim.laser` (ray casting), :mod:`imac.sim.truth` (per-cell truth from
-geometry), :mod:`imac.sim.carmen_writer` (CARMEN ``ROBOTLASER1`` logs) and
+geometry), :mod:`imac.sim.carmen_writer` (CARMEN ``ROBOTLASER1`` logs), :mod:`imac.sim.odometry`
+(drifting odometry from true poses) and
 :mod:`imac.sim.archetypes` (Table I's textbook cells as one-cell observation patterns).
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 from .carmen_writer import write_carmen
 from .laser import LaserSpec, cast_scans
+from .odometry import drifting_odometry
 from .presets import PRESETS, SimConfig, SimResult, build_world, get_preset, simulate
 from .truth import Truth, compute_truth, truth_for_window
 from .world import Agent, Rect, TimedRect, Trajectory, World
@@ -33,6 +35,7 @@ __all__ = [
     "build_world",
     "cast_scans",
     "compute_truth",
+    "drifting_odometry",
     "get_preset",
     "simulate",
     "truth_for_window",

@@ -1,0 +1,101 @@
+"""Localisation on the simulator: map from the first part of a run, localise in a later part.
+
+The later part has moved pallets, changed doors and walking people; its odometry is the true
+robot poses with :func:`imac.sim.drifting_odometry` (1-2 % scale error, heading bias, noise
+growing with motion), composed with the laser offset. Prints, per seed and model, translation
+RMSE / max (m), heading RMSE (deg), scans flagged unsure / lost, and the real-time factor on
+one core (CPU time of the filter, process_time; the three models side by side in one run). Seeds 0-1 were
+used to tune LocalizationConfig; report the others.
+
+    .venv/bin/python benchmarks/localization.py --seeds 2,3,4 [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from imac import IMacMap, MapConfig
+from imac.localization import (
+    MODELS,
+    LocalizationConfig,
+    ParticleFilter,
+    SensorModel,
+    pose_errors,
+    valid_hits,
+)
+from imac.sim import drifting_odometry, simulate
+from imac.sim.laser import compose
+
+
+def scenario(seed: int, map_scans: int, start: int, length: int, noise: float = 0.02):
+    """(map, sim, odometry laser poses of scans start:start+length)."""
+    sim = simulate("demo", seed=seed, n_scans=start + length, laser_n_beams=541,
+                   laser_rate=10.0, laser_range_noise=noise)
+    m = IMacMap(MapConfig.robust())
+    for s in range(0, map_scans, 2000):
+        m.integrate_arrays(*sim.packed(s, min(s + 2000, map_scans)))
+    odo = drifting_odometry(sim.true_robot_poses[start:start + length], seed=1000 + seed)
+    return m, sim, compose(odo, sim.laser.offset)
+
+
+def run(sensor: SensorModel, sim, odom: np.ndarray, start: int, cfg: LocalizationConfig,
+        initial: bool = True):
+    k = odom.shape[0]
+    truth = sim.true_poses[start:start + k]
+    pf = ParticleFilter(sensor, tuple(truth[0]) if initial else None, cfg)
+    lz = sim.laser
+    est = np.empty((k, 3))
+    unsure = lost = 0
+    t0 = time.process_time()
+    for i in range(k):
+        a, r = valid_hits(sim.angles, sim.ranges[start + i], lz.range_min, lz.max_range)
+        e = pf.step(odom[i], a, r, time=float(sim.times[start + i]))
+        est[i] = e.pose
+        unsure += e.unsure
+        lost += e.lost
+    dt = time.process_time() - t0
+    out = pose_errors(est, truth)
+    out.update(unsure=unsure / k, lost=lost, realtime=(k / lz.rate) / dt)
+    return out, est
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="2,3,4")
+    ap.add_argument("--map-scans", type=int, default=6000)
+    ap.add_argument("--start", type=int, default=9000)
+    ap.add_argument("--length", type=int, default=3000)
+    ap.add_argument("--models", default=",".join(MODELS))
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--set", action="append", default=[], help="config field=value")
+    args = ap.parse_args()
+    changes = {}
+    for kv in args.set:
+        k, v = kv.split("=")
+        changes[k] = type(getattr(LocalizationConfig(), k))(float(v) if "." in v else int(v))
+    cfg = LocalizationConfig(**changes)
+    rows = []
+    for seed in [int(s) for s in args.seeds.split(",")]:
+        m, sim, odom = scenario(seed, args.map_scans, args.start, args.length)
+        dead = pose_errors(odom - odom[0] + sim.true_poses[args.start], sim.true_poses[
+            args.start:args.start + args.length])
+        print(f"seed {seed}: dead reckoning max {dead['max_m']:.2f} m")
+        for model in args.models.split(","):
+            sensor = SensorModel.from_map(m, model, cfg)
+            res, _ = run(sensor, sim, odom, args.start, cfg)
+            res.update(seed=seed, model=model)
+            rows.append(res)
+            print(f"  {model:<10} rmse {res['rmse_m']:.4f} m  max {res['max_m']:.3f} m  "
+                  f"heading {res['heading_rmse_deg']:.3f} deg  unsure {res['unsure']:.3f}  "
+                  f"lost {res['lost']}  {res['realtime']:.1f}x real time", flush=True)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

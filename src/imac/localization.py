@@ -1,0 +1,733 @@
+"""Monte Carlo localisation against an iMac map, static structure weighed above what moves.
+
+The paper's future work: "the model parameters can be used to influence the likelihood
+function e.g. by giving higher weight for the observations obtained from likely static
+structures". This module is that likelihood and a particle filter around it.
+
+Sensor model (:class:`SensorModel`): a likelihood field. Every cell of the map gets
+
+- ``dist``: the distance (m) from the cell centre to the nearest *structure* cell centre,
+  capped at ``max_dist`` (an exact Euclidean distance transform, Felzenszwalb-Huttenlocher),
+  read at a beam endpoint by bilinear interpolation between cell centres;
+- ``weight``: how much an endpoint in the cell counts, :func:`localization_weight`.
+
+A beam ending at distance ``d`` from structure with weight ``w`` scores
+``w * log(z_hit * exp(-d^2 / (2 sigma_hit^2)) + z_rand) + (1 - w) * neutral``, where
+``neutral`` is the score of a beam ``sigma_hit`` off a wall: a beam with weight 0 neither helps
+nor hurts a particle. The score is tabulated over ``d`` every 0.5 mm (no ``exp`` or ``log``
+per beam). No-hit, invalid and out-of-limit readings are skipped. The sum over a
+scan's beams is multiplied by ``effective_beams / n_beams`` (beams of one scan are not
+independent; without this the posterior collapses onto one particle).
+
+Models (``model=``):
+
+- ``"imac"``: structure = cells whose chain is mostly occupied (``static_occupancy`` at or
+  above the map's static threshold, or ``stationary_occupied >= 0.5``) with enough evidence;
+  weights from the classes (:func:`localization_weight`);
+- ``"baseline"``: structure = the log-odds grid's occupied cells (``baseline_map == 100``),
+  every weight 1 (the standard likelihood field on a standard grid);
+- ``"unweighted"``: the iMac structure with every weight 1 (the ablation).
+
+Filter (:class:`ParticleFilter`): the poses of the log are odometry; only the increment
+between consecutive scans is used (in the previous pose's frame), sampled with noise that
+grows with the motion (:class:`LocalizationConfig`: ``alpha_*``). Weights are updated every
+scan and resampled (systematic) when the effective sample size drops below half. Without an
+initial pose the filter starts *globally*: ``global_particles`` poses drawn uniformly over the
+map's known free space (cells at least ``global_clearance`` from structure) with uniform
+heading, reduced to ``particles`` once their spread is below ``converged_spread``. A filter
+whose estimate explains too few beams (``fit`` below ``lost_fit``) for ``lost_scans`` scans in
+a row says it is lost and, with ``recover``, starts globally again; an odometry increment
+beyond ``jump_translation`` / ``jump_rotation`` (a jump in the log) is not applied, the
+particles are spread by ``jump_sigma_*`` instead.
+
+Kernels are numba, serial, ``cache=True`` (as :mod:`imac.kernel`); the rest is numpy.
+
+Example:
+    >>> from imac.localization import localize
+    >>> for est in localize(imac_map, scans, initial_pose=(1.0, 2.0, 0.0)):  # doctest: +SKIP
+    ...     print(est.time, est.pose, est.unsure)
+"""
+
+# ruff: noqa: RUF046
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+from .classes import CellClass
+from .errors import ConfigError, MapFileError
+
+if TYPE_CHECKING:
+    from .map import IMacMap
+    from .scan import Scan
+
+__all__ = [
+    "MODELS",
+    "Estimate",
+    "LocalizationConfig",
+    "ParticleFilter",
+    "SensorModel",
+    "distance_transform",
+    "localization_weight",
+    "localize",
+    "pose_errors",
+    "read_tum",
+    "relative_motion",
+    "valid_hits",
+    "write_tum",
+]
+
+MODELS = ("imac", "baseline", "unweighted")
+_JIT = {"cache": True, "nogil": True, "fastmath": False}
+_TABLE_STEP = 0.0005  # m: the beam likelihood is tabulated over the distance at this step
+
+CLASS_WEIGHTS: dict[int, float] = {
+    int(CellClass.UNKNOWN): 0.0,
+    int(CellClass.STATIC_FREE): 1.0,
+    int(CellClass.STATIC_OCCUPIED): 1.0,
+    int(CellClass.DYNAMIC): 0.0,
+    int(CellClass.SEMI_STATIC): 0.25,
+    int(CellClass.SEMI_STATIC_OCCUPIED): 0.25,
+    int(CellClass.SENSOR_NOISE): 0.5,
+}
+"""Beam weight of a cell by its class (see :func:`localization_weight`)."""
+
+
+# ------------------------------------------------------------------------------ config
+@dataclass(frozen=True)
+class LocalizationConfig:
+    """Parameters of the sensor model and the particle filter (m, rad, per scan).
+
+    Sensor: ``sigma_hit`` (m) the spread of a hit about the structure, ``z_hit`` / ``z_rand``
+    the mixture of hit and random reading, ``max_dist`` (m) where the distance field is capped,
+    ``effective_beams`` how many independent beams a scan is worth, ``assoc_dist`` (m): an
+    endpoint within it of structure takes the weight of that structure, one farther away the
+    weight of its own cell, ``fit_dist`` (m): a beam within it of structure counts as explained
+    in ``fit``.
+
+    Motion (odometry increments, wheel-odometry defaults): per scan the standard deviation of
+    the translation is ``alpha_tt * |dt| + alpha_tr * |dtheta| + sigma_xy_min`` and of the
+    rotation ``alpha_rr * |dtheta| + alpha_rt * |dt| + sigma_theta_min`` (``dt`` m, ``dtheta``
+    rad of the increment).
+
+    Filter: ``particles`` while tracking, ``global_particles`` for global localisation,
+    ``init_sigma_xy`` / ``init_sigma_theta`` the spread about an initial pose,
+    ``converged_spread`` (m) at which a global start counts as converged, ``unsure_spread``
+    (m) / ``unsure_fit`` above / below which an estimate is flagged unsure, ``lost_fit`` and
+    ``lost_scans`` when the filter declares itself lost, ``recover`` whether it then starts
+    globally, ``jump_translation`` (m) / ``jump_rotation`` (rad) the increment beyond which
+    odometry is taken as a jump, ``jump_sigma_xy`` / ``jump_sigma_theta`` the spread added
+    instead, ``global_clearance`` (m) how far from structure global samples lie, ``seed`` of
+    the random generator.
+    """
+
+    particles: int = 400
+    global_particles: int = 20_000
+    sigma_hit: float = 0.03
+    z_hit: float = 0.9
+    z_rand: float = 0.1
+    max_dist: float = 1.0
+    effective_beams: float = 60.0
+    assoc_dist: float = 0.3
+    fit_dist: float = 0.1
+    alpha_tt: float = 0.05
+    alpha_tr: float = 0.01
+    alpha_rr: float = 0.05
+    alpha_rt: float = 0.02
+    sigma_xy_min: float = 0.002
+    sigma_theta_min: float = 0.002
+    init_sigma_xy: float = 0.1
+    init_sigma_theta: float = 0.05
+    converged_spread: float = 0.3
+    unsure_spread: float = 0.1
+    unsure_fit: float = 0.5
+    lost_fit: float = 0.3
+    lost_scans: int = 20
+    recover: bool = True
+    jump_translation: float = 1.0
+    jump_rotation: float = 3.2
+    jump_sigma_xy: float = 0.3
+    jump_sigma_theta: float = 0.3
+    global_clearance: float = 0.2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("recover",):
+                continue
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise ConfigError(f"LocalizationConfig.{f.name} must be a finite number, "
+                                  f"got {v!r}")
+            if v < 0:
+                raise ConfigError(f"LocalizationConfig.{f.name} must be >= 0, got {v!r}")
+        if self.particles < 1 or self.global_particles < 1:
+            raise ConfigError("particles and global_particles must be at least 1")
+        if self.sigma_hit <= 0 or self.z_hit + self.z_rand <= 0 or self.z_rand <= 0:
+            raise ConfigError("sigma_hit and z_rand must be positive")
+        if self.effective_beams <= 0 or self.max_dist <= 0:
+            raise ConfigError("effective_beams and max_dist must be positive")
+
+    def replace(self, **changes: Any) -> LocalizationConfig:
+        """A copy with fields changed (validated)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-able dict."""
+        return asdict(self)
+
+
+# ------------------------------------------------------------------------ weights, EDT
+def localization_weight(classes: npt.ArrayLike, observations: npt.ArrayLike | None = None,
+                        min_observations: float = 100.0) -> np.ndarray:
+    """How much a beam endpoint explained by a cell counts, in ``[0, 1]`` (float32).
+
+    A function of the chain layers: the weight of the cell's class (Table I codes,
+    :data:`CLASS_WEIGHTS`: static free and static occupied 1, sensor noise 0.5, semi-static
+    and door-like 0.25, dynamic and unknown 0) times the evidence,
+    ``min(1, observations / min_observations)`` (1 where ``observations`` is None). Likely
+    static structure counts fully; doors and pallet slots, which may have changed since the
+    map, a quarter; cells where people and vehicles pass, or that were never seen, not at all
+    (such a reading is explained by what moves, not held against the pose).
+    """
+    cls = np.asarray(classes)
+    table = np.zeros(256, np.float32)
+    for code, w in CLASS_WEIGHTS.items():
+        table[code] = w
+    out = table[cls.astype(np.uint8)]
+    if observations is not None:
+        obs = np.asarray(observations, np.float64)
+        out = out * np.minimum(1.0, obs / max(float(min_observations), 1.0)).astype(np.float32)
+    return out.astype(np.float32)
+
+
+@nb.njit(**_JIT)
+def _edt_1d(f: np.ndarray, d: np.ndarray, arg: np.ndarray, v: np.ndarray, z: np.ndarray
+            ) -> None:  # pragma: no cover - compiled
+    """Felzenszwalb-Huttenlocher lower envelope: d[q] = min_p (q-p)^2 + f[p], arg = argmin."""
+    n = f.size
+    k = 0
+    first = -1
+    for q in range(n):
+        if f[q] < 1e30:
+            first = q
+            break
+    if first < 0:
+        for q in range(n):
+            d[q] = 1e30
+            arg[q] = -1
+        return
+    v[0] = first
+    z[0] = -1e300
+    z[1] = 1e300
+    for q in range(first + 1, n):
+        if f[q] >= 1e30:
+            continue
+        while True:
+            p = v[k]
+            s = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * q - 2.0 * p)
+            if s <= z[k] and k > 0:
+                k -= 1
+                continue
+            if s <= z[k]:  # k == 0: replace the only parabola
+                v[0] = q
+                z[0] = -1e300
+                z[1] = 1e300
+                break
+            k += 1
+            v[k] = q
+            z[k] = s
+            z[k + 1] = 1e300
+            break
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        p = v[k]
+        d[q] = (q - p) * (q - p) + f[p]
+        arg[q] = p
+
+
+@nb.njit(**_JIT)
+def _edt(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    h, w = mask.shape
+    n = max(h, w)
+    f = np.empty(n)
+    d = np.empty(n)
+    arg = np.empty(n, np.int64)
+    v = np.empty(n, np.int64)
+    z = np.empty(n + 1)
+    col_d = np.empty((h, w))
+    col_r = np.empty((h, w), np.int64)
+    for j in range(w):
+        for i in range(h):
+            f[i] = 0.0 if mask[i, j] else 1e30
+        _edt_1d(f[:h], d[:h], arg[:h], v, z)
+        for i in range(h):
+            col_d[i, j] = d[i]
+            col_r[i, j] = arg[i]
+    out = np.empty((h, w))
+    near_r = np.full((h, w), -1, np.int64)
+    near_c = np.full((h, w), -1, np.int64)
+    for i in range(h):
+        for j in range(w):
+            f[j] = col_d[i, j]
+        _edt_1d(f[:w], d[:w], arg[:w], v, z)
+        for j in range(w):
+            out[i, j] = d[j]
+            c = arg[j]
+            if c >= 0 and d[j] < 1e30:
+                near_c[i, j] = c
+                near_r[i, j] = col_r[i, c]
+    return out, near_r, near_c
+
+
+def distance_transform(mask: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact Euclidean distance (in cells) from every cell to the nearest True cell of ``mask``.
+
+    Returns ``(dist, rows, cols)``: float64 distances (``inf`` where ``mask`` has no True
+    cell) and the row and column of the nearest True cell (-1 where none).
+    """
+    m = np.ascontiguousarray(np.asarray(mask, dtype=np.bool_))
+    if m.ndim != 2:
+        raise ValueError(f"mask must be 2-D, got shape {m.shape}")
+    if m.size == 0:
+        return (np.zeros(m.shape), np.zeros(m.shape, np.int64), np.zeros(m.shape, np.int64))
+    sq, r, c = _edt(m)
+    dist = np.sqrt(sq)
+    dist[sq >= 1e29] = np.inf
+    return dist, r, c
+
+
+# ------------------------------------------------------------------------------ kernels
+@nb.njit(**_JIT)
+def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray,
+                          ranges: np.ndarray, dist: np.ndarray, weight: np.ndarray,
+                          x0: float, y0: float, inv_res: float, max_dist: float,
+                          w_outside: float, table: np.ndarray, inv_step: float,
+                          neutral: float, fit_dist: float, out: np.ndarray,
+                          fit: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Sum over beams of the weighted log-likelihood of each particle; ``fit`` the weighted
+    share of beams within ``fit_dist`` of structure."""
+    h, w = dist.shape
+    nb_ = ranges.size
+    for p in range(particles.shape[0]):
+        px = particles[p, 0]
+        py = particles[p, 1]
+        c = math.cos(particles[p, 2])
+        s = math.sin(particles[p, 2])
+        acc = 0.0
+        good = 0.0
+        total = 0.0
+        for b in range(nb_):
+            r = ranges[b]
+            ex = px + r * (c * cos_a[b] - s * sin_a[b])
+            ey = py + r * (s * cos_a[b] + c * sin_a[b])
+            u = (ex - x0) * inv_res
+            v = (ey - y0) * inv_res
+            fu = math.floor(u)
+            fv = math.floor(v)
+            wt = w_outside
+            if 0.0 <= fu < w and 0.0 <= fv < h:
+                wt = weight[int(fv), int(fu)]
+            if wt <= 0.0:
+                acc += neutral
+                continue
+            uc = u - 0.5
+            vc = v - 0.5
+            j0 = math.floor(uc)
+            i0 = math.floor(vc)
+            if 0.0 <= j0 and j0 + 1.0 < w and 0.0 <= i0 and i0 + 1.0 < h:
+                a = uc - j0
+                bb = vc - i0
+                jj = int(j0)
+                ii = int(i0)
+                d = ((1.0 - a) * (1.0 - bb) * dist[ii, jj] + a * (1.0 - bb) * dist[ii, jj + 1]
+                     + (1.0 - a) * bb * dist[ii + 1, jj] + a * bb * dist[ii + 1, jj + 1])
+            else:
+                d = max_dist
+            ll = table[int(d * inv_step + 0.5)]
+            acc += wt * ll + (1.0 - wt) * neutral
+            total += wt
+            if d <= fit_dist:
+                good += wt
+        out[p] = acc
+        fit[p] = good / total if total > 0.0 else 0.0
+
+
+@nb.njit(**_JIT)
+def _apply_motion(particles: np.ndarray, dx: float, dy: float, dth: float,
+                  noise: np.ndarray, s_xy: float, s_th: float) -> None:  # pragma: no cover
+    """Compose every particle with the increment ``(dx, dy, dth)`` plus its own noise."""
+    for p in range(particles.shape[0]):
+        ddx = dx + s_xy * noise[p, 0]
+        ddy = dy + s_xy * noise[p, 1]
+        ddt = dth + s_th * noise[p, 2]
+        th = particles[p, 2]
+        c = math.cos(th)
+        s = math.sin(th)
+        particles[p, 0] += c * ddx - s * ddy
+        particles[p, 1] += s * ddx + c * ddy
+        t = th + ddt
+        particles[p, 2] = math.atan2(math.sin(t), math.cos(t))
+
+
+# -------------------------------------------------------------------------- sensor model
+class SensorModel:
+    """The likelihood field of a map for one model (``"imac"``, ``"baseline"``,
+    ``"unweighted"``); see the module docstring.
+
+    Attributes:
+        dist: ``(H, W)`` float64 distance (m) of each cell centre to structure, capped.
+        weight: ``(H, W)`` float32 beam weight of an endpoint in the cell.
+        structure: ``(H, W)`` bool structure cells. free: ``(H, W)`` bool known free space
+            (where global localisation samples).
+        origin: ``(x, y)`` of the lower-left corner of cell ``[0, 0]`` (m); resolution (m).
+    """
+
+    def __init__(self, structure: np.ndarray, weight: np.ndarray, free: np.ndarray,
+                 origin: tuple[float, float], resolution: float,
+                 config: LocalizationConfig | None = None, *, w_outside: float = 0.0,
+                 model: str = "custom") -> None:
+        cfg = config or LocalizationConfig()
+        self.config = cfg
+        self.model = model
+        self.structure = np.ascontiguousarray(structure, np.bool_)
+        self.origin = (float(origin[0]), float(origin[1]))
+        self.resolution = float(resolution)
+        d, nr, nc = distance_transform(self.structure)
+        self.dist = np.minimum(d * self.resolution, cfg.max_dist)
+        w = np.asarray(weight, np.float32)
+        # an endpoint near structure takes that structure's weight, else its own cell's
+        near = (d * self.resolution <= cfg.assoc_dist) & (nr >= 0)
+        wn = w.copy()
+        wn[near] = w[nr[near], nc[near]]
+        self.weight = np.ascontiguousarray(wn, np.float32)
+        self.free = np.ascontiguousarray(free, np.bool_) & (
+            d * self.resolution >= cfg.global_clearance)
+        self.w_outside = float(w_outside)
+        self.neutral = math.log(cfg.z_hit * math.exp(-0.5) + cfg.z_rand)
+        # log(z_hit exp(-d^2 / 2 sigma^2) + z_rand) tabulated every 0.5 mm up to max_dist
+        n = int(math.ceil(cfg.max_dist / _TABLE_STEP)) + 2
+        d_tab = np.arange(n) * _TABLE_STEP
+        self._table = np.log(cfg.z_hit * np.exp(-0.5 * (d_tab / cfg.sigma_hit) ** 2)
+                             + cfg.z_rand)
+        self._inv_step = 1.0 / _TABLE_STEP
+
+    @classmethod
+    def from_map(cls, imac_map: IMacMap, model: str = "imac",
+                 config: LocalizationConfig | None = None) -> SensorModel:
+        """The sensor model of ``imac_map`` for ``model`` (see :data:`MODELS`)."""
+        if model not in MODELS:
+            raise ConfigError(f"unknown localisation model {model!r} (known: "
+                              f"{', '.join(MODELS)})")
+        mc = imac_map.config
+        obs = imac_map.layer("observations")
+        gate = max(float(mc.min_observations), 1.0)
+        classes = imac_map.layer("classes")
+        if model == "baseline":
+            base = imac_map.layer("baseline_map")
+            structure = base == 100
+            weight = np.ones(structure.shape, np.float32)
+            free = base == 0
+            w_out = 1.0
+        else:
+            so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
+            st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
+            structure = (obs >= gate) & ((so >= mc.static_threshold) | (st >= 0.5))
+            free = classes == int(CellClass.STATIC_FREE)
+            if model == "imac":
+                weight = localization_weight(classes, obs, gate)
+                w_out = 0.0
+            else:
+                weight = np.ones(structure.shape, np.float32)
+                w_out = 1.0
+        if not structure.any():
+            raise MapFileError("the map has no occupied structure to localise against")
+        return cls(structure, weight, free, imac_map.origin, imac_map.resolution, config,
+                   w_outside=w_out, model=model)
+
+    def log_likelihoods(self, particles: npt.ArrayLike, angles: np.ndarray,
+                        ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-particle log-likelihood of a scan and the share of beams it explains.
+
+        ``particles`` ``(N, 3)`` laser poses (m, m, rad); ``angles`` / ``ranges`` the valid
+        hits only (rad in the laser frame, m). Returns ``(loglik (N,), fit (N,))``; the
+        log-likelihood is the unscaled sum over beams.
+        """
+        p = np.ascontiguousarray(np.asarray(particles, np.float64).reshape(-1, 3))
+        a = np.asarray(angles, np.float64)
+        r = np.ascontiguousarray(np.asarray(ranges, np.float64))
+        out = np.empty(p.shape[0])
+        fit = np.empty(p.shape[0])
+        cfg = self.config
+        _scan_log_likelihoods(p, np.ascontiguousarray(np.cos(a)), np.ascontiguousarray(np.sin(a)),
+                              r, self.dist, self.weight, self.origin[0], self.origin[1],
+                              1.0 / self.resolution, cfg.max_dist, self.w_outside,
+                              self._table, self._inv_step, self.neutral, cfg.fit_dist, out,
+                              fit)
+        return out, fit
+
+    def sample_free(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` poses uniform over the known free space, uniform heading ``(n, 3)``."""
+        rows, cols = np.nonzero(self.free)
+        if rows.size == 0:
+            raise MapFileError("the map has no known free space to localise in globally")
+        k = rng.integers(rows.size, size=n)
+        out = np.empty((n, 3))
+        out[:, 0] = self.origin[0] + (cols[k] + rng.random(n)) * self.resolution
+        out[:, 1] = self.origin[1] + (rows[k] + rng.random(n)) * self.resolution
+        out[:, 2] = rng.uniform(-math.pi, math.pi, n)
+        return out
+
+
+def valid_hits(angles: np.ndarray, ranges: np.ndarray, range_min: float = 0.0,
+               range_max: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """The beams that are hits: finite, above ``range_min``, below ``range_max`` (m)."""
+    r = np.asarray(ranges, np.float64)
+    a = np.asarray(angles, np.float64)
+    ok = np.isfinite(r) & (r >= max(range_min, 1e-6)) & (r < range_max)
+    return a[ok], r[ok]
+
+
+# ------------------------------------------------------------------------------- filter
+@dataclass(frozen=True)
+class Estimate:
+    """The filter's answer for one scan.
+
+    ``pose`` the laser pose in the map frame (m, m, rad), ``std`` the particles' weighted
+    standard deviations (m, m, rad), ``fit`` the weighted share of beams at the estimate within
+    ``fit_dist`` of structure, ``unsure`` spread or fit outside the limits, ``lost`` the filter
+    has declared itself lost (this scan), ``jumped`` the odometry jumped before this scan,
+    ``n_particles``, ``time`` (s).
+    """
+
+    time: float
+    pose: tuple[float, float, float]
+    std: tuple[float, float, float]
+    fit: float
+    unsure: bool
+    lost: bool
+    jumped: bool
+    n_particles: int
+
+
+def relative_motion(a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[float, float, float]:
+    """Pose ``b`` in the frame of pose ``a`` (``(x, y, theta)`` m, m, rad): the increment."""
+    ax, ay, at = (float(v) for v in np.asarray(a, np.float64)[:3])
+    bx, by, bt = (float(v) for v in np.asarray(b, np.float64)[:3])
+    c, s = math.cos(at), math.sin(at)
+    dx, dy = bx - ax, by - ay
+    dth = math.atan2(math.sin(bt - at), math.cos(bt - at))
+    return (c * dx + s * dy, -s * dx + c * dy, dth)
+
+
+class ParticleFilter:
+    """Monte Carlo localisation driven scan by scan (:meth:`step`).
+
+    Args:
+        sensor: the :class:`SensorModel`.
+        initial_pose: the laser pose of the first scan (m, m, rad), or None for a global
+            start over the map's free space.
+        config: the parameters (default :class:`LocalizationConfig`).
+    """
+
+    def __init__(self, sensor: SensorModel, initial_pose: Sequence[float] | None = None,
+                 config: LocalizationConfig | None = None) -> None:
+        self.sensor = sensor
+        self.config = config or sensor.config
+        self.rng = np.random.default_rng(self.config.seed)
+        self._last_odom: np.ndarray | None = None
+        self._bad = 0
+        self.converged = False
+        self.n_lost = 0
+        if initial_pose is not None:
+            self.reset(initial_pose)
+        else:
+            self.reset_global()
+
+    def reset(self, pose: Sequence[float]) -> None:
+        """Start about ``pose`` (m, m, rad) with the configured initial spread."""
+        cfg = self.config
+        n = cfg.particles
+        p = np.empty((n, 3))
+        p[:, 0] = pose[0] + self.rng.normal(0.0, cfg.init_sigma_xy, n)
+        p[:, 1] = pose[1] + self.rng.normal(0.0, cfg.init_sigma_xy, n)
+        p[:, 2] = pose[2] + self.rng.normal(0.0, cfg.init_sigma_theta, n)
+        self.particles = p
+        self.weights = np.full(n, 1.0 / n)
+        self.converged = True
+        self._bad = 0
+
+    def reset_global(self) -> None:
+        """Start over the whole known free space (global localisation)."""
+        n = self.config.global_particles
+        self.particles = self.sensor.sample_free(n, self.rng)
+        self.weights = np.full(n, 1.0 / n)
+        self.converged = False
+        self._bad = 0
+
+    def predict(self, odom_pose: Sequence[float]) -> bool:
+        """Move the particles by the odometry increment to ``odom_pose``; True if it jumped."""
+        cfg = self.config
+        cur = np.asarray(odom_pose, np.float64)
+        prev = self._last_odom
+        finite = bool(np.all(np.isfinite(cur)))
+        if finite:
+            self._last_odom = cur.copy()
+        if prev is None:
+            return not finite
+        if not finite:
+            dx = dy = dth = 0.0
+            jumped = True
+        else:
+            dx, dy, dth = relative_motion(prev, cur)
+            t = math.hypot(dx, dy)
+            jumped = t > cfg.jump_translation or abs(dth) > cfg.jump_rotation
+        n = self.particles.shape[0]
+        noise = self.rng.standard_normal((n, 3))
+        if jumped:
+            dx = dy = dth = 0.0
+            s_xy, s_th = cfg.jump_sigma_xy, cfg.jump_sigma_theta
+        else:
+            t = math.hypot(dx, dy)
+            r = abs(dth)
+            s_xy = cfg.alpha_tt * t + cfg.alpha_tr * r + cfg.sigma_xy_min
+            s_th = cfg.alpha_rr * r + cfg.alpha_rt * t + cfg.sigma_theta_min
+        _apply_motion(self.particles, dx, dy, dth, noise, s_xy, s_th)
+        return jumped
+
+    def update(self, angles: np.ndarray, ranges: np.ndarray) -> float:
+        """Weigh the particles by a scan's valid hits (rad, m); returns the estimate's fit."""
+        if ranges.size == 0:
+            return 0.0
+        ll, _ = self.sensor.log_likelihoods(self.particles, angles, ranges)
+        scale = min(1.0, self.config.effective_beams / ranges.size)
+        lw = np.log(np.maximum(self.weights, 1e-300)) + scale * ll
+        lw -= lw.max()
+        w = np.exp(lw)
+        w /= w.sum()
+        self.weights = w
+        return 0.0
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted mean pose (circular mean of heading) and standard deviations."""
+        w = self.weights
+        p = self.particles
+        mx = float(w @ p[:, 0])
+        my = float(w @ p[:, 1])
+        c = float(w @ np.cos(p[:, 2]))
+        s = float(w @ np.sin(p[:, 2]))
+        mt = math.atan2(s, c)
+        sx = math.sqrt(max(float(w @ (p[:, 0] - mx) ** 2), 0.0))
+        sy = math.sqrt(max(float(w @ (p[:, 1] - my) ** 2), 0.0))
+        dt = np.arctan2(np.sin(p[:, 2] - mt), np.cos(p[:, 2] - mt))
+        st = math.sqrt(max(float(w @ dt**2), 0.0))
+        return np.array([mx, my, mt]), np.array([sx, sy, st])
+
+    def resample(self, n: int | None = None) -> None:
+        """Systematic resampling to ``n`` particles (default: the current count)."""
+        n = self.particles.shape[0] if n is None else n
+        cw = np.cumsum(self.weights)
+        cw[-1] = 1.0
+        u = (self.rng.random() + np.arange(n)) / n
+        idx = np.searchsorted(cw, u)
+        self.particles = self.particles[idx].copy()
+        self.weights = np.full(n, 1.0 / n)
+
+    def step(self, odom_pose: Sequence[float], angles: np.ndarray, ranges: np.ndarray,
+             time: float = 0.0) -> Estimate:
+        """One scan: predict with the odometry pose (only its increment is used), weigh by
+        the valid hits ``angles`` / ``ranges`` (rad, m; see :func:`valid_hits`), resample,
+        estimate."""
+        cfg = self.config
+        jumped = self.predict(odom_pose)
+        self.update(angles, ranges)
+        mean, std = self.estimate()
+        spread = math.hypot(std[0], std[1])
+        if not self.converged and spread <= cfg.converged_spread:
+            self.resample(cfg.particles)
+            self.converged = True
+        else:
+            ess = 1.0 / float(np.sum(self.weights**2))
+            if ess < 0.5 * self.particles.shape[0]:
+                self.resample()
+        _, fit_a = self.sensor.log_likelihoods(mean[None, :], angles, ranges)
+        fit = float(fit_a[0]) if ranges.size else 0.0
+        lost = False
+        if self.converged:
+            self._bad = self._bad + 1 if fit < cfg.lost_fit else 0
+            if self._bad >= cfg.lost_scans:
+                lost = True
+                self.n_lost += 1
+                if cfg.recover:
+                    self.reset_global()
+                else:
+                    self._bad = 0
+        unsure = (not self.converged or lost or jumped or spread > cfg.unsure_spread
+                  or fit < cfg.unsure_fit)
+        return Estimate(float(time), (float(mean[0]), float(mean[1]), float(mean[2])),
+                        (float(std[0]), float(std[1]), float(std[2])), fit, bool(unsure),
+                        lost, bool(jumped), int(self.particles.shape[0]))
+
+
+def localize(imac_map: IMacMap | SensorModel, scans: Iterable[Scan], *,
+             initial_pose: Sequence[float] | None = None, model: str = "imac",
+             config: LocalizationConfig | None = None) -> Iterator[Estimate]:
+    """Localise each scan of ``scans`` against ``imac_map``; yields one :class:`Estimate` each.
+
+    The scans' poses are odometry: only the increments between consecutive scans are used.
+    ``initial_pose`` is the laser pose of the first scan (m, m, rad); None starts globally.
+    ``imac_map`` may also be a ready :class:`SensorModel` (then ``model`` is ignored).
+    """
+    cfg = config or LocalizationConfig()
+    sensor = (imac_map if isinstance(imac_map, SensorModel)
+              else SensorModel.from_map(imac_map, model, cfg))
+    pf = ParticleFilter(sensor, initial_pose, cfg)
+    for scan in scans:
+        a, r = valid_hits(scan.angles, scan.ranges, scan.range_min, scan.range_max)
+        yield pf.step(scan.pose, a, r, time=scan.time)
+
+
+# ------------------------------------------------------------------------------ TUM, errors
+def write_tum(path: str | os.PathLike[str], times: npt.ArrayLike, poses: npt.ArrayLike) -> Path:
+    """Write ``t x y z qx qy qz qw`` lines (z = 0, yaw-only quaternion) atomically."""
+    from .mapfile import atomic_write
+
+    t = np.asarray(times, np.float64).reshape(-1)
+    p = np.asarray(poses, np.float64).reshape(-1, 3)
+    lines = [f"{ti:.6f} {x:.6f} {y:.6f} 0 0 0 {math.sin(th / 2):.9f} {math.cos(th / 2):.9f}\n"
+             for ti, (x, y, th) in zip(t, p, strict=True)]
+    path = Path(path)
+    with atomic_write(path) as fh:
+        fh.write("".join(lines).encode())
+    return path
+
+
+def read_tum(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Read a planar TUM file: ``(times (K,), poses (K, 3))`` with yaw from the quaternion."""
+    data = np.loadtxt(path, ndmin=2)
+    if data.shape[1] != 8:
+        raise ValueError(f"{path}: a TUM file has 8 columns, found {data.shape[1]}")
+    qx, qy, qz, qw = data[:, 4], data[:, 5], data[:, 6], data[:, 7]
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return data[:, 0], np.column_stack([data[:, 1], data[:, 2], yaw])
+
+
+def pose_errors(estimated: npt.ArrayLike, truth: npt.ArrayLike) -> dict[str, float]:
+    """Translation RMSE / max (m) and heading RMSE / max (deg) of ``(K, 3)`` poses."""
+    e = np.asarray(estimated, np.float64).reshape(-1, 3)
+    g = np.asarray(truth, np.float64).reshape(-1, 3)
+    dt = np.hypot(e[:, 0] - g[:, 0], e[:, 1] - g[:, 1])
+    dh = np.degrees(np.abs(np.arctan2(np.sin(e[:, 2] - g[:, 2]), np.cos(e[:, 2] - g[:, 2]))))
+    return {"rmse_m": float(np.sqrt(np.mean(dt**2))), "max_m": float(dt.max()),
+            "heading_rmse_deg": float(np.sqrt(np.mean(dh**2))),
+            "heading_max_deg": float(dh.max()), "n": int(dt.size)}
