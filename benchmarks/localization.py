@@ -4,8 +4,8 @@ The later part has moved pallets, changed doors and walking people; its odometry
 robot poses with :func:`imac.sim.drifting_odometry` (1-2 % scale error, heading bias, noise
 growing with motion), composed with the laser offset. Prints, per seed and model, translation
 RMSE / max (m), heading RMSE (deg), scans flagged unsure / lost, and the real-time factor on
-one core (CPU time of the filter, process_time; the three models side by side in one run). Seeds 0-1 were
-used to tune LocalizationConfig; report the others.
+one core (CPU time of the filter, process_time; the three models side by side in one
+run). Seed 0 (and the tests' tiny scene) was used to tune LocalizationConfig; report others.
 
     .venv/bin/python benchmarks/localization.py --seeds 2,3,4 [--json out.json]
 """

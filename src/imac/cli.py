@@ -35,6 +35,7 @@ app = typer.Typer(
     "  imac demo -o demo_output\n\n"
     "  imac build fr079_corrected.log.gz -o fr079.npz --preset paper\n\n"
     "  imac export fr079.npz --layer static_map --format ros -o fr079_static\n\n"
+    "  imac localize fr079.npz later.log -o trajectory.tum\n\n"
     "  imac figures fr079.npz -o figures/",
     no_args_is_help=True,
     add_completion=False,
@@ -436,6 +437,59 @@ def _load(path: Path) -> IMacMap:
     from .map import IMacMap
 
     return IMacMap.load(path)
+
+
+# ------------------------------------------------------------------------------- localize
+def _localize_command(
+    map_path: Path = typer.Argument(..., help="map file (.npz) to localise against"),
+    log: Path = typer.Argument(..., help="CARMEN log or ROS bag; its poses are read as "
+                               "odometry (only their increments are used)"),
+    output: Path = typer.Option(..., "-o", "--output", help="trajectory to write (TUM: "
+                                "t x y z qx qy qz qw, one line per scan)"),
+    initial_pose: Optional[str] = typer.Option(None, "--initial-pose",  # noqa: UP045
+                                               help="X,Y,THETA: the laser pose of the first "
+                                               "scan in the map (m, m, rad); default: global "
+                                               "localisation over the map's free space"),
+    model: str = typer.Option("imac", "--model", help="imac (beam weights from the cell "
+                              "chains) or baseline (the log-odds grid, uniform weights)"),
+    particles: int = typer.Option(400, "--particles", help="particles while tracking"),
+    fmt: Optional[str] = typer.Option(None, "--format",  # noqa: UP045
+                                      help="carmen or rosbag (default: from the name)"),
+    seed: int = typer.Option(0, "--seed", help="seed of the filter's random generator"),
+) -> None:
+    """Track the laser's pose in a map: Monte Carlo localisation, TUM trajectory out.
+
+    Examples:
+
+      imac localize map.npz later_run.log -o traj.tum --initial-pose 1.5,2.0,0.0
+
+      imac localize map.npz later_run.log -o traj.tum            # global start
+
+      imac localize map.npz later_run.log -o base.tum --model baseline
+    """
+    with _known_errors():
+        pose = _parse_pose(initial_pose, "--initial-pose")
+        if model not in ("imac", "baseline"):
+            raise CliError(f"--model must be imac or baseline, got {model!r}")
+        if particles < 1:
+            raise CliError(f"--particles must be at least 1, got {particles}")
+        from .localization import LocalizationConfig, localize_file
+
+        cfg = LocalizationConfig(particles=particles, seed=seed)
+        bar = _Progress(_progress_enabled())
+        try:
+            s = localize_file(map_path, log, output, initial_pose=pose, model=model, config=cfg,
+                              fmt=fmt, progress=bar.update)
+        finally:
+            bar.close()
+        typer.echo(f"{s['scans']:,} scans localised ({s['model']} model, "
+                   f"{'global start' if s['global'] else 'initial pose given'}) in "
+                   f"{s['seconds']:.1f} s: {s['realtime']:.1f}x real time; unsure on "
+                   f"{100 * s['unsure']:.1f} % of scans, lost {s['lost']} time(s), "
+                   f"{s['jumps']} odometry jump(s); wrote {s['output']}", err=True)
+
+
+app.command("localize")(_localize_command)
 
 
 # --------------------------------------------------------------------------------- export

@@ -13,9 +13,12 @@ Sensor model (:class:`SensorModel`): a likelihood field. Every cell of the map g
 
 A beam ending at distance ``d`` from structure with weight ``w`` scores
 ``w * log(z_hit * exp(-d^2 / (2 sigma_hit^2)) + z_rand) + (1 - w) * neutral``, where
-``neutral`` is the score of a beam ``sigma_hit`` off a wall: a beam with weight 0 neither helps
-nor hurts a particle. The score is tabulated over ``d`` every 0.5 mm (no ``exp`` or ``log``
-per beam). No-hit, invalid and out-of-limit readings are skipped. The sum over a
+``neutral`` is the score of a beam ``2 sigma_hit`` off a wall: a beam with weight 0 neither
+helps nor hurts one particle against another whose beam has weight 0 too, and scores below a
+good match (else poses whose beams leave the map would win). A particle whose own position
+is not in known, non-structure space (inside a wall, outside the map) loses
+``off_map_penalty`` nats per scan. The score is tabulated over ``d`` every 0.5 mm (no
+``exp`` or ``log`` per beam). No-hit, invalid and out-of-limit readings are skipped. The sum over a
 scan's beams is multiplied by ``effective_beams / n_beams`` (beams of one scan are not
 independent; without this the posterior collapses onto one particle).
 
@@ -37,8 +40,9 @@ map's known free space (cells at least ``global_clearance`` from structure) with
 heading, reduced to ``particles`` once their spread is below ``converged_spread``. A filter
 whose estimate explains too few beams (``fit`` below ``lost_fit``) for ``lost_scans`` scans in
 a row says it is lost and, with ``recover``, starts globally again; an odometry increment
-beyond ``jump_translation`` / ``jump_rotation`` (a jump in the log) is not applied, the
-particles are spread by ``jump_sigma_*`` instead.
+beyond ``jump_translation`` / ``jump_rotation`` (a jump in the log) is not applied: the
+cloud is resampled to ten times ``particles`` (at most ``global_particles``), spread by
+``jump_sigma_*`` and searched like a global start until it converges again.
 
 Kernels are numba, serial, ``cache=True`` (as :mod:`imac.kernel`); the rest is numpy.
 
@@ -78,6 +82,7 @@ __all__ = [
     "distance_transform",
     "localization_weight",
     "localize",
+    "localize_file",
     "pose_errors",
     "read_tum",
     "relative_motion",
@@ -120,12 +125,18 @@ class LocalizationConfig:
 
     Filter: ``particles`` while tracking, ``global_particles`` for global localisation,
     ``init_sigma_xy`` / ``init_sigma_theta`` the spread about an initial pose,
-    ``converged_spread`` (m) at which a global start counts as converged, ``unsure_spread``
+    ``converged_spread`` (m) at which a global start counts as converged (its estimate must
+    also fit at least ``unsure_fit``), ``global_effective_beams`` the ``effective_beams`` of
+    a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
+    the wider ``sigma_hit`` and ``global_jitter_xy`` (m) / ``global_jitter_theta`` (rad) the
+    noise per scan of the particles until then (they explore about their samples),
+    ``unsure_spread``
     (m) / ``unsure_fit`` above / below which an estimate is flagged unsure, ``lost_fit`` and
     ``lost_scans`` when the filter declares itself lost, ``recover`` whether it then starts
     globally, ``jump_translation`` (m) / ``jump_rotation`` (rad) the increment beyond which
     odometry is taken as a jump, ``jump_sigma_xy`` / ``jump_sigma_theta`` the spread added
-    instead, ``global_clearance`` (m) how far from structure global samples lie, ``seed`` of
+    instead, ``global_clearance`` (m) how far from structure global samples lie, ``off_map_penalty``
+    (nats per scan) what a particle outside known free space loses, ``seed`` of
     the random generator.
     """
 
@@ -148,8 +159,12 @@ class LocalizationConfig:
     init_sigma_theta: float = 0.05
     converged_spread: float = 0.3
     unsure_spread: float = 0.1
-    unsure_fit: float = 0.5
-    lost_fit: float = 0.3
+    unsure_fit: float = 0.7
+    lost_fit: float = 0.5
+    global_effective_beams: float = 10.0
+    global_sigma_hit: float = 0.15
+    global_jitter_xy: float = 0.05
+    global_jitter_theta: float = 0.03
     lost_scans: int = 20
     recover: bool = True
     jump_translation: float = 1.0
@@ -157,6 +172,7 @@ class LocalizationConfig:
     jump_sigma_xy: float = 0.3
     jump_sigma_theta: float = 0.3
     global_clearance: float = 0.2
+    off_map_penalty: float = 10.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -345,7 +361,7 @@ def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.nd
             vc = v - 0.5
             j0 = math.floor(uc)
             i0 = math.floor(vc)
-            if 0.0 <= j0 and j0 + 1.0 < w and 0.0 <= i0 and i0 + 1.0 < h:
+            if j0 >= 0.0 and j0 + 1.0 < w and i0 >= 0.0 and i0 + 1.0 < h:
                 a = uc - j0
                 bb = vc - i0
                 jj = int(j0)
@@ -395,6 +411,7 @@ class SensorModel:
 
     def __init__(self, structure: np.ndarray, weight: np.ndarray, free: np.ndarray,
                  origin: tuple[float, float], resolution: float,
+                 inside: np.ndarray | None = None,
                  config: LocalizationConfig | None = None, *, w_outside: float = 0.0,
                  model: str = "custom") -> None:
         cfg = config or LocalizationConfig()
@@ -414,13 +431,17 @@ class SensorModel:
         self.free = np.ascontiguousarray(free, np.bool_) & (
             d * self.resolution >= cfg.global_clearance)
         self.w_outside = float(w_outside)
-        self.neutral = math.log(cfg.z_hit * math.exp(-0.5) + cfg.z_rand)
+        self.inside = (np.ascontiguousarray(inside, np.bool_) if inside is not None
+                       else ~self.structure)
+        self.neutral = math.log(cfg.z_hit * math.exp(-2.0) + cfg.z_rand)
         # log(z_hit exp(-d^2 / 2 sigma^2) + z_rand) tabulated every 0.5 mm up to max_dist
         n = int(math.ceil(cfg.max_dist / _TABLE_STEP)) + 2
         d_tab = np.arange(n) * _TABLE_STEP
         self._table = np.log(cfg.z_hit * np.exp(-0.5 * (d_tab / cfg.sigma_hit) ** 2)
                              + cfg.z_rand)
         self._inv_step = 1.0 / _TABLE_STEP
+        self._table_global = np.log(cfg.z_hit * np.exp(
+            -0.5 * (d_tab / cfg.global_sigma_hit) ** 2) + cfg.z_rand)
 
     @classmethod
     def from_map(cls, imac_map: IMacMap, model: str = "imac",
@@ -438,12 +459,14 @@ class SensorModel:
             structure = base == 100
             weight = np.ones(structure.shape, np.float32)
             free = base == 0
+            inside = free
             w_out = 1.0
         else:
             so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
             st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
             structure = (obs >= gate) & ((so >= mc.static_threshold) | (st >= 0.5))
             free = classes == int(CellClass.STATIC_FREE)
+            inside = (obs >= gate) & ~structure
             if model == "imac":
                 weight = localization_weight(classes, obs, gate)
                 w_out = 0.0
@@ -452,16 +475,18 @@ class SensorModel:
                 w_out = 1.0
         if not structure.any():
             raise MapFileError("the map has no occupied structure to localise against")
-        return cls(structure, weight, free, imac_map.origin, imac_map.resolution, config,
-                   w_outside=w_out, model=model)
+        return cls(structure, weight, free, imac_map.origin, imac_map.resolution, inside,
+                   config, w_outside=w_out, model=model)
 
     def log_likelihoods(self, particles: npt.ArrayLike, angles: np.ndarray,
-                        ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                        ranges: np.ndarray, *, coarse: bool = False
+                        ) -> tuple[np.ndarray, np.ndarray]:
         """Per-particle log-likelihood of a scan and the share of beams it explains.
 
         ``particles`` ``(N, 3)`` laser poses (m, m, rad); ``angles`` / ``ranges`` the valid
         hits only (rad in the laser frame, m). Returns ``(loglik (N,), fit (N,))``; the
-        log-likelihood is the unscaled sum over beams.
+        log-likelihood is the unscaled sum over beams. ``coarse``: with ``global_sigma_hit``
+        (the wide basin of a global start).
         """
         p = np.ascontiguousarray(np.asarray(particles, np.float64).reshape(-1, 3))
         a = np.asarray(angles, np.float64)
@@ -472,9 +497,20 @@ class SensorModel:
         _scan_log_likelihoods(p, np.ascontiguousarray(np.cos(a)), np.ascontiguousarray(np.sin(a)),
                               r, self.dist, self.weight, self.origin[0], self.origin[1],
                               1.0 / self.resolution, cfg.max_dist, self.w_outside,
-                              self._table, self._inv_step, self.neutral, cfg.fit_dist, out,
+                              self._table_global if coarse else self._table,
+                              self._inv_step, self.neutral, cfg.fit_dist, out,
                               fit)
         return out, fit
+
+    def off_map(self, particles: np.ndarray) -> np.ndarray:
+        """True for particles ``(N, 3)`` whose position is not in known non-structure space."""
+        h, w = self.inside.shape
+        j = np.floor((particles[:, 0] - self.origin[0]) / self.resolution)
+        i = np.floor((particles[:, 1] - self.origin[1]) / self.resolution)
+        ok = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        out = np.ones(particles.shape[0], np.bool_)
+        out[ok] = ~self.inside[i[ok].astype(np.int64), j[ok].astype(np.int64)]
+        return out
 
     def sample_free(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` poses uniform over the known free space, uniform heading ``(n, 3)``."""
@@ -592,11 +628,18 @@ class ParticleFilter:
             dx, dy, dth = relative_motion(prev, cur)
             t = math.hypot(dx, dy)
             jumped = t > cfg.jump_translation or abs(dth) > cfg.jump_rotation
+        if jumped and self.converged:  # search about the last estimate, as a global start
+            self.resample(min(cfg.global_particles, 10 * cfg.particles))
+            self.converged = False
         n = self.particles.shape[0]
         noise = self.rng.standard_normal((n, 3))
         if jumped:
             dx = dy = dth = 0.0
             s_xy, s_th = cfg.jump_sigma_xy, cfg.jump_sigma_theta
+        elif not self.converged:  # a global start explores about its samples
+            t = math.hypot(dx, dy)
+            s_xy = cfg.alpha_tt * t + cfg.global_jitter_xy
+            s_th = cfg.alpha_rr * abs(dth) + cfg.global_jitter_theta
         else:
             t = math.hypot(dx, dy)
             r = abs(dth)
@@ -605,18 +648,21 @@ class ParticleFilter:
         _apply_motion(self.particles, dx, dy, dth, noise, s_xy, s_th)
         return jumped
 
-    def update(self, angles: np.ndarray, ranges: np.ndarray) -> float:
-        """Weigh the particles by a scan's valid hits (rad, m); returns the estimate's fit."""
+    def update(self, angles: np.ndarray, ranges: np.ndarray) -> None:
+        """Weigh the particles by a scan's valid hits (rad, m)."""
         if ranges.size == 0:
-            return 0.0
-        ll, _ = self.sensor.log_likelihoods(self.particles, angles, ranges)
-        scale = min(1.0, self.config.effective_beams / ranges.size)
+            return
+        ll, _ = self.sensor.log_likelihoods(self.particles, angles, ranges,
+                                            coarse=not self.converged)
+        eff = (self.config.effective_beams if self.converged
+               else self.config.global_effective_beams)
+        scale = min(1.0, eff / ranges.size)
         lw = np.log(np.maximum(self.weights, 1e-300)) + scale * ll
+        lw -= self.config.off_map_penalty * self.sensor.off_map(self.particles)
         lw -= lw.max()
         w = np.exp(lw)
         w /= w.sum()
         self.weights = w
-        return 0.0
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
         """Weighted mean pose (circular mean of heading) and standard deviations."""
@@ -653,15 +699,15 @@ class ParticleFilter:
         self.update(angles, ranges)
         mean, std = self.estimate()
         spread = math.hypot(std[0], std[1])
-        if not self.converged and spread <= cfg.converged_spread:
+        _, fit_a = self.sensor.log_likelihoods(mean[None, :], angles, ranges)
+        fit = float(fit_a[0]) if ranges.size else 0.0
+        if not self.converged and spread <= cfg.converged_spread and fit >= cfg.unsure_fit:
             self.resample(cfg.particles)
             self.converged = True
         else:
             ess = 1.0 / float(np.sum(self.weights**2))
             if ess < 0.5 * self.particles.shape[0]:
                 self.resample()
-        _, fit_a = self.sensor.log_likelihoods(mean[None, :], angles, ranges)
-        fit = float(fit_a[0]) if ranges.size else 0.0
         lost = False
         if self.converged:
             self._bad = self._bad + 1 if fit < cfg.lost_fit else 0
@@ -731,3 +777,50 @@ def pose_errors(estimated: npt.ArrayLike, truth: npt.ArrayLike) -> dict[str, flo
     return {"rmse_m": float(np.sqrt(np.mean(dt**2))), "max_m": float(dt.max()),
             "heading_rmse_deg": float(np.sqrt(np.mean(dh**2))),
             "heading_max_deg": float(dh.max()), "n": int(dt.size)}
+
+
+# ------------------------------------------------------------------------------ a whole log
+def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[str],
+                  output: str | os.PathLike[str], *,
+                  initial_pose: Sequence[float] | None = None, model: str = "imac",
+                  config: LocalizationConfig | None = None, fmt: str | None = None,
+                  reader_options: dict[str, Any] | None = None,
+                  progress: Any = None) -> dict[str, Any]:
+    """Localise every scan of the log ``log_path`` against the map ``map_path``, write TUM.
+
+    The log's poses are odometry (increments only). ``progress(n)`` is called with the scans
+    done. Returns a summary: ``scans``, ``seconds`` (wall time of the filter), ``log_seconds``
+    (span of the scans' stamps), ``realtime`` (their ratio), ``unsure`` (share of scans
+    flagged unsure), ``lost`` (times the filter declared itself lost), ``jumps`` (odometry
+    jumps), ``model``, ``particles``, ``output``.
+    """
+    import time as _time
+
+    from .io import open_scans
+    from .map import IMacMap
+
+    cfg = config or LocalizationConfig()
+    m = IMacMap.load(map_path)
+    sensor = SensorModel.from_map(m, model, cfg)
+    source = open_scans(log_path, format=fmt, **(reader_options or {}))
+    times: list[float] = []
+    poses: list[tuple[float, float, float]] = []
+    unsure = lost = jumps = 0
+    t0 = _time.perf_counter()
+    for est in localize(sensor, source, initial_pose=initial_pose, config=cfg):
+        times.append(est.time)
+        poses.append(est.pose)
+        unsure += est.unsure
+        lost += est.lost
+        jumps += est.jumped
+        if progress is not None and len(times) % 50 == 0:
+            progress(len(times))
+    seconds = _time.perf_counter() - t0
+    if not times:
+        raise MapFileError(f"{log_path}: no scans to localise")
+    out = write_tum(output, times, poses)
+    span = (times[-1] - times[0]) if len(times) > 1 else 0.0
+    return {"scans": len(times), "seconds": seconds, "log_seconds": span,
+            "realtime": span / seconds if seconds > 0 else float("inf"),
+            "unsure": unsure / len(times), "lost": lost, "jumps": jumps, "model": model,
+            "particles": cfg.particles, "global": initial_pose is None, "output": str(out)}

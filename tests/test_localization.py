@@ -1,0 +1,272 @@
+"""imac.localization: the distance transform, the sensor kernel against a plain-Python
+reference, the weights, drifting odometry, tracking, kidnapping, odometry jumps, TUM, CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from imac import IMacMap, MapConfig
+from imac.classes import CellClass
+from imac.cli import main
+from imac.errors import ConfigError
+from imac.localization import (
+    LocalizationConfig,
+    ParticleFilter,
+    SensorModel,
+    distance_transform,
+    localization_weight,
+    localize,
+    pose_errors,
+    read_tum,
+    relative_motion,
+    valid_hits,
+    write_tum,
+)
+from imac.sim import drifting_odometry, simulate, write_carmen
+from imac.sim.laser import compose
+
+MAP_SCANS = 1200
+START = 1600
+LENGTH = 250
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A tiny warehouse: a map of its first scans, drifting odometry for a later stretch."""
+    sim = simulate("tiny", seed=3, n_scans=START + LENGTH, laser_rate=10.0,
+                   laser_range_noise=0.02)
+    m = IMacMap(MapConfig.robust())
+    m.integrate_arrays(*sim.packed(0, MAP_SCANS))
+    odo = compose(drifting_odometry(sim.true_robot_poses[START:], seed=11), sim.laser.offset)
+    return m, sim, odo
+
+
+def _run(pf, sim, odo, n=LENGTH):
+    est = []
+    for i in range(n):
+        a, r = valid_hits(sim.angles, sim.ranges[START + i], sim.laser.range_min,
+                          sim.laser.max_range)
+        est.append(pf.step(odo[i], a, r, time=float(sim.times[START + i])))
+    return est
+
+
+# ------------------------------------------------------------------ distance transform
+@settings(max_examples=60, deadline=None)
+@given(arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12))))
+def test_distance_transform_equals_brute_force(mask):
+    dist, rows, cols = distance_transform(mask)
+    ii, jj = np.nonzero(mask)
+    for i in range(mask.shape[0]):
+        for j in range(mask.shape[1]):
+            if ii.size == 0:
+                assert math.isinf(dist[i, j]) and rows[i, j] == -1
+                continue
+            best = np.sqrt(np.min((ii - i) ** 2 + (jj - j) ** 2))
+            assert dist[i, j] == pytest.approx(best, abs=1e-9)
+            assert mask[rows[i, j], cols[i, j]]
+            assert math.hypot(rows[i, j] - i, cols[i, j] - j) == pytest.approx(best, abs=1e-9)
+
+
+# ------------------------------------------------------------------ sensor kernel
+def _reference_loglik(sensor, pose, angles, ranges):
+    """The beam score of the module docstring, computed directly (exp and log per beam)."""
+    cfg = sensor.config
+    h, w = sensor.dist.shape
+    x0, y0 = sensor.origin
+    res = sensor.resolution
+    total = 0.0
+    for a, r in zip(angles, ranges):
+        ex = pose[0] + r * math.cos(pose[2] + a)
+        ey = pose[1] + r * math.sin(pose[2] + a)
+        u, v = (ex - x0) / res, (ey - y0) / res
+        j, i = math.floor(u), math.floor(v)
+        wt = sensor.weight[i, j] if 0 <= i < h and 0 <= j < w else sensor.w_outside
+        if wt <= 0:
+            total += sensor.neutral
+            continue
+        uc, vc = u - 0.5, v - 0.5
+        j0, i0 = math.floor(uc), math.floor(vc)
+        if 0 <= j0 < w - 1 and 0 <= i0 < h - 1:
+            fa, fb = uc - j0, vc - i0
+            dd = sensor.dist
+            d = ((1 - fa) * (1 - fb) * dd[i0, j0] + fa * (1 - fb) * dd[i0, j0 + 1]
+                 + (1 - fa) * fb * dd[i0 + 1, j0] + fa * fb * dd[i0 + 1, j0 + 1])
+        else:
+            d = cfg.max_dist
+        ll = math.log(cfg.z_hit * math.exp(-0.5 * (d / cfg.sigma_hit) ** 2) + cfg.z_rand)
+        total += wt * ll + (1 - wt) * sensor.neutral
+    return total
+
+
+def test_kernel_equals_reference():
+    rng = np.random.default_rng(5)
+    structure = rng.random((40, 50)) < 0.05
+    weight = rng.choice([0.0, 0.25, 1.0], size=structure.shape).astype(np.float32)
+    sensor = SensorModel(structure, weight, ~structure, (-1.0, -0.5), 0.05, None,
+                         LocalizationConfig(max_dist=0.4), w_outside=0.0)
+    angles = np.linspace(-2.0, 2.0, 37)
+    ranges = rng.uniform(0.05, 2.5, angles.size)
+    poses = np.column_stack([rng.uniform(-1, 1.5, 20), rng.uniform(-0.5, 1.5, 20),
+                             rng.uniform(-3, 3, 20)])
+    ll, fit = sensor.log_likelihoods(poses, angles, ranges)
+    assert np.all((fit >= 0) & (fit <= 1))
+    for p, got in zip(poses, ll):
+        # the kernel tabulates the beam score every 0.5 mm: within a beam's table error
+        assert got == pytest.approx(_reference_loglik(sensor, p, angles, ranges),
+                                    abs=0.02 * angles.size)
+
+
+def test_likelihood_peaks_at_the_true_pose(scene):
+    m, sim, _ = scene
+    sensor = SensorModel.from_map(m, "imac")
+    k = START + 10
+    a, r = valid_hits(sim.angles, sim.ranges[k], sim.laser.range_min, sim.laser.max_range)
+    true = sim.true_poses[k]
+    offsets = [(0, 0, 0), (0.1, 0, 0), (0, -0.1, 0), (0, 0, 0.05), (-0.2, 0.2, -0.05)]
+    ll, fit = sensor.log_likelihoods(true + np.array(offsets), a, r)
+    assert np.argmax(ll) == 0
+    assert fit[0] > 0.7 and fit[0] > fit[-1]
+
+
+# ------------------------------------------------------------------ weights
+def test_weight_orders_static_above_what_moves():
+    codes = np.array([c.value for c in CellClass], np.uint8)
+    w = localization_weight(codes, np.full(codes.size, 1000), 100)
+    by = dict(zip((CellClass(c) for c in codes), w))
+    assert by[CellClass.STATIC_OCCUPIED] == 1.0
+    assert by[CellClass.STATIC_OCCUPIED] > by[CellClass.SEMI_STATIC] > by[CellClass.DYNAMIC]
+    assert by[CellClass.UNKNOWN] == 0.0
+    few = localization_weight(codes, np.full(codes.size, 10), 100)
+    assert np.all(few <= w) and few[CellClass.STATIC_OCCUPIED] < 1.0
+
+
+def test_imac_sensor_discounts_dynamic_cells(scene):
+    m, _, _ = scene
+    s_imac = SensorModel.from_map(m, "imac")
+    s_base = SensorModel.from_map(m, "baseline")
+    dyn = m.layer("classes") == CellClass.DYNAMIC
+    far = s_imac.dist > s_imac.config.assoc_dist
+    assert np.all(s_imac.weight[dyn & far] == 0.0)
+    assert np.all(s_base.weight == 1.0)
+    with pytest.raises(ConfigError):
+        SensorModel.from_map(m, "nonsense")
+
+
+# ------------------------------------------------------------------ odometry
+def test_drifting_odometry_keeps_increments_close_but_drifts():
+    sim = simulate("tiny", seed=1, n_scans=3000)
+    g = sim.true_robot_poses
+    odo = drifting_odometry(g, seed=2, start=(5.0, -3.0, 1.0))
+    assert np.allclose(odo[0], (5.0, -3.0, 1.0))
+    moved = 0.0
+    for k in range(1, 3000, 97):
+        t = relative_motion(g[k - 1], g[k])
+        o = relative_motion(odo[k - 1], odo[k])
+        d = math.hypot(t[0], t[1])
+        moved += d
+        assert math.hypot(o[0] - t[0], o[1] - t[1]) <= 0.03 * d + 1e-9 + 0.05 * d
+    aligned = odo - odo[0] + g[0]  # same start, no rotation: the drift shows as error
+    err = pose_errors(aligned, g)
+    assert err["max_m"] > 1.0  # dead reckoning drifts metres off over a few minutes
+    exact = drifting_odometry(g, seed=0, scale_error=0.0, rotation_scale_error=0.0,
+                              heading_bias=0.0, translation_noise=0.0, rotation_noise=0.0,
+                              rotation_noise_per_m=0.0, start=tuple(g[0]))
+    assert np.allclose(exact[:, :2], g[:, :2], atol=1e-6)
+
+
+# ------------------------------------------------------------------ filter
+def test_tracks_a_changed_world_with_drifting_odometry(scene):
+    m, sim, odo = scene
+    cfg = LocalizationConfig(particles=200)
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(sim.true_poses[START]), cfg)
+    est = _run(pf, sim, odo)
+    err = pose_errors([e.pose for e in est], sim.true_poses[START:START + LENGTH])
+    assert err["rmse_m"] < 0.05 and err["max_m"] < 0.2 and err["heading_rmse_deg"] < 1.0
+    assert not any(e.lost for e in est)
+
+
+def test_kidnapped_start_recovers_or_says_lost(scene):
+    m, sim, odo = scene
+    cfg = LocalizationConfig(particles=200, global_particles=8000, lost_scans=10)
+    wrong = sim.true_poses[START] + np.array([2.0, 0.0, 0.0])
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(wrong), cfg)
+    est = _run(pf, sim, odo)
+    truth = sim.true_poses[START:START + LENGTH]
+    err = np.hypot(*(np.array([e.pose[:2] for e in est]) - truth[:, :2]).T)
+    said_lost = any(e.lost for e in est)
+    recovered = bool(np.all(err[-30:] < 0.15))
+    assert said_lost or recovered
+    # hardly ever confidently wrong: scans more than 0.5 m off are flagged unsure
+    off = [e.unsure for e, d in zip(est, err) if d > 0.5]
+    assert not off or np.mean(off) >= 0.9
+
+
+def test_odometry_jump_is_survived(scene):
+    m, sim, odo = scene
+    jumped = odo.copy()
+    jumped[100:, 0] += 25.0  # the log's odometry jumps 25 m between two scans
+    jumped[150, :] = np.nan  # and one pose is unreadable
+    cfg = LocalizationConfig(particles=200)
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(sim.true_poses[START]), cfg)
+    est = _run(pf, sim, jumped)
+    assert est[100].jumped and est[100].unsure and not est[99].jumped
+    err = pose_errors([e.pose for e in est[200:]], sim.true_poses[START + 200:START + LENGTH])
+    assert err["max_m"] < 0.2
+
+
+def test_localize_iterator_and_global_start(scene):
+    m, sim, odo = scene
+    logged = dataclasses.replace(sim, poses=np.vstack([sim.poses[:START], odo]))
+    scans = list(logged.scans())[START:START + LENGTH]
+    cfg = LocalizationConfig(particles=200, global_particles=6000)
+    est = list(localize(m, scans, config=cfg))
+    assert len(est) == LENGTH and est[0].n_particles != cfg.particles
+    truth = sim.true_poses[START:START + LENGTH]
+    err = np.hypot(*(np.array([e.pose[:2] for e in est]) - truth[:, :2]).T)
+    # global localisation on a small warehouse: converged and right by the end, or unsure
+    assert np.all(err[-50:] < 0.15) or all(e.unsure for e in est[-50:])
+
+
+# ------------------------------------------------------------------ TUM and CLI
+def test_tum_round_trip(tmp_path):
+    t = np.array([0.0, 0.1, 0.2])
+    p = np.array([[1.0, 2.0, 0.5], [1.1, 2.0, -3.0], [0.0, 0.0, 3.1]])
+    path = write_tum(tmp_path / "t.tum", t, p)
+    first = path.read_text().splitlines()[0].split()
+    assert len(first) == 8 and float(first[3]) == 0.0
+    t2, p2 = read_tum(path)
+    assert np.allclose(t2, t) and np.allclose(p2[:, :2], p[:, :2])
+    assert np.allclose(np.angle(np.exp(1j * (p2[:, 2] - p[:, 2]))), 0.0, atol=1e-6)
+
+
+def test_cli_localize(scene, tmp_path, capsys):
+    m, sim, odo = scene
+    map_path = tmp_path / "map.npz"
+    m.save(map_path)
+    odo_j = odo.copy()
+    odo_j[120:, 1] -= 40.0  # a jump: no traceback, counted in the summary
+    logged = dataclasses.replace(sim, poses=np.vstack([sim.poses[:START], odo_j]),
+                                 robot_poses=np.vstack([sim.robot_poses[:START], odo_j]))
+    log = tmp_path / "later.log"
+    write_carmen(log, logged, start=START, stop=START + 200)
+    out = tmp_path / "traj.tum"
+    x, y, th = sim.true_poses[START]
+    code = main(["localize", str(map_path), str(log), "-o", str(out), "--particles", "150",
+                 f"--initial-pose={x},{y},{th}"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "200 scans localised" in err and "1 odometry jump" in err
+    t, p = read_tum(out)
+    assert t.size == 200
+    e = pose_errors(p, sim.true_poses[START:START + 200])
+    assert e["rmse_m"] < 0.1
+    assert main(["localize", str(map_path), str(log), "-o", str(out), "--model", "x"]) == 1
+    assert main(["localize", str(map_path), str(tmp_path / "none.log"), "-o", str(out)]) == 1
+    assert "none.log" in capsys.readouterr().err
