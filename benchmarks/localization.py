@@ -63,13 +63,52 @@ def run(sensor: SensorModel, sim, odom: np.ndarray, start: int, cfg: Localizatio
     return out, est
 
 
+def greedy(sensor: SensorModel, sim, odom: np.ndarray, start: int):
+    """The comparison: a greedy matcher of each scan against the static map's distance field.
+
+    Predict with the odometry increment, then hill-climb the scan's score (the same
+    likelihood field, unweighted) over x, y, theta with steps halving from 4 cm / 1 deg to
+    1 mm / 0.025 deg; no motion prior beyond the start, no particles.
+    """
+    from imac.localization import relative_motion
+
+    k = odom.shape[0]
+    truth = sim.true_poses[start:start + k]
+    lz = sim.laser
+    est = np.empty((k, 3))
+    pose = truth[0].copy()
+    t0 = time.process_time()
+    for i in range(k):
+        if i:
+            dx, dy, dth = relative_motion(odom[i - 1], odom[i])
+            c, s_ = np.cos(pose[2]), np.sin(pose[2])
+            pose = pose + np.array([c * dx - s_ * dy, s_ * dx + c * dy, dth])
+        a, r = valid_hits(sim.angles, sim.ranges[start + i], lz.range_min, lz.max_range)
+        step = np.array([0.04, 0.04, np.radians(1.0)])
+        best = sensor.log_likelihoods(pose[None, :], a, r)[0][0]
+        while step[0] >= 0.001:
+            moves = np.vstack([np.diag(step), -np.diag(step)])
+            cand = pose + moves
+            ll, _ = sensor.log_likelihoods(cand, a, r)
+            j = int(np.argmax(ll))
+            if ll[j] > best:
+                best, pose = ll[j], cand[j]
+            else:
+                step = step / 2
+        est[i] = pose
+    dt = time.process_time() - t0
+    out = pose_errors(est, truth)
+    out.update(unsure=0.0, lost=0, realtime=(k / lz.rate) / dt)
+    return out, est
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="2,3,4")
     ap.add_argument("--map-scans", type=int, default=6000)
     ap.add_argument("--start", type=int, default=9000)
     ap.add_argument("--length", type=int, default=3000)
-    ap.add_argument("--models", default=",".join(MODELS))
+    ap.add_argument("--models", default=",".join((*MODELS, "greedy")))
     ap.add_argument("--json", default=None)
     ap.add_argument("--set", action="append", default=[], help="config field=value")
     args = ap.parse_args()
@@ -85,8 +124,12 @@ def main() -> None:
             args.start:args.start + args.length])
         print(f"seed {seed}: dead reckoning max {dead['max_m']:.2f} m")
         for model in args.models.split(","):
-            sensor = SensorModel.from_map(m, model, cfg)
-            res, _ = run(sensor, sim, odom, args.start, cfg)
+            if model == "greedy":
+                sensor = SensorModel.from_map(m, "unweighted", cfg)
+                res, _ = greedy(sensor, sim, odom, args.start)
+            else:
+                sensor = SensorModel.from_map(m, model, cfg)
+                res, _ = run(sensor, sim, odom, args.start, cfg)
             res.update(seed=seed, model=model)
             rows.append(res)
             print(f"  {model:<10} rmse {res['rmse_m']:.4f} m  max {res['max_m']:.3f} m  "

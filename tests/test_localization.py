@@ -270,3 +270,20 @@ def test_cli_localize(scene, tmp_path, capsys):
     assert main(["localize", str(map_path), str(log), "-o", str(out), "--model", "x"]) == 1
     assert main(["localize", str(map_path), str(tmp_path / "none.log"), "-o", str(out)]) == 1
     assert "none.log" in capsys.readouterr().err
+
+
+def test_localization_weight_layer_exports(scene, tmp_path):
+    m, _, _ = scene
+    layer = m.layer("localization_weight")
+    seen = m.layer("observations") > 0
+    assert np.all(np.isnan(layer[~seen]))
+    assert np.nanmin(layer) >= 0.0 and np.nanmax(layer) == 1.0
+    dyn = m.layer("classes") == CellClass.DYNAMIC
+    assert np.all(layer[dyn] == 0.0)
+    map_path = tmp_path / "m.npz"
+    m.save(map_path)
+    for fmt, out in (("npy", tmp_path / "w"), ("ros", tmp_path / "wr"),
+                     ("png", tmp_path / "w.png")):
+        assert main(["export", str(map_path), "--layer", "localization_weight", "--format", fmt,
+                     "-o", str(out)]) == 0
+    assert np.array_equal(np.load(tmp_path / "w.npy"), layer, equal_nan=True)

@@ -48,6 +48,7 @@ LAYER_NAMES = (
     "revealed_free",
     "revealed_occupied",
     "dynamics_cost",
+    "localization_weight",
 )
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
 
@@ -332,7 +333,8 @@ class IMacMap:
         Rates and probabilities are per scan and dimensionless; ``static_map`` and
         ``baseline_map`` are int8 0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes
         of :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
-        0..100 (how dynamic a cell is, -1 unknown).
+        0..100 (how dynamic a cell is, -1 unknown); ``localization_weight`` the beam weight
+        0..1 of :func:`imac.localization.localization_weight` (NaN unseen).
         """
         st = self._state
         cfg = self.config
@@ -360,6 +362,13 @@ class IMacMap:
         if name == "classes":
             return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
                             st.observations, ClassThresholds.from_config(cfg))
+        if name == "localization_weight":
+            from .localization import localization_weight
+
+            cls = classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                           st.observations, ClassThresholds.from_config(cfg))
+            w = localization_weight(cls, st.observations, max(cfg.min_observations, 1))
+            return masked(w.astype(np.float64))
         le, lx = self.rates()
         if name == "lambda_entry":
             return masked(le)

@@ -62,7 +62,9 @@ __all__ = [
     "fig6_occupancy",
     "fig7_recency",
     "fig8_activity",
+    "trajectory_figure",
     "write_figures",
+    "write_trajectory_figure",
 ]
 
 UNKNOWN_COLOR = "#b9d7ee"
@@ -514,3 +516,40 @@ def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,
         finally:
             fig.clear()
     return written
+
+
+# ----------------------------------------------------------------------------- localisation
+def trajectory_figure(m: IMacMap, trajectories: dict[str, np.ndarray], *, title: str = "",
+                      crop: bool = True) -> Figure:
+    """Trajectories ``{label: (K, 2+) x, y in m}`` drawn over ``m``'s static map.
+
+    The first trajectory is drawn as the reference (thick, grey-green), the others thin on
+    top; the static map is black (occupied) / white (free) / light blue (never observed).
+    """
+    view = _view([m], crop)
+    fig = _map_figure(view, 1, 1, extra_w=1.0)
+    (ax,) = _panel_row(fig, view, 1)
+    sm = m.layer("static_map")
+    grid = np.where(sm < 0, np.nan, (sm == 100).astype(np.float64))
+    cmap = ListedColormap(["#ffffff", "#000000"]).with_extremes(bad=UNKNOWN_COLOR)
+    _imshow(ax, grid, m, cmap, BoundaryNorm([-0.5, 0.5, 1.5], 2))
+    colours = ["#4daf4a", "#e41a1c", "#377eb8", "#ff7f00", "#984ea3"]
+    for k, (label, tr) in enumerate(trajectories.items()):
+        t = np.asarray(tr, np.float64)
+        ax.plot(t[:, 0], t[:, 1], color=colours[k % len(colours)], lw=3.0 if k == 0 else 0.9,
+                alpha=0.6 if k == 0 else 0.95, label=label, zorder=3 + k)
+    _map_axes(ax, title or "trajectory over the static map", view)
+    ax.legend(loc="upper right", fontsize="small", framealpha=0.85)
+    return fig
+
+
+def write_trajectory_figure(m: IMacMap, trajectories: dict[str, np.ndarray],
+                            path: str | os.PathLike[str], *, title: str = "",
+                            dpi: float = 150) -> Path:
+    """:func:`trajectory_figure` written atomically as PNG to ``path``."""
+    fig = trajectory_figure(m, trajectories, title=title)
+    try:
+        _save_atomic(fig, Path(path), dpi)
+    finally:
+        fig.clear()
+    return Path(path)
