@@ -12,7 +12,7 @@ def test_demo_short_run(tmp_path: Path) -> None:
     assert main(["demo", "-o", str(out), "--scans", "1500"]) == 0
     report = (out / "report.md").read_text()
     for name in ("fig4_rates", "fig5_histogram", "fig6_occupancy", "fig7_recency",
-                 "fig8_activity", "classes"):
+                 "fig8_activity", "classes", "localization"):
         png = out / "figures" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
         assert f"figures/{name}.png" in report
@@ -22,3 +22,5 @@ def test_demo_short_run(tmp_path: Path) -> None:
     assert (out / "ros" / "layers_bag").is_dir()
     assert (out / "evaluation.json").stat().st_size > 100
     assert "static F1" in report
+    assert "## Localisation against the map" in report
+    assert len((out / "localization.tum").read_text().splitlines()) == 500

@@ -4,7 +4,8 @@ Simulate the ``demo`` warehouse (people, vehicles, pallets that come and go, doo
 as a CARMEN log, build the iMac map from that log through the same reader a real log takes
 (with snapshots for Fig. 4, and once more without recency for Fig. 7), evaluate both maps and
 the baseline occupancy grid against the truth, export ROS maps and nav2 costmap masks, draw
-every figure and write ``report.md`` that shows them with the evaluation table.
+every figure, localise the end of the run against the map of its first part (drifting
+odometry, both likelihood models) and write ``report.md`` that shows them with the tables.
 """
 
 from __future__ import annotations
@@ -34,24 +35,24 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     output.mkdir(parents=True, exist_ok=True)
     preset = get_preset("demo")
     n = scans or preset.n_scans
-    echo(f"[1/6] simulating the demo warehouse: {n:,} scans (seed {seed})")
+    echo(f"[1/7] simulating the demo warehouse: {n:,} scans (seed {seed})")
     logp, truthp = simulate_to("demo", output / "sim", seed=seed, scans=n, resolution=0.05)
     marks = sorted({max(1, n // 10), max(2, n * 4 // 10)})
-    echo(f"[2/6] building the map from {logp.name} (snapshots at {marks})")
+    echo(f"[2/7] building the map from {logp.name} (snapshots at {marks})")
     config = MapConfig.robust(resolution=0.05, max_range=15.0)
     maps_dir = output / "maps"
     m = build_map([logp], maps_dir / "demo.npz", config, reader_options={},
                   snapshots=marks, echo=echo)
     norec = build_map([logp], maps_dir / "demo_no_recency.npz", config.replace(recency=False),
                       reader_options={}, echo=echo)
-    echo("[3/6] evaluating against the ground truth")
+    echo("[3/7] evaluating against the ground truth")
     result = evaluate(m, truthp)
     result_norec = evaluate(norec, truthp)
     with atomic_write(output / "evaluation.json", "w") as fh:
         json.dump({"recency": result.to_dict(), "no_recency": result_norec.to_dict()}, fh,
                   indent=2)
     echo(result.format_table())
-    echo("[4/6] exporting ROS maps, nav2 costmap masks and a ROS 2 bag")
+    echo("[4/7] exporting ROS maps, nav2 costmap masks and a ROS 2 bag")
     ros = output / "ros"
     exported = []
     for layer in ("static_map", "occupancy", "baseline_map"):
@@ -61,25 +62,71 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     exported += export_layers(m, [], "costmap", ros / "keepout_mask", kind="keepout")
     exported += export_layers(m, ["static_map", "occupancy", "dynamics_cost", "classes"],
                               "bag", ros / "layers_bag")
-    echo("[5/6] drawing the figures")
+    echo("[5/7] drawing the figures")
     from .map import IMacMap
 
     snaps = [IMacMap.load(maps_dir / f"demo_scan{k}.npz") for k in marks] + [m]
     figs = write_figures(m, output / "figures", snapshots=snaps,
                          snapshot_labels=[f"after {s.n_scans:,} scans" for s in snaps],
                          without_recency=norec)
-    echo("[6/6] writing the report")
+    echo("[6/7] localising the end of the run against the map of its first part")
+    loc = _localisation(maps_dir / f"demo_scan{marks[-1]}.npz", logp, output, seed,
+                        last=min(1000, max(n // 3, 10)))
+    figs["localization"] = loc["figure"]
+    echo(f"  {loc['scans']} scans: RMSE {loc['imac']['rmse_m']:.3f} m (iMac), "
+         f"{loc['baseline']['rmse_m']:.3f} m (baseline)")
+    echo("[7/7] writing the report")
     report = output / "report.md"
     text = _report(m, norec, result, result_norec, figs, exported, output,
-                   time.perf_counter() - t0, n, seed)
+                   time.perf_counter() - t0, n, seed, loc)
     with atomic_write(report, "w") as fh:
         fh.write(text)
     echo(f"done in {time.perf_counter() - t0:.0f} s")
     return report
 
 
+def _localisation(map_path: Path, log: Path, output: Path, seed: int,
+                  last: int = 1000) -> dict:  # type: ignore[type-arg]
+    """Localise the last ``last`` scans of ``log`` against ``map_path`` (a snapshot of the first
+    part of the run) with drifting odometry; both models; a TUM file and a figure."""
+    import dataclasses
+
+    import numpy as np
+
+    from .io import open_scans
+    from .localization import LocalizationConfig, localize, pose_errors, write_tum
+    from .map import IMacMap
+    from .plotting import write_trajectory_figure
+    from .sim import drifting_odometry
+
+    scans = list(open_scans(log))[-last:]
+    truth = np.array([s.pose for s in scans])  # the demo's logged poses are the true ones
+    odo = drifting_odometry(truth, seed=seed)
+    fed = [dataclasses.replace(s, pose=tuple(p)) for s, p in zip(scans, odo, strict=True)]
+    m = IMacMap.load(map_path)
+    cfg = LocalizationConfig()
+    out: dict = {"scans": len(scans), "map_scans": m.n_scans,  # type: ignore[type-arg]
+                 "dead_reckoning": pose_errors(odo - odo[0] + truth[0], truth)}
+    est_imac = None
+    for model in ("imac", "baseline"):
+        est = list(localize(m, fed, initial_pose=tuple(truth[0]), model=model, config=cfg))
+        poses = np.array([e.pose for e in est])
+        out[model] = pose_errors(poses, truth)
+        out[model]["unsure"] = float(np.mean([e.unsure for e in est]))
+        if model == "imac":
+            est_imac = poses
+            write_tum(output / "localization.tum", [e.time for e in est], poses)
+    out["figure"] = write_trajectory_figure(
+        m, {"true poses": truth, "localised (iMac model)": est_imac,
+            "dead reckoning": odo - odo[0] + truth[0]},
+        output / "figures" / "localization.png",
+        title=f"last {len(scans)} scans localised against the map of the first {m.n_scans:,}")
+    return out
+
+
 def _report(m, norec, result, result_norec, figs, exported, output: Path, seconds: float,
-            n: int, seed: int) -> str:  # type: ignore[no-untyped-def]
+            n: int, seed: int, loc: dict | None = None  # type: ignore[type-arg]
+            ) -> str:  # type: ignore[no-untyped-def]
     s = m.summary()
     rel = lambda p: Path(p).relative_to(output).as_posix()  # noqa: E731
     lines = [
@@ -110,6 +157,22 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
         result_norec.format_table(),
         "```",
         "",
+    ]
+    if loc is not None:
+        dr = loc["dead_reckoning"]
+        lines += ["## Localisation against the map", "",
+                  f"The last {loc['scans']:,} scans, localised against the map of the first "
+                  f"{loc['map_scans']:,} (pallets moved, doors changed and people walked "
+                  "since), with odometry drifting as wheel odometry does (dead reckoning "
+                  f"alone ends up to {dr['max_m']:.1f} m off):", "",
+                  "| model | RMSE (m) | max (m) | heading RMSE (deg) | unsure |",
+                  "|---|---|---|---|---|"]
+        for k in ("imac", "baseline"):
+            e = loc[k]
+            lines.append(f"| {k} | {e['rmse_m']:.3f} | {e['max_m']:.3f} | "
+                         f"{e['heading_rmse_deg']:.2f} | {100 * e['unsure']:.1f} % |")
+        lines.append("")
+    lines += [
         "## Figures",
         "",
     ]
@@ -122,6 +185,9 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
         "fig7_recency": "Fig. 7: static map with and without recency weighting.",
         "fig8_activity": "Fig. 8: timescale activity for N = 8, 16, 32.",
         "classes": "Functional classes (Table I).",
+        "localization": "Localisation (`imac localize`): the last scans of the run tracked "
+                        "against the map of its first part with drifting odometry "
+                        "(`localization.tum`).",
     }
     for key, path in figs.items():
         lines += [f"**{captions.get(key, key)}**", "", f"![{key}]({rel(path)})", ""]
