@@ -37,12 +37,15 @@ grows with the motion (:class:`LocalizationConfig`: ``alpha_*``). Weights are up
 scan and resampled (systematic) when the effective sample size drops below half. Without an
 initial pose the filter starts *globally*: ``global_particles`` poses drawn uniformly over the
 map's known free space (cells at least ``global_clearance`` from structure) with uniform
-heading, reduced to ``particles`` once their spread is below ``converged_spread``. A filter
-whose estimate explains too few beams (``fit`` below ``lost_fit``) for ``lost_scans`` scans in
-a row says it is lost and, with ``recover``, starts globally again; an odometry increment
-beyond ``jump_translation`` / ``jump_rotation`` (a jump in the log) is not applied: the
-cloud is resampled to ten times ``particles`` (at most ``global_particles``), spread by
-``jump_sigma_*`` and searched like a global start until it converges again.
+heading, reduced to ``particles`` once their spread is below ``converged_spread`` and the
+estimate explains at least ``lost_fit`` of the beams. A filter whose estimate explains too
+few beams (``fit`` below ``lost_fit``) for ``lost_scans`` scans in a row says it is lost and,
+with ``recover``, first searches locally (the cloud resampled to ten times ``particles``, at
+most ``global_particles``, spread by ``jump_sigma_*`` and weighed like a global start until it
+converges again); lost a second time without a scan fitting ``unsure_fit`` in between, or not
+converged within ``5 lost_scans`` scans of searching, it starts globally. An odometry
+increment beyond ``jump_translation`` / ``jump_rotation`` (a jump in the log) is not applied;
+the filter searches locally instead.
 
 Kernels are numba, serial, ``cache=True`` (as :mod:`imac.kernel`); the rest is numpy.
 
@@ -160,7 +163,7 @@ class LocalizationConfig:
     converged_spread: float = 0.3
     unsure_spread: float = 0.1
     unsure_fit: float = 0.7
-    lost_fit: float = 0.5
+    lost_fit: float = 0.35
     global_effective_beams: float = 10.0
     global_sigma_hit: float = 0.15
     global_jitter_xy: float = 0.05
@@ -583,6 +586,9 @@ class ParticleFilter:
         self.rng = np.random.default_rng(self.config.seed)
         self._last_odom: np.ndarray | None = None
         self._bad = 0
+        self._strikes = 0
+        self._searching = 0
+        self._spread_next = False
         self.converged = False
         self.n_lost = 0
         if initial_pose is not None:
@@ -602,6 +608,7 @@ class ParticleFilter:
         self.weights = np.full(n, 1.0 / n)
         self.converged = True
         self._bad = 0
+        self._searching = 0
 
     def reset_global(self) -> None:
         """Start over the whole known free space (global localisation)."""
@@ -610,6 +617,15 @@ class ParticleFilter:
         self.weights = np.full(n, 1.0 / n)
         self.converged = False
         self._bad = 0
+        self._searching = 0
+
+    def search_locally(self) -> None:
+        """Search about the current cloud like a global start: ten times ``particles`` (at
+        most ``global_particles``), spread by ``jump_sigma_*`` at the next prediction."""
+        self.resample(min(self.config.global_particles, 10 * self.config.particles))
+        self.converged = False
+        self._searching = 1
+        self._spread_next = True
 
     def predict(self, odom_pose: Sequence[float]) -> bool:
         """Move the particles by the odometry increment to ``odom_pose``; True if it jumped."""
@@ -628,14 +644,15 @@ class ParticleFilter:
             dx, dy, dth = relative_motion(prev, cur)
             t = math.hypot(dx, dy)
             jumped = t > cfg.jump_translation or abs(dth) > cfg.jump_rotation
-        if jumped and self.converged:  # search about the last estimate, as a global start
-            self.resample(min(cfg.global_particles, 10 * cfg.particles))
-            self.converged = False
+        if jumped and self.converged:
+            self.search_locally()
         n = self.particles.shape[0]
         noise = self.rng.standard_normal((n, 3))
-        if jumped:
-            dx = dy = dth = 0.0
+        if jumped or self._spread_next:
+            if jumped:
+                dx = dy = dth = 0.0
             s_xy, s_th = cfg.jump_sigma_xy, cfg.jump_sigma_theta
+            self._spread_next = False
         elif not self.converged:  # a global start explores about its samples
             t = math.hypot(dx, dy)
             s_xy = cfg.alpha_tt * t + cfg.global_jitter_xy
@@ -701,23 +718,34 @@ class ParticleFilter:
         spread = math.hypot(std[0], std[1])
         _, fit_a = self.sensor.log_likelihoods(mean[None, :], angles, ranges)
         fit = float(fit_a[0]) if ranges.size else 0.0
-        if not self.converged and spread <= cfg.converged_spread and fit >= cfg.unsure_fit:
+        if not self.converged and spread <= cfg.converged_spread and fit >= cfg.lost_fit:
             self.resample(cfg.particles)
             self.converged = True
+            self._searching = 0
         else:
             ess = 1.0 / float(np.sum(self.weights**2))
             if ess < 0.5 * self.particles.shape[0]:
                 self.resample()
         lost = False
+        if fit >= cfg.unsure_fit:
+            self._strikes = 0
         if self.converged:
             self._bad = self._bad + 1 if fit < cfg.lost_fit else 0
             if self._bad >= cfg.lost_scans:
                 lost = True
                 self.n_lost += 1
-                if cfg.recover:
+                self._strikes += 1
+                self._bad = 0
+                if cfg.recover and self._strikes >= 2:
                     self.reset_global()
-                else:
-                    self._bad = 0
+                elif cfg.recover:
+                    self.search_locally()
+        elif self._searching:
+            self._searching += 1
+            if cfg.recover and self._searching > 5 * cfg.lost_scans:
+                lost = True
+                self.n_lost += 1
+                self.reset_global()
         unsure = (not self.converged or lost or jumped or spread > cfg.unsure_spread
                   or fit < cfg.unsure_fit)
         return Estimate(float(time), (float(mean[0]), float(mean[1]), float(mean[2])),
