@@ -9,7 +9,6 @@ demand, through :meth:`IMacMap.layer`.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -18,41 +17,22 @@ import numpy as np
 import numpy.typing as npt
 
 from . import kernel, queries
-from .classes import CLASS_NAMES, ClassThresholds, classify
+from .classes import CLASS_NAMES
 from .config import MapConfig
-from .errors import MapSizeError, UnknownLayerError
+from .errors import MapSizeError
 from .geometry import GridWindow, grown_window, window_for_cells
+from .layers import layer_names
+from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .scan import Scan
-from .state import LOG_ODDS_SCALE, CellState
+from .state import CellState
 
 __all__ = ["LAYER_NAMES", "CellChain", "IMacMap"]
 
-LAYER_NAMES = (
-    "lambda_entry",
-    "lambda_exit",
-    "stationary_occupied",
-    "static_occupancy",
-    "static_map",
-    "occupancy",
-    "classes",
-    "activity_<N>",
-    "observations",
-    "log_odds_occupancy",
-    "baseline_map",
-    "last_state",
-    "alpha_entry",
-    "beta_entry",
-    "alpha_exit",
-    "beta_exit",
-    "revealed_free",
-    "revealed_occupied",
-    "dynamics_cost",
-    "localization_weight",
-)
-"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
+LAYER_NAMES = layer_names()
+"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
+each one is: :data:`imac.layers.LAYERS`."""
 
-_ACTIVITY = re.compile(r"^activity_(\d+)$")
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
@@ -107,17 +87,45 @@ class IMacMap:
 
     def __init__(self, config: MapConfig | None = None) -> None:
         self.config = config if config is not None else MapConfig()
-        self._state = CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
-                                      self.config.count_dtype)
-        self._mark = np.zeros(0, np.uint8)
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
+        self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
+                                        self.config.count_dtype))
         self.n_scans = 0
+        self._params_of: tuple[MapConfig, kernel.Params] | None = None
+
+    def _params(self) -> kernel.Params:
+        """The kernel's parameters, built once per config (``config`` may be replaced)."""
+        if self._params_of is None or self._params_of[0] is not self.config:
+            self._params_of = (self.config, kernel.Params.from_config(self.config))
+        return self._params_of[1]
+
+    def _set_state(self, state: CellState) -> None:
+        """Hold ``state`` (no pending observations), with the integrator's scratch byte per
+        cell (all zero)."""
+        self._state = state
+        self._mark = np.zeros(state.window.n_cells, np.uint8)
+        self._pending: tuple[int, int] | None = None
+        # the kernel's bundles of this state, made once (views of the same memory)
+        w = state.window
+        self._view = state.kernel_view()
+        self._win = kernel.Window(w.i0, w.j0, w.width, w.height, w.resolution)
+        self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+
+    def _apply_pending(self) -> None:
+        """Apply the free observations that one-scan calls left deferred (see
+        :meth:`integrate_arrays`), so that the state is the undeferred update's, bit for bit."""
+        if self._pending is not None:
+            kernel.apply_pending(self._view, self._params(), *self._pending)
+            self._pending = None
 
     # ------------------------------------------------------------------ geometry
     @property
     def state(self) -> CellState:
-        """The cell state (arrays are live; treat as read-only)."""
+        """The cell state (arrays are live; treat as read-only). Reading it applies the
+        observations a one-scan :meth:`integrate` left pending, so read it again after
+        integrating rather than keeping its arrays across calls."""
+        self._apply_pending()
         return self._state
 
     @property
@@ -158,7 +166,16 @@ class IMacMap:
     # --------------------------------------------------------------- integration
     def integrate(self, scan: Scan) -> None:
         """Integrate one scan: one Markov step for every cell it observes."""
-        self.integrate_many((scan,))
+        if not isinstance(scan, Scan):
+            self.integrate_many((scan,))
+            return
+        # one scan: packed here directly (a Scan is validated when made), no batching
+        x, y, th = scan.pose
+        n = scan.ranges.size
+        self._integrate_packed(np.array([[x, y, th]]), np.array([0, n], np.int64),
+                               scan.angles, scan.ranges, np.array([float(scan.range_min)]),
+                               np.array([min(float(scan.range_max), self.config.max_range)]),
+                               n)
 
     def integrate_many(self, scans: Iterable[Scan]) -> int:
         """Integrate scans in order (batched for speed); return the number integrated."""
@@ -189,13 +206,22 @@ class IMacMap:
         range_min = np.ascontiguousarray(range_min, np.float64).reshape(-1)
         range_max = np.ascontiguousarray(range_max, np.float64).reshape(-1)
         self._check_batch(poses, offsets, angles, ranges, range_min, range_max)
-        limit = np.minimum(range_max, cfg.max_range)
-        k = poses.shape[0]
-        if k == 0:
+        if poses.shape[0] == 0:
             return
         if not np.all(np.isfinite(poses)):
             bad = int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])
             raise ValueError(f"scan {self.n_scans + bad}: pose is not finite")
+        self._integrate_packed(poses, offsets, angles, ranges, range_min,
+                               np.minimum(range_max, cfg.max_range),
+                               int(np.diff(offsets).max()))
+
+    def _integrate_packed(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                          ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray,
+                          most_beams: int) -> None:
+        """Integrate a checked, contiguous batch (``limit``: the no-hit limit of each scan,
+        ``most_beams``: the largest beam count of a scan)."""
+        cfg = self.config
+        k = poses.shape[0]
         far = np.abs(poses[:, :2]).max(axis=1) > _MAX_COORD_CELLS * cfg.resolution
         if far.any():
             self._raise_far(poses, int(np.flatnonzero(far)[0]))
@@ -213,24 +239,23 @@ class IMacMap:
         w = self.window
         # + 1: the branch-free de-duplication writes its candidate one slot ahead
         need_touched = min(int(max_steps), w.n_cells) + 1
-        if self._touched.size < need_touched:
-            self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
-        need_live = int(np.diff(offsets).max())
-        if self._live.size < need_live:
-            self._live = np.empty(max(need_live, 2 * self._live.size), np.int64)
-        st = self._state
-        kernel.integrate_prepared(
-            st.alpha_entry.reshape(-1), st.beta_entry.reshape(-1),
-            st.alpha_exit.reshape(-1), st.beta_exit.reshape(-1),
-            st.last_state.reshape(-1), st.observations.reshape(-1), st.log_odds.reshape(-1),
-            self._mark, self._touched, self._live,
-            w.i0, w.j0, w.width, w.height, cfg.resolution,
-            poses, offsets, ex, ey, kind,
-            cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
-            cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
-            *_log_odds_params(cfg),
-            cfg.effective_exits_only,
-        )
+        if self._touched.size < need_touched or self._live.size < most_beams:
+            if self._touched.size < need_touched:
+                self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
+            if self._live.size < most_beams:
+                self._live = np.empty(max(most_beams, 2 * self._live.size), np.int64)
+            self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+        # Calls of few scans (online use) defer free observations of free cells across calls
+        # (the kernel's deferral, left pending in last_state until the state is read or the
+        # window moves; later calls handle pending cells as they do within a call): one scan
+        # a call then runs about as fast as batches do.
+        online = k < kernel.DEFER_MIN_SCANS
+        _, lo, hi = kernel.integrate_prepared(self._view, self._scratch, self._win,
+                                              kernel.Beams(poses, offsets, ex, ey, kind),
+                                              self._params(), online)
+        if lo <= hi:
+            p = self._pending
+            self._pending = (lo, hi) if p is None else (min(p[0], lo), max(p[1], hi))
         self.n_scans += k
 
     def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
@@ -271,8 +296,7 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
-        self._state = self._state.moved_to(new)
-        self._mark = np.zeros(new.n_cells, np.uint8)
+        self._set_state(self.state.moved_to(new))
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                       ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
@@ -311,110 +335,36 @@ class IMacMap:
         """A copy holding only the bounding box of observed cells plus ``margin`` cells."""
         out = IMacMap(self.config)
         out.n_scans = self.n_scans
-        box = self._state.observed_box()
+        box = self.state.observed_box()
         if box is None:
             return out
         imin, imax, jmin, jmax = box
         win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
                                self.resolution)
-        out._state = self._state.moved_to(win)
-        out._mark = np.zeros(win.n_cells, np.uint8)
+        out._set_state(self.state.moved_to(win))
         return out
 
     # ------------------------------------------------------------------- queries
     def rates(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lambda_entry, lambda_exit)`` of every cell (float64, prior 1 where unobserved)."""
-        st = self._state
+        st = self.state
         return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
 
     def layer(self, name: str) -> np.ndarray:
         """A grid-shaped layer by name (see :data:`LAYER_NAMES`); unknown float cells are NaN.
 
-        Rates and probabilities are per scan and dimensionless; ``static_map`` and
-        ``baseline_map`` are int8 0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes
-        of :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
-        0..100 (how dynamic a cell is, -1 unknown); ``localization_weight`` the beam weight
-        0..1 of :func:`imac.localization.localization_weight` (NaN unseen).
+        Each layer's dtype, unit and meaning are in :data:`imac.layers.LAYERS`: rates are per
+        scan, probabilities dimensionless; ``static_map`` and ``baseline_map`` are int8
+        0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes of
+        :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
+        0..100 (how dynamic a cell is, -1 unknown).
         """
-        st = self._state
-        cfg = self.config
-        seen = st.observations > 0
-        gated = st.observations >= max(cfg.min_observations, 1)
-
-        def masked(a: np.ndarray, where: np.ndarray = seen) -> np.ndarray:
-            return np.where(where, a, np.nan)
-
-        if name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit"):
-            return getattr(st, name).astype(np.float64)
-        if name == "observations":
-            return st.observations.copy()
-        if name == "last_state":
-            return st.last_state.copy()
-        if name == "revealed_free":
-            return (st.beta_entry - 1.0) >= cfg.min_observations
-        if name == "revealed_occupied":
-            return (st.beta_exit - 1.0) >= cfg.min_observations
-        if name == "log_odds_occupancy":
-            return masked(queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE))
-        if name == "baseline_map":
-            p = queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE)
-            return _trinary(p, seen, 0.65, 0.196)
-        if name == "classes":
-            return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
-                            st.observations, ClassThresholds.from_config(cfg))
-        if name == "localization_weight":
-            from .localization import localization_weight
-
-            cls = classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
-                           st.observations, ClassThresholds.from_config(cfg))
-            w = localization_weight(cls, st.observations, max(cfg.min_observations, 1))
-            return masked(w.astype(np.float64))
-        le, lx = self.rates()
-        if name == "lambda_entry":
-            return masked(le)
-        if name == "lambda_exit":
-            return masked(lx)
-        if name == "stationary_occupied":
-            return masked(queries.stationary_distribution(le, lx)[..., 1])
-        if name == "static_occupancy":
-            return masked(queries.static_occupancy(le, lx))
-        if name == "static_map":
-            p = queries.static_occupancy(le, lx)
-            out = np.where(p >= cfg.static_threshold, 100, 0).astype(np.int8)
-            out[~seen] = -1
-            return out
-        if name == "occupancy":
-            cur = queries.current_occupancy(st.last_state, le, lx, cfg.last_state_prior)
-            return masked(cur, gated)
-        if name == "dynamics_cost":
-            return self._dynamics_cost(le, lx, gated)
-        match = _ACTIVITY.match(name)
-        if match:
-            n = int(match.group(1))
-            steps = 2.0**n if cfg.activity_power_of_two else float(n)
-            return masked(queries.activity(le, lx, steps))
-        raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
-
-    def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
-        """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
-
-        The expected state changes per scan at stationarity, ``2 le lx / (le + lx)``, on a log
-        scale from 1e-4 (0) to 1e-1 (100); static cells (either state unrevealed, i.e. a prior
-        rate) score 0. -1 where the evidence gate is not met.
-        """
-        st = self._state
-        revealed = ((st.beta_entry - 1.0) >= self.config.min_observations) & (
-            (st.beta_exit - 1.0) >= 1.0)
-        changes = 2.0 * le * lx / (le + lx)
-        score = np.clip((np.log10(changes) + 4.0) / 3.0, 0.0, 1.0) * 100.0
-        score = np.where(revealed, score, 0.0)
-        out = np.rint(score).astype(np.int8)
-        out[~gated] = -1
-        return out
+        spec, n = resolve_layer(name)
+        return spec.compute(self, n)
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able summary: size, extent (m), counts, class histogram, config."""
-        obs = self._state.observations
+        obs = self.state.observations
         hist = np.bincount(self.layer("classes").ravel(), minlength=len(CLASS_NAMES))
         h, w = self.shape
         return {
@@ -435,7 +385,7 @@ class IMacMap:
         h, w = self.shape
         if not (0 <= row < h and 0 <= col < w):
             raise IndexError(f"point ({x}, {y}) m lies outside the map extent {self.extent}")
-        st = self._state
+        st = self.state
         ae, be = float(st.alpha_entry[row, col]), float(st.beta_entry[row, col])
         ax, bx = float(st.alpha_exit[row, col]), float(st.beta_exit[row, col])
         code = int(self.layer("classes")[row, col])
@@ -445,7 +395,7 @@ class IMacMap:
     # ---------------------------------------------------------------------- files
     def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> None:
         """Write the map to a ``.npz`` file atomically (see :mod:`imac.mapfile`)."""
-        save_map(path, self._state, self.config, self.n_scans, compress=compress)
+        save_map(path, self.state, self.config, self.n_scans, compress=compress)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
@@ -454,8 +404,7 @@ class IMacMap:
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
-        m._state = state
-        m._mark = np.zeros(state.window.n_cells, np.uint8)
+        m._set_state(state)
         m.n_scans = n_scans
         return m
 
@@ -463,16 +412,3 @@ class IMacMap:
         h, w = self.shape
         return (f"IMacMap({w}x{h} cells at {self.resolution} m, origin {self.origin}, "
                 f"{self.n_scans} scans)")
-
-
-def _log_odds_params(cfg: MapConfig) -> tuple[int, int, int, int]:
-    s = LOG_ODDS_SCALE
-    return (round(cfg.log_odds_hit * s), round(cfg.log_odds_miss * s),
-            round(cfg.log_odds_min * s), round(cfg.log_odds_max * s))
-
-
-def _trinary(p: np.ndarray, seen: np.ndarray, occ: float, free: float) -> np.ndarray:
-    out = np.full(p.shape, -1, np.int8)
-    out[seen & (p >= occ)] = 100
-    out[seen & (p <= free)] = 0
-    return out
