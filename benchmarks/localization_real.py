@@ -38,8 +38,10 @@ def main() -> None:
     ap.add_argument("--figures", default=str(Path(__file__).resolve().parents[1] / "docs"
                                              / "figures"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--logs", default=",".join(LOGS))
     args = ap.parse_args()
-    for name, fname in LOGS.items():
+    for name in args.logs.split(","):
+        fname = LOGS[name]
         path = DATA / fname
         if not path.exists():
             print(f"{name}: {path} not found, skipped")

@@ -24,8 +24,8 @@ independent; without this the posterior collapses onto one particle).
 
 Models (``model=``):
 
-- ``"imac"``: structure = cells whose chain is mostly occupied (``static_occupancy`` at or
-  above the map's static threshold, or ``stationary_occupied >= 0.5``) with enough evidence;
+- ``"imac"``: structure = observed cells whose chain is mostly occupied (``static_occupancy``
+  at or above the map's static threshold, or ``stationary_occupied >= 0.5``);
   weights from the classes (:func:`localization_weight`);
 - ``"baseline"``: structure = the log-odds grid's occupied cells (``baseline_map == 100``),
   every weight 1 (the standard likelihood field on a standard grid);
@@ -37,8 +37,9 @@ grows with the motion (:class:`LocalizationConfig`: ``alpha_*``). Weights are up
 scan and resampled (systematic) when the effective sample size drops below half. Without an
 initial pose the filter starts *globally*: ``global_particles`` poses drawn uniformly over the
 map's known free space (cells at least ``global_clearance`` from structure) with uniform
-heading, reduced to ``particles`` once their spread is below ``converged_spread`` and the
-estimate explains at least ``lost_fit`` of the beams. A filter whose estimate explains too
+heading, reduced to ``particles`` once their spread is below ``converged_spread``, the
+estimate explains at least ``unsure_fit`` of the beams and ``global_min_scans`` scans have
+been weighed. A filter whose estimate explains too
 few beams (``fit`` below ``lost_fit``) for ``lost_scans`` scans in a row says it is lost and,
 with ``recover``, first searches locally (the cloud resampled to ten times ``particles``, at
 most ``global_particles``, spread by ``jump_sigma_*`` and weighed like a global start until it
@@ -129,7 +130,8 @@ class LocalizationConfig:
     Filter: ``particles`` while tracking, ``global_particles`` for global localisation,
     ``init_sigma_xy`` / ``init_sigma_theta`` the spread about an initial pose,
     ``converged_spread`` (m) at which a global start counts as converged (its estimate must
-    also fit at least ``unsure_fit``), ``global_effective_beams`` the ``effective_beams`` of
+    also fit at least ``unsure_fit`` after at least ``global_min_scans`` scans; a local search
+    ``lost_fit``), ``global_effective_beams`` the ``effective_beams`` of
     a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
     the wider ``sigma_hit`` and ``global_jitter_xy`` (m) / ``global_jitter_theta`` (rad) the
     noise per scan of the particles until then (they explore about their samples),
@@ -164,7 +166,8 @@ class LocalizationConfig:
     unsure_spread: float = 0.1
     unsure_fit: float = 0.7
     lost_fit: float = 0.35
-    global_effective_beams: float = 10.0
+    global_effective_beams: float = 4.0
+    global_min_scans: int = 10
     global_sigma_hit: float = 0.15
     global_jitter_xy: float = 0.05
     global_jitter_theta: float = 0.03
@@ -467,7 +470,9 @@ class SensorModel:
         else:
             so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
             st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
-            structure = (obs >= gate) & ((so >= mc.static_threshold) | (st >= 0.5))
+            # any observed cell can be structure (as in the static map); the weights carry
+            # the evidence (a log of keyframes, as Intel's, has few cells past the gate)
+            structure = (obs > 0) & ((so >= mc.static_threshold) | (st >= 0.5))
             free = classes == int(CellClass.STATIC_FREE)
             inside = (obs >= gate) & ~structure
             if model == "imac":
@@ -589,6 +594,7 @@ class ParticleFilter:
         self._strikes = 0
         self._searching = 0
         self._spread_next = False
+        self._phase_scans = 0
         self.converged = False
         self.n_lost = 0
         if initial_pose is not None:
@@ -618,6 +624,7 @@ class ParticleFilter:
         self.converged = False
         self._bad = 0
         self._searching = 0
+        self._phase_scans = 0
 
     def search_locally(self) -> None:
         """Search about the current cloud like a global start: ten times ``particles`` (at
@@ -718,7 +725,10 @@ class ParticleFilter:
         spread = math.hypot(std[0], std[1])
         _, fit_a = self.sensor.log_likelihoods(mean[None, :], angles, ranges)
         fit = float(fit_a[0]) if ranges.size else 0.0
-        if not self.converged and spread <= cfg.converged_spread and fit >= cfg.lost_fit:
+        self._phase_scans += 1
+        need = cfg.lost_fit if self._searching else cfg.unsure_fit
+        if (not self.converged and spread <= cfg.converged_spread and fit >= need
+                and (self._searching or self._phase_scans >= cfg.global_min_scans)):
             self.resample(cfg.particles)
             self.converged = True
             self._searching = 0
