@@ -24,8 +24,9 @@ independent; without this the posterior collapses onto one particle).
 
 Models (``model=``):
 
-- ``"imac"``: structure = observed cells whose chain is mostly occupied (``static_occupancy``
-  at or above the map's static threshold, or ``stationary_occupied >= 0.5``);
+- ``"imac"``: structure = cells whose chain is mostly occupied (``static_occupancy`` at or
+  above the map's static threshold, or ``stationary_occupied >= 0.5``) with enough evidence
+  (the map's ``min_observations``, or the median count of observed cells where lower);
   weights from the classes (:func:`localization_weight`);
 - ``"baseline"``: structure = the log-odds grid's occupied cells (``baseline_map == 100``),
   every weight 1 (the standard likelihood field on a standard grid);
@@ -38,7 +39,7 @@ scan and resampled (systematic) when the effective sample size drops below half.
 initial pose the filter starts *globally*: ``global_particles`` poses drawn uniformly over the
 map's known free space (cells at least ``global_clearance`` from structure) with uniform
 heading, reduced to ``particles`` once their spread is below ``converged_spread``, the
-estimate explains at least ``unsure_fit`` of the beams and ``global_min_scans`` scans have
+estimate explains at least ``lost_fit`` of the beams and ``global_min_scans`` scans have
 been weighed. A filter whose estimate explains too
 few beams (``fit`` below ``lost_fit``) for ``lost_scans`` scans in a row says it is lost and,
 with ``recover``, first searches locally (the cloud resampled to ten times ``particles``, at
@@ -130,8 +131,8 @@ class LocalizationConfig:
     Filter: ``particles`` while tracking, ``global_particles`` for global localisation,
     ``init_sigma_xy`` / ``init_sigma_theta`` the spread about an initial pose,
     ``converged_spread`` (m) at which a global start counts as converged (its estimate must
-    also fit at least ``unsure_fit`` after at least ``global_min_scans`` scans; a local search
-    ``lost_fit``), ``global_effective_beams`` the ``effective_beams`` of
+    also fit at least ``lost_fit``, a global start after at least ``global_min_scans``
+    scans), ``global_effective_beams`` the ``effective_beams`` of
     a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
     the wider ``sigma_hit`` and ``global_jitter_xy`` (m) / ``global_jitter_theta`` (rad) the
     noise per scan of the particles until then (they explore about their samples),
@@ -166,8 +167,8 @@ class LocalizationConfig:
     unsure_spread: float = 0.1
     unsure_fit: float = 0.7
     lost_fit: float = 0.35
-    global_effective_beams: float = 4.0
-    global_min_scans: int = 10
+    global_effective_beams: float = 10.0
+    global_min_scans: int = 0
     global_sigma_hit: float = 0.15
     global_jitter_xy: float = 0.05
     global_jitter_theta: float = 0.03
@@ -470,9 +471,11 @@ class SensorModel:
         else:
             so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
             st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
-            # any observed cell can be structure (as in the static map); the weights carry
-            # the evidence (a log of keyframes, as Intel's, has few cells past the gate)
-            structure = (obs > 0) & ((so >= mc.static_threshold) | (st >= 0.5))
+            # the evidence gate, or the median count of the observed cells where that is
+            # lower (a log of keyframes, as Intel's, has few cells past the gate)
+            seen = obs > 0
+            sgate = min(gate, float(np.median(obs[seen]))) if seen.any() else gate
+            structure = (obs >= sgate) & ((so >= mc.static_threshold) | (st >= 0.5))
             free = classes == int(CellClass.STATIC_FREE)
             inside = (obs >= gate) & ~structure
             if model == "imac":
@@ -726,7 +729,7 @@ class ParticleFilter:
         _, fit_a = self.sensor.log_likelihoods(mean[None, :], angles, ranges)
         fit = float(fit_a[0]) if ranges.size else 0.0
         self._phase_scans += 1
-        need = cfg.lost_fit if self._searching else cfg.unsure_fit
+        need = cfg.lost_fit
         if (not self.converged and spread <= cfg.converged_spread and fit >= need
                 and (self._searching or self._phase_scans >= cfg.global_min_scans)):
             self.resample(cfg.particles)
