@@ -24,3 +24,6 @@ def test_demo_short_run(tmp_path: Path) -> None:
     assert "static F1" in report
     assert "## Localisation against the map" in report
     assert len((out / "localization.tum").read_text().splitlines()) == 500
+    assert "](viewer.html)" in report
+    page = (out / "viewer.html").read_text()
+    assert 'id="imac-meta"' in page and "static_map" in page

@@ -24,8 +24,8 @@ import contextlib
 import json
 import math
 import os
+import secrets
 import shutil
-import socket
 import tempfile
 import zipfile
 import zlib
@@ -36,12 +36,24 @@ from typing import Any
 import numpy as np
 
 from .config import MapConfig
-from .errors import ConfigError, MapFileError
+from .errors import ConfigError, MapFileError, MapSizeError
 from .geometry import GridWindow
+from .memory import PEAK_BYTES_PER_CELL, available_bytes
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arrays",
-           "remove_stale_temps", "save_map", "temp_prefix", "write_npz"]
+__all__ = [
+    "FORMAT_VERSION",
+    "atomic_write",
+    "forget_temp",
+    "fsync_dir",
+    "load_map",
+    "read_arrays",
+    "register_temp",
+    "remove_stale_temps",
+    "save_map",
+    "temp_prefix",
+    "write_npz",
+]
 
 FORMAT_VERSION = 1
 
@@ -53,49 +65,48 @@ _DTYPES: dict[str, tuple[str, ...]] = {
 
 
 def temp_prefix(target: Path) -> str:
-    """The prefix of the temporary files written beside ``target``: ``.NAME.HOST.PID.``.
+    """The prefix of the temporary files written beside ``target``: ``.NAME.RANDOM.``.
 
-    Naming the host and process lets a later write remove what a killed one left behind
-    (:func:`remove_stale_temps`) without touching a write still in progress elsewhere.
+    The 16 random hex digits make every writer's names its own, across processes, PID
+    namespaces and hosts sharing a folder; each writer removes only the temporary files it
+    made (:func:`remove_stale_temps` of its own, on failure, Ctrl-C or SIGTERM). What a
+    killed (SIGKILL) process leaves stays, hidden (``.NAME.*.tmp``), for the user to remove:
+    no writer can tell another's live temporary file from a dead one's.
     """
-    return f".{target.name}.{_host()}.{os.getpid()}."
+    return f".{target.name}.{secrets.token_hex(8)}."
 
 
-def _host() -> str:
-    return socket.gethostname().replace(".", "_") or "host"
+_OWN_TEMPS: set[str] = set()
+"""Temporary files and folders this process created and has not yet renamed or removed."""
 
 
-def remove_stale_temps(target: Path) -> int:
-    """Remove temporary files or folders beside ``target`` that a killed process of this host
-    left (its pid no longer runs); return how many. Best effort: errors are ignored."""
-    folder = target.parent if str(target.parent) else Path(".")
-    lead = f".{target.name}.{_host()}."
+def register_temp(path: str | os.PathLike[str]) -> None:
+    """Note a temporary file or folder of this process (removed by :func:`remove_stale_temps`)."""
+    _OWN_TEMPS.add(os.path.abspath(path))
+
+
+def forget_temp(path: str | os.PathLike[str]) -> None:
+    """The temporary file was renamed into place or removed."""
+    _OWN_TEMPS.discard(os.path.abspath(path))
+
+
+def remove_stale_temps(target: Path | None = None) -> int:
+    """Remove this process's own temporary files (beside ``target``, or all of them when
+    None); return how many. Other writers' temporary files are never touched."""
+    folder = None if target is None else os.path.abspath(
+        target.parent if str(target.parent) else Path("."))
     removed = 0
-    with contextlib.suppress(OSError):
-        for entry in os.scandir(folder):
-            name = entry.name
-            if not (name.startswith(lead) and name.endswith(".tmp")):
-                continue
-            pid_text = name[len(lead):].split(".", 1)[0]
-            if not pid_text.isdigit() or int(pid_text) == os.getpid() or _alive(int(pid_text)):
-                continue
-            with contextlib.suppress(OSError):
-                if entry.is_dir(follow_symlinks=False):
-                    shutil.rmtree(entry.path)
-                else:
-                    os.unlink(entry.path)
-                removed += 1
+    for name in sorted(_OWN_TEMPS):
+        if folder is not None and os.path.dirname(name) != folder:
+            continue
+        with contextlib.suppress(OSError):
+            if os.path.isdir(name) and not os.path.islink(name):
+                shutil.rmtree(name)
+            else:
+                os.unlink(name)
+            removed += 1
+        _OWN_TEMPS.discard(name)
     return removed
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:  # exists but is not ours
-        return True
-    return True
 
 
 @contextlib.contextmanager
@@ -103,12 +114,18 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
     """Open a temporary file beside ``path``; on success fsync it and rename it over ``path``.
 
     A crash at any moment leaves either the old file or the complete new one, never a part.
-    A temporary file that a killed process left beside ``path`` is removed by the next write.
+    A symlink at ``path`` is written through: the file it points to is replaced, the link
+    stays. Errors name ``path``, never the temporary file.
     """
     target = Path(path)
+    if target.is_symlink():
+        target = Path(os.path.realpath(target))
     folder = target.parent if str(target.parent) else Path(".")
-    remove_stale_temps(target)
-    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
+    register_temp(tmp)
     try:
         # mkstemp makes the file private (0600); give it the permissions open() would
         umask = os.umask(0)
@@ -119,10 +136,19 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+        forget_temp(tmp)
         fsync_dir(folder)
+    except OSError as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        forget_temp(tmp)
+        if exc.filename in (None, tmp):  # name the target, not the temporary file
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        forget_temp(tmp)
         raise
 
 
@@ -137,6 +163,8 @@ def _config_of_file(text: str) -> MapConfig:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"config is not valid JSON: {exc}") from None
+    except RecursionError:
+        raise ConfigError("config JSON is nested too deeply") from None
     if isinstance(data, dict):
         for name, value in _FIELDS_ADDED_LATER.items():
             data.setdefault(name, value)
@@ -204,8 +232,12 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     except MapFileError:
         raise
     except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError,
-            KeyError, zlib.error, NotImplementedError, MemoryError) as exc:
+            KeyError, zlib.error, NotImplementedError, MemoryError, RuntimeError) as exc:
+        # RuntimeError: an encrypted member
         raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
+    # arrays written on a big-endian machine (or crafted so): native order for the kernel
+    data = {k: (v.astype(v.dtype.newbyteorder("=")) if v.dtype.byteorder not in ("=", "|")
+                and v.dtype.byteorder != _NATIVE else v) for k, v in data.items()}
     if "format_version" not in data:
         raise MapFileError(f"{p}: not an imac map file (no format_version)")
     version = _scalar(p, data, "format_version", np.integer)
@@ -248,8 +280,17 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
             raise MapFileError(f"{p}: log_odds_scale {scale} unsupported")
     _check_values(p, data)
     n_scans = int(_scalar(p, data, "n_scans", np.integer)) if "n_scans" in data else 0
-    if n_scans < 0:
-        raise MapFileError(f"{p}: n_scans {n_scans} is negative")
+    if not 0 <= n_scans <= _MAX_SCANS:
+        raise MapFileError(f"{p}: n_scans {n_scans} outside 0..{_MAX_SCANS}")
+    obs = data["observations"]
+    if "n_scans" in data and obs.size and int(obs.max()) > n_scans:
+        raise MapFileError(f"{p}: a cell holds {int(obs.max()):,} observations, more than the "
+                           f"{n_scans:,} scans (one observation per cell and scan)")
+    if not all(-_MAX_ORIGIN <= int(v) <= _MAX_ORIGIN for v in origin):
+        raise MapFileError(f"{p}: origin_cell {origin.tolist()} outside +-2**40 cells")
+    if not (_MIN_RESOLUTION <= resolution <= _MAX_RESOLUTION):
+        raise MapFileError(f"{p}: resolution {resolution} m outside {_MIN_RESOLUTION:g}.."
+                           f"{_MAX_RESOLUTION:g} m")
     window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
     state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
     return state, config, n_scans
@@ -258,13 +299,10 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
                "format_version", "config")
 _MAX_CONFIG_BYTES = 1 << 20
-
-
-def _memory_bytes() -> int:
-    try:
-        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
-        return 1 << 40
+_MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
+_MAX_ORIGIN = 2**40
+_MIN_RESOLUTION, _MAX_RESOLUTION = 1e-6, 1e6
+_NATIVE = "<" if np.little_endian else ">"
 
 
 def read_arrays(path: str | os.PathLike[str], keys: Sequence[str]) -> dict[str, np.ndarray]:
@@ -272,7 +310,7 @@ def read_arrays(path: str | os.PathLike[str], keys: Sequence[str]) -> dict[str, 
     p = Path(path)
     try:
         return _read_members(p, tuple(keys))
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, RuntimeError) as exc:
         raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
 
 
@@ -288,6 +326,7 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
         infos = {i.filename: i for i in zf.infolist()}
         plan: list[tuple[str, zipfile.ZipInfo]] = []
         total = 0
+        cells = 0
         for key in _KNOWN_KEYS if keys is None else keys:
             info = infos.get(key + ".npy")
             if info is None:
@@ -317,11 +356,15 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
             if key == "config" and nbytes > _MAX_CONFIG_BYTES:
                 raise MapFileError(f"{p}: config is {nbytes:,} bytes, not a map config")
             total += nbytes
+            if key == "alpha_entry":
+                cells = math.prod(shape)
             plan.append((key, info))
-        memory = _memory_bytes()
-        if total > memory // 2:
-            raise MapFileError(f"{p}: declares {total / 1e9:.1f} GB of arrays, more than half "
-                               f"this machine's memory ({memory / 1e9:.1f} GB); refused")
+        memory = available_bytes()
+        need = max(total, cells * PEAK_BYTES_PER_CELL)
+        if need > memory:
+            raise MapSizeError(f"{p}: a map of {cells:,} cells needs about {need / 1e9:.1f} GB "
+                               f"to load and use ({PEAK_BYTES_PER_CELL} bytes per cell), more "
+                               f"than the {memory / 1e9:.1f} GB available; refused")
         data: dict[str, np.ndarray] = {}
         for key, info in plan:
             with zf.open(info) as fh:
@@ -341,10 +384,10 @@ def _check_values(p: Path, data: dict[str, np.ndarray]) -> None:
         arr = data[name]
         # an alpha may underflow to 0 under recency with a tiny n_limit (it shrinks by
         # n_limit / (n_limit + 1) per capped update, SPEC 4); a beta never falls below 1
-        bad = arr < 0 if name.startswith("alpha") else arr <= 0
+        bad = arr < 0 if name.startswith("alpha") else arr < 1
         if not np.all(np.isfinite(arr)) or np.any(bad):
             raise MapFileError(f"{p}: {name} holds non-finite or "
-                               f"{'negative' if name.startswith('alpha') else 'non-positive'} "
+                               f"{'negative' if name.startswith('alpha') else 'below 1'} "
                                "counts")
     last = data["last_state"]
     if np.any((last < -1) | (last > 1)):
