@@ -26,7 +26,8 @@ Models (``model=``):
 
 - ``"imac"``: structure = cells whose chain is mostly occupied (``static_occupancy`` at or
   above the map's static threshold, or ``stationary_occupied >= 0.5``) with enough evidence
-  (the map's ``min_observations``, or the median count of observed cells where lower);
+  (the map's ``min_observations``, or the median count of observed cells where lower; then
+  cells past that lower gate but still unclassified weigh 1);
   weights from the classes (:func:`localization_weight`);
 - ``"baseline"``: structure = the log-odds grid's occupied cells (``baseline_map == 100``),
   every weight 1 (the standard likelihood field on a standard grid);
@@ -480,6 +481,9 @@ class SensorModel:
             inside = (obs >= gate) & ~structure
             if model == "imac":
                 weight = localization_weight(classes, obs, gate)
+                if sgate < gate:  # too few observations for classes: seen cells count fully
+                    low = (classes == int(CellClass.UNKNOWN)) & (obs >= sgate)
+                    weight[low] = 1.0
                 w_out = 0.0
             else:
                 weight = np.ones(structure.shape, np.float32)
