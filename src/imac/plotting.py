@@ -524,6 +524,10 @@ def trajectory_figure(m: IMacMap, trajectories: dict[str, np.ndarray], *, title:
     top; the static map is black (occupied) / white (free) / light blue (never observed).
     """
     view = _view([m], crop)
+    if view is not None and trajectories:  # keep every trajectory in view, 1 m around it
+        xy = np.vstack([np.asarray(t, np.float64)[:, :2] for t in trajectories.values()])
+        lo, hi = np.nanmin(xy, axis=0) - 1.0, np.nanmax(xy, axis=0) + 1.0
+        view = _union([view, (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))])
     fig = _map_figure(view, 1, 1, extra_w=1.0)
     (ax,) = _panel_row(fig, view, 1)
     sm = m.layer("static_map")
