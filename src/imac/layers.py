@@ -157,6 +157,14 @@ def _dynamics_cost(m: IMacMap, n: int) -> np.ndarray:
 
 
 _P = "probability"
+def _localization_weight(m: IMacMap, n: int) -> np.ndarray:
+    from .localization import localization_weight
+
+    w = localization_weight(_classes(m, 0), m.state.observations,
+                            max(m.config.min_observations, 1))
+    return _masked(w.astype(np.float64), _seen(m))
+
+
 _T = (OCCUPIED_THRESH, FREE_THRESH)
 
 #: Every layer, in the order docs list them.
@@ -216,6 +224,10 @@ LAYERS: tuple[Layer, ...] = (
     Layer("dynamics_cost", "int8", "cost 0..100 (-1 unknown)", "cost", "raw", None,
           "how often the cell changes state, log scale 1e-4..1e-1 changes per scan, for "
           "nav2 keepout / speed masks; -1 below min_observations", _dynamics_cost),
+    Layer("localization_weight", "float64", "weight 0..1", "probability", None, None,
+          "how much a laser endpoint on the cell counts in localisation (imac.localization."
+          "localization_weight: by class, times evidence); NaN unobserved",
+          _localization_weight),
 )
 
 _BY_NAME = {layer.name: layer for layer in LAYERS}
