@@ -3,6 +3,7 @@ the reference, whenever it is read, however calls of one scan and batches are mi
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -76,3 +77,34 @@ def test_state_read_through_the_property_never_shows_pending_values() -> None:
     # inside, free cells seen free again count themselves in last_state (2..126)
     assert (m._state.last_state >= 2).any()
     assert set(np.unique(m.state.last_state).tolist()) <= {-1, 0, 1}
+
+
+def test_one_scan_per_call_on_a_real_log_equals_one_batch(laser_data: Path) -> None:
+    # a robot that leaves places and comes back: calls whose pending rows differ, so what an
+    # earlier call deferred must be kept until it is applied
+    from imac.io import open_scans
+
+    scans = list(itertools.islice(open_scans(laser_data / "intel_corrected.log.gz"), 400))
+    cfg = MapConfig(resolution=0.1)
+    whole = IMacMap(cfg)
+    whole.integrate_many(scans)
+    online = IMacMap(cfg)
+    for s in scans:
+        online.integrate(s)
+    want, got = whole.cropped(0), online.cropped(0)
+    assert got.origin_cell == want.origin_cell and got.shape == want.shape
+    for name, arr in want.state.arrays().items():
+        np.testing.assert_array_equal(got.state.arrays()[name], arr, err_msg=name)
+
+def test_windowed_layer_between_calls_sees_what_is_pending() -> None:
+    cfg = MapConfig(resolution=0.1, max_range=5.0)
+    m = IMacMap(cfg)
+    box = (-3.5, -3.5, 3.5, 3.5)
+    for k, s in enumerate(static_room_scans(60, res=0.1, n_beams=48)):
+        m.integrate(s)
+        if k % 7 == 6:
+            windowed = m.layer("observations", window=box)
+            r0, c0 = m.row_col(box[0] + 0.05, box[1] + 0.05)
+            full = m.layer("observations")  # reads through the state property
+            np.testing.assert_array_equal(windowed, full[r0:r0 + windowed.shape[0],
+                                                          c0:c0 + windowed.shape[1]])

@@ -538,7 +538,7 @@ class IMacMap:
                                f"{self.config.max_cells:,} cells")
         if "_state" not in self.__dict__ and "_store" in self.__dict__:
             return self.__dict__["_store"].read_state(box)
-        return self._state.moved_to(window_for_cells(*box, res))
+        return self.state.moved_to(window_for_cells(*box, res))  # the property applies pending
 
     def time_bin(self, time: TimeLike) -> int:
         """The time bin (0..K-1) holding ``time`` (Unix s or an aware datetime)."""
