@@ -173,6 +173,19 @@ def test_update_refuses_earlier_scans_and_other_configs(logs, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+def test_update_refuses_an_earlier_log_behind_a_later_one(logs, tmp_path):
+    # every new log is checked, not only the first: [b, a] would put a's scans after b's
+    _whole, a, b = logs
+    cfg = CONFIGS["basic"]
+    store = tmp_path / "m.zarr"
+    build_tiled([a], store, cfg, reader_options={}, tile=40, executor=SerialExecutor())
+    before = ZarrStore(store).n_scans
+    with pytest.raises(ImacError, match="not later than the previous log's last scan"):
+        build_tiled([b, a], store, cfg, reader_options={}, update=True,
+                    executor=SerialExecutor())
+    assert ZarrStore(store).n_scans == before
+
+
 def test_interrupted_build_leaves_no_store(logs, tmp_path):
     whole, _, _ = logs
 
@@ -287,6 +300,11 @@ def test_cli_refuses_bad_combinations(logs, tmp_path, capsys):
     assert main(["build", str(whole), "--update", str(tmp_path / "none.zarr")]) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and "Zarr store" in err and "none.zarr" in err
+    # an address Dask cannot parse is a known error, not an internal one
+    assert main(["build", str(whole), "-o", str(tmp_path / "g.zarr"), "--engine", "dask",
+                 "--scheduler", "garbage"]) == 1
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "garbage" in err
 
 
 # --------------------------------------------------------------------- the tile property

@@ -264,7 +264,7 @@ class DaskExecutor:
                 self.client = Client(self.cluster)
             else:
                 self.client = Client(self.scheduler, timeout="10s")
-        except OSError as exc:
+        except (OSError, ValueError) as exc:  # unreachable, or an address Dask cannot parse
             self.__exit__(None, None, None)
             raise ImacError(f"cannot reach the Dask scheduler {self.scheduler}: {exc}") from None
         with contextlib.suppress(Exception):
@@ -355,11 +355,16 @@ def build_tiled(paths: Sequence[Path], output: Path, config: MapConfig, *,
                     warn(f"imac: warning: {w}")
                 if r["n_scans"] == 0:
                     continue
-                if base is not None and n_scans == 0 and base.last_time is not None and not (
-                        r["first_time"] > base.last_time):
+                # an update takes only later scans: every new log after the store's last scan
+                # and after the new logs before it
+                prev = None if base is None else (
+                    base.last_time if n_scans == 0 or last_time is None else last_time)
+                if prev is not None and not r["first_time"] > prev:
+                    what = ("the store's last scan" if n_scans == 0
+                            else "the previous log's last scan")
                     raise ImacError(
                         f"{paths[r['index']]}: its first scan (t={r['first_time']:.6f} s) is "
-                        f"not later than the store's last scan (t={base.last_time:.6f} s); "
+                        f"not later than {what} (t={prev:.6f} s); "
                         f"build all logs at once instead of updating {output}")
                 for ti, tj, c in r["counts"]:
                     counts[(ti, tj)] = counts.get((ti, tj), 0) + c
