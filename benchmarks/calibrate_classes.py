@@ -17,8 +17,10 @@ Method (see docs/EVALUATION.md):
    scored on a few thousand bins instead of every cell; the winner is re-scored with
    :func:`imac.classes.classify` on the cells as a check. Only grid points that classify
    every Table I archetype (:mod:`imac.sim.archetypes`: a floor, a wall, a coin-flip noise
-   cell, a person pausing 1 or 3 scans, a pallet, a door; each at 1,500 and 6,000
-   observations) as Table I does are candidates (since session 4; ``--no-archetypes`` searches
+   cell, a person pausing 1 or 3 scans, a pallet, doors opened often, now and then and
+   rarely, a floor cell with stray hits, a wall face under pose noise; each at 1,500, 6,000
+   and 30,000 observations, with both readings of recency's forgetting) as Table I does are
+   candidates (since session 4; ``--no-archetypes`` searches
    them all, as sessions 1-3 did), so that the optimum cannot learn a quirk of the simulator
    that contradicts the table.
 3. Evaluate the best thresholds (and the earlier defaults, for comparison) on held-out runs
@@ -76,16 +78,20 @@ from imac.sim import Truth, simulate, truth_for_window
 from imac.sim.archetypes import archetype_counters
 
 GRID: dict[str, list[float]] = {
-    "entry_static_free": [0.0, 1e-4, 3e-4, 5e-4, 1e-3, 2e-3, 5e-3],
+    # 0.01 and 0.02 added in session 5: a floor cell with 3 stray hits in 1,500 observations
+    # (imac.sim.archetypes) has lambda_entry 0.0027 and must be "-> 0"
+    "entry_static_free": [0.0, 1e-4, 3e-4, 5e-4, 1e-3, 2e-3, 5e-3, 0.01, 0.02],
     "entry_high": [0.003, 0.01, 0.02, 0.03, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.6],
     # 0.8, 0.9, 1.0 (and 0.6 for "-> 0") added in session 3: under the overlap truth both
     # presets' optima sat on the grid's edge (exit_low = exit_static_occupied = 0.45, then
     # 0.8); lambda_exit <= 1 (exits never outnumber occupied observations), so 1.0 closes it
     # 0.25 and 0.3 added in session 4: the Table I archetypes (imac.sim.archetypes) need
     # exit_low <= 1/3 (a person standing 3 scans leaves quickly) and the grid jumped 0.2 -> 0.35
-    "exit_low": [0.01, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.35, 0.45, 0.6,
+    # 0.015 and 0.02 added in session 5: a door opened often has lambda_exit 0.0102 ("low") and
+    # a wall face with pose noise under exits-only effective events 0.044 ("high")
+    "exit_low": [0.01, 0.015, 0.02, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.35, 0.45, 0.6,
                  0.8, 0.9, 1.0],
-    "exit_static_occupied": [1e-3, 3e-3, 1e-2, 3e-2, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2,
+    "exit_static_occupied": [1e-3, 2e-3, 3e-3, 1e-2, 3e-2, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2,
                              0.25, 0.3, 0.35, 0.45, 0.6, 0.8, 0.9, 1.0],
     "min_events": [1.0, 2.0, 3.0, 5.0],
     # door rule (stationary occupancy of Table I's semi-static cells); 1.0 = off (Table I)
@@ -506,9 +512,13 @@ def main() -> None:
         min_obs = MapConfig().min_observations
         arche = None
         if not args.no_archetypes:
-            counters, a_obs, a_exp, _ = archetype_counters(
-                MapConfig(resolution=args.resolution, max_range=15.0, **map_over))
-            arche = (counters, a_obs, a_exp)
+            # both readings of recency's forgetting: the thresholds must hold for either
+            built = [archetype_counters(MapConfig(
+                resolution=args.resolution, max_range=15.0, **{**map_over, "forgetting": f}))
+                for f in ("at_limit", "every_update")]
+            arche = ({k: np.concatenate([b[0][k] for b in built]) for k in built[0][0]},
+                     np.concatenate([b[1] for b in built]),
+                     np.concatenate([b[2] for b in built]))
         best, score, n_cand = search([t["arrays"] for t in train], min_obs, args.objective,
                                      arche)
         report: dict[str, Any] = {

@@ -1,7 +1,11 @@
 """Functional classes of cells (SPEC 7, paper Table I), with the "revealed" rule.
 
-A rate whose state was observed fewer than ``min_observations`` times (``beta - 1`` below it)
-is still the prior, not a measurement: it counts as *high* (the prior is 1). Codes:
+What is implemented of Table I: its six rows, as a decision on four tests of the two rates
+(lambda_exit "-> 0" / "low", lambda_entry "-> 0" / "high"), every row reachable with every
+preset's thresholds (the door row too: ``exit_static_occupied`` lies below ``exit_low``).
+The paper names the rows but gives no thresholds; they are this project's, calibrated on
+simulated ground truth among those that classify Table I's textbook cells
+(:mod:`imac.sim.archetypes`) as the table does (docs/EVALUATION.md). Codes:
 
 ====  =========================================  ===========  ============
 code  class                                      lambda_exit  lambda_entry
@@ -15,16 +19,28 @@ code  class                                      lambda_exit  lambda_entry
 6     sensor noise                               high         high
 ====  =========================================  ===========  ============
 
-"-> 0" and "low" are told apart by their own thresholds (``entry_static_free`` and
-``exit_static_occupied``), or by the state having been observed, revealed, with fewer than
-``min_events`` changes out of it; see docs/EVALUATION.md for how the defaults were calibrated.
+The tests: lambda_exit below ``exit_static_occupied`` is "-> 0", below ``exit_low`` "low",
+else "high"; lambda_entry below ``entry_static_free`` is "-> 0", at or above ``entry_high``
+"high", else "low". Where the table is silent the decision is the project's:
 
-Door rule (beyond Table I): a door that is closed for minutes and open for tens of seconds has
-*both* rates low, like a pallet slot, so Table I calls it semi-static (4). Among the cells
-Table I calls semi-static, those whose chain is mostly occupied, i.e. whose stationary
-occupancy ``lambda_entry / (lambda_entry + lambda_exit)`` is at or above ``door_occupancy``,
-are called door-like (5) instead. ``door_occupancy = 1`` disables the rule (the stationary
-occupancy of a chain is always below 1, as ``lambda_exit > 0``): plain Table I.
+- "-> 0" also holds for a state observed, revealed, with fewer than ``min_events`` changes
+  out of it, and counts as "low" where the table asks for "low"; lambda_exit "-> 0" with
+  lambda_entry not "high" is semi-static (both rates small), lambda_entry "-> 0" with
+  lambda_exit "low" semi-static;
+- a rate whose state was observed fewer than ``min_observations`` times (``beta - 1`` below
+  it) is still the prior, not a measurement: it counts as *high* (the prior is 1);
+- cells observed fewer than ``min_observations`` times are unknown (0).
+
+Door rule (beyond Table I, off unless ``door_occupancy < 1``): a door that is closed for
+minutes and open for tens of seconds has *both* rates low, like a pallet slot, so Table I
+calls it semi-static (4). Among the cells Table I calls semi-static, those whose chain is
+mostly occupied, i.e. whose stationary occupancy ``lambda_entry / (lambda_entry +
+lambda_exit)`` is at or above ``door_occupancy``, are called door-like (5) instead.
+
+Rates alone cannot tell a door from a pallet slot, a flickering wall face from noise, or a
+floor cell a person crossed once from a stray hit: :mod:`imac.objects` refines these classes
+from the cells that change together: a map that recorded its events gives the refined
+classes in its ``classes`` layer and Table I's alone in ``table_one``.
 """
 
 from __future__ import annotations

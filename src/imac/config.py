@@ -110,10 +110,10 @@ class MapConfig:
     # events) over all five scenario families at 100k scans, among the thresholds that
     # classify Table I's archetypes as Table I does (imac.sim.archetypes; docs/EVALUATION.md,
     # "Table I archetypes (session 4)"); the robust preset has its own (ROBUST below)
-    entry_static_free: float = 0.0
-    entry_high: float = 0.35
-    exit_low: float = 0.3
-    exit_static_occupied: float = 0.3
+    entry_static_free: float = 0.005
+    entry_high: float = 0.1
+    exit_low: float = 0.02
+    exit_static_occupied: float = 0.002
     min_events: float = 2.0
     # the door rule: chosen by the same calibration (off for the robust preset)
     door_occupancy: float = 0.7
@@ -266,10 +266,10 @@ PRESETS = ("default", "basic", "paper", "robust")
 ROBUST: dict[str, Any] = {
     "effective_events": True,
     "effective_exits_only": True,
-    "entry_static_free": 0.0,
-    "entry_high": 0.3,
-    "exit_low": 0.2,
-    "exit_static_occupied": 0.2,
+    "entry_static_free": 0.005,
+    "entry_high": 0.1,
+    "exit_low": 0.02,
+    "exit_static_occupied": 0.002,
     "min_events": 2.0,
     "door_occupancy": 1.0,
 }

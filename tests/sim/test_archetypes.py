@@ -16,11 +16,14 @@ from imac.sim.archetypes import (
 )
 
 PRESETS = {"MapConfig()": MapConfig(), "robust": MapConfig.robust(), "paper": MapConfig.paper()}
+# both readings of recency's forgetting: the thresholds must hold for either
+CASES = {f"{name}, {f}": cfg.replace(forgetting=f) for name, cfg in PRESETS.items()
+         for f in ("at_limit", "every_update")}
 
 
-@pytest.fixture(scope="module", params=list(PRESETS))
+@pytest.fixture(scope="module", params=list(CASES))
 def built(request: pytest.FixtureRequest):
-    cfg = PRESETS[request.param]
+    cfg = CASES[request.param]
     return request.param, cfg, archetype_counters(cfg)
 
 
@@ -35,12 +38,20 @@ def test_presets_classify_the_archetypes_as_table_one(built) -> None:
 
 
 def test_archetype_rates_are_what_the_patterns_say(built) -> None:
-    _, _, (c, obs, _, names) = built
+    _, cfg, (c, obs, _, names) = built
     le = c["alpha_entry"] / c["beta_entry"]
     lx = c["alpha_exit"] / c["beta_exit"]
     rates = {n: (float(a), float(b)) for n, a, b in zip(names, le, lx, strict=True)}
     n = 6000  # below recency's n_limit, where the rates are the plain ratios
     assert n in ARCHETYPE_LENGTHS
+    if cfg.forgetting == "every_update":
+        # the inactive pair forgets on every update: a state left for a long stretch keeps
+        # few counts and the prior (1 / 1) weighs in; the rates stay near the ratios
+        e, x = rates[f"door ({n})"]
+        assert x == pytest.approx(1 / 280, rel=0.05) and e == pytest.approx(1 / 20, rel=0.25)
+        e, x = rates[f"door, opened often ({n})"]
+        assert x == pytest.approx(1 / 98, rel=0.05) and e == pytest.approx(0.5, rel=0.1)
+        return
     assert obs.tolist() == [length for _ in ARCHETYPES for length in ARCHETYPE_LENGTHS]
     # a door shut 280 scans in 300 leaves the closed state once per 280 occupied
     # observations and closes again after 20 open ones
@@ -52,6 +63,18 @@ def test_archetype_rates_are_what_the_patterns_say(built) -> None:
     assert 0.45 < e < 0.55 and 0.45 < x < 0.55
     e, x = rates[f"floor ({n})"]
     assert e == pytest.approx(1 / n, rel=0.01) and x == 1.0
+    # a door opened often: shut 98 scans, open 2 (lambda_entry 0.5, lambda_exit ~0.01)
+    e, x = rates[f"door, opened often ({n})"]
+    assert x == pytest.approx(1 / 98, rel=0.02) and e == pytest.approx(0.5, rel=0.1)
+    # 3 stray hits: 3 entries (plus the prior's 1) over the free observations, each left at once
+    e, x = rates[f"floor, stray hits ({n})"]
+    assert e == pytest.approx(4 / n, rel=0.01) and x == 1.0
+    # a wall face hit 4 times in 5: without effective events it leaves the occupied state a
+    # fifth of the time; exits-only effective events discount each exit (the hit one cell
+    # behind it is in the same scan) by 1 - exp(-(0.05 / 0.1)^2) = 0.22
+    e, x = rates[f"wall face, pose noise ({n})"]
+    w = 1 - np.exp(-0.25) if cfg.effective_events else 1.0
+    assert e == pytest.approx(0.8, abs=0.03) and x == pytest.approx(0.2 * w, rel=0.1)
 
 
 def test_patterns() -> None:
@@ -61,6 +84,11 @@ def test_patterns() -> None:
     coin = archetype_pattern("coin", 10_000)
     assert 0.48 < coin.mean() < 0.52
     assert np.array_equal(coin, archetype_pattern("coin", 10_000))  # seeded
+    stray = archetype_pattern("stray:3", 1500)
+    assert stray.sum() == 3 and not stray[0] and not stray[-1]
+    assert np.diff(np.flatnonzero(stray)).min() > 300  # spread over the log
+    face = archetype_pattern("face:0.8", 10_000)
+    assert 0.78 < face.mean() < 0.82
     with pytest.raises(ValueError, match="unknown archetype"):
         archetype_pattern("wave:3", 10)
 

@@ -7,25 +7,44 @@ at random came out *static occupied*, and a person pausing 3 scans in 30 *semi-s
 the log was long enough to reveal its occupied state. These archetypes pin Table I's textbook
 cases down independently of any simulator, as patterns of free / occupied observations of a
 single cell, each at three log lengths (a class must not change because the log got longer;
-the last is beyond recency's default ``n_limit`` of 10,000):
+the last is beyond recency's default ``n_limit`` of 10,000), for both readings of recency's
+forgetting:
 
-===================  ==========================================  ===========================
-archetype            pattern (observations of the cell)          class (Table I)
-===================  ==========================================  ===========================
-floor                always free                                 static free
-wall                 always occupied                             static occupied
-sensor noise         occupied with probability 1/2, independent  sensor noise
-person               occupied 3 of every 30, in one run          dynamic
-person, brief        occupied 1 of every 15                      dynamic
-pallet               occupied 500, free 500, alternating         semi-static
-door                 shut 280 of every 300, open 20              semi-static or door-like
-===================  ==========================================  ===========================
+=====================  ==========================================  =========================
+archetype              pattern (observations of the cell)          class (Table I)
+=====================  ==========================================  =========================
+floor                  always free                                 static free
+floor, stray hits      free, 3 stray hits spread over the log      static free
+wall                   always occupied                             static occupied
+wall face, pose noise  hit with probability 0.8, else the hit      static occupied or
+                       falls one cell behind it                    sensor noise
+sensor noise           occupied with probability 1/2, independent  sensor noise
+person                 occupied 3 of every 30, in one run          dynamic
+person, brief          occupied 1 of every 15                      dynamic
+pallet                 occupied 500, free 500, alternating         semi-static
+door                   shut 280 of every 300, open 20              semi-static or door-like
+door, opened often     shut 98 of every 100, open 2                door-like
+door, opened rarely    shut 2980 of every 3000, open 20            door-like, semi-static or
+                                                                   static occupied
+=====================  ==========================================  =========================
 
-The door is the one case Table I leaves open: its lambda_exit is low (1/280) and its
-lambda_entry (1/20) is "high" only next to a slot's; by rates alone a door that opens for
-seconds is a slot that empties for seconds (docs/EVALUATION.md), so either of Table I's two
-long-stay classes is accepted, and none of the others. A cell shut 37 scans in 40 and open 3
-(lambda_entry 1/3, lambda_exit 1/37) is not a door but a flickering surface, and is left out.
+Table I's rows need two thresholds per rate: "-> 0" below "low". A door opened often
+(lambda_entry 0.5, lambda_exit 0.01) is Table I's Low/High row, door-like, and only a
+"-> 0" threshold on lambda_exit below 0.01 lets it fire (with the two thresholds equal, as
+before session 5, that row was empty and the door static occupied). A floor cell with 3 stray
+hits in 1,500 observations has lambda_entry 0.0027 and leaves the occupied state at once
+(lambda_exit 1): Table I's High/-> 0 row, static free, which needs a "-> 0" threshold on
+lambda_entry above 0.0027 (and below a person's 1/27). A wall face under pose noise is hit
+most of the time, the other hits landing one cell behind it: its lambda_exit (0.2, or 0.044
+with exits-only effective events, which discount an exit beside a hit of the same scan)
+is "high" or "-> 0", never "low": Table I calls it sensor noise or static occupied, never a
+door. The other door-like cases are the ones Table I leaves open: a door shut 280 scans in 300
+has lambda_exit 1/280 and a lambda_entry (1/20) that is "high" only next to a slot's, so
+either long-stay class is accepted; a door opened once in 3,000 scans may read as a wall
+(static occupied) too. A cell shut 37 scans in 40 and open 3 (lambda_entry 1/3, lambda_exit
+1/37) is a flickering surface as much as a door, and is left out. What rates cannot decide
+(a door from a slot, a face that flickers from a door, a floor cell crossed once from a
+stray hit) the object grouping (:mod:`imac.objects`) decides from the neighbours.
 
 :func:`archetype_counters` builds each pattern through the real map and returns the counters
 :func:`imac.classes.classify` reads. The scene is one beam, so the cell has no occupied
@@ -72,6 +91,12 @@ ARCHETYPES: tuple[Archetype, ...] = (
     Archetype("person, brief", (CellClass.DYNAMIC,), "period:15:1"),
     Archetype("pallet", (CellClass.SEMI_STATIC,), "blocks:500"),
     Archetype("door", (CellClass.SEMI_STATIC_OCCUPIED, CellClass.SEMI_STATIC), "door:300:20"),
+    Archetype("door, opened often", (CellClass.SEMI_STATIC_OCCUPIED,), "door:100:2"),
+    Archetype("door, opened rarely", (CellClass.SEMI_STATIC_OCCUPIED, CellClass.SEMI_STATIC,
+                                      CellClass.STATIC_OCCUPIED), "door:3000:20"),
+    Archetype("floor, stray hits", (CellClass.STATIC_FREE,), "stray:3"),
+    Archetype("wall face, pose noise", (CellClass.STATIC_OCCUPIED, CellClass.SENSOR_NOISE),
+              "face:0.8"),
 )
 
 
@@ -91,6 +116,13 @@ def archetype_pattern(kind: str, n: int, seed: int = 0) -> np.ndarray:
     if name == "door":  # shut, open ``run`` of every ``period``
         period, run = int(args[0]), int(args[1])
         return k % period >= run
+    if name == "stray":  # free, with ``hits`` stray hits spread over the log
+        hits = int(args[0])
+        out = np.zeros(n, bool)
+        out[(np.arange(1, hits + 1) * n) // (hits + 1)] = True
+        return out
+    if name == "face":  # occupied with probability ``p``, independent (seeded)
+        return np.random.default_rng(seed).random(n) < float(args[0])
     if name == "blocks":  # occupied ``length``, free ``length``, ...
         return (k // int(args[0])) % 2 == 0
     raise ValueError(f"unknown archetype pattern {kind!r}")
@@ -130,7 +162,10 @@ def archetype_counters(config: MapConfig, lengths: tuple[int, ...] = ARCHETYPE_L
         for n in lengths:
             occ = archetype_pattern(a.kind, n)
             m = IMacMap(config)
-            ranges = np.where(occ, x - x0, np.inf)
+            # a wall face's miss is a hit one cell behind it (the beam passes the face cell
+            # and ends in the wall); every other miss clears the beam to ``far``
+            behind = x - x0 + res if a.kind.startswith("face") else np.inf
+            ranges = np.where(occ, x - x0, behind)
             m.integrate_arrays(np.tile([x0, y, 0.0], (n, 1)), np.arange(n + 1, dtype=np.int64),
                                np.zeros(n), ranges, np.zeros(n), np.full(n, far))
             row, col = m.row_col(x, y)

@@ -1,0 +1,120 @@
+"""Objects from cells that change together: class scores before and after the refinement.
+
+For each run (``preset:seed``): simulate, build the map recording its events, compute the
+truth, classify with Table I alone (the ``classes`` layer) and with the object refinement
+(:mod:`imac.objects`), and score both against the seen truth (:func:`imac.evaluate.evaluate`).
+``--cache DIR`` keeps the map (with its events) and the truth, so that a second run with other
+grouping parameters skips simulation and mapping::
+
+    nice -n 10 python benchmarks/objects_eval.py --runs demo:2,warehouse_b:0 --scans 15000 \\
+        --beams 271 --cache objects_cache --out objects.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+from imac import IMacMap, MapConfig
+from imac.evaluate import align_to_truth, evaluate_layers
+from imac.objects import OBJECT_CLASS_NAMES, ObjectParams, group_objects, refine_classes
+from imac.sim import Truth, simulate, truth_for_window
+
+
+def _events(m: IMacMap) -> np.ndarray:
+    ev = getattr(m, "events", None)
+    return ev() if callable(ev) else np.zeros((0, 3), np.int64)
+
+
+def build(preset: str, seed: int, cfg: MapConfig, sim_over: dict[str, Any], cache: str
+          ) -> tuple[IMacMap, np.ndarray, Truth, float]:
+    tag = f"{preset}_{seed}_{abs(hash(json.dumps([cfg.to_json(), sim_over], sort_keys=True)))}"
+    mp = os.path.join(cache, f"{tag}_map.npz") if cache else ""
+    ep = os.path.join(cache, f"{tag}_events.npy") if cache else ""
+    tp = os.path.join(cache, f"{tag}_truth.npz") if cache else ""
+    if mp and os.path.exists(mp) and os.path.exists(tp) and os.path.exists(ep):
+        return IMacMap.load(mp), np.load(ep), Truth.load(tp), 0.0
+    sim = simulate(preset, seed, **sim_over)
+    m = IMacMap(cfg)
+    t0 = time.perf_counter()
+    from imac.objects import record_events_by_scan
+    events = np.concatenate([record_events_by_scan(m, *b) for b in sim.batches(2000)])
+    t_build = time.perf_counter() - t0
+    truth = truth_for_window(sim, m.window, stride=1, occupancy="overlap")
+    if cache:
+        os.makedirs(cache, exist_ok=True)
+        m.save(mp)
+        np.save(ep, events)
+        truth.save(tp)
+    return m, events, truth, t_build
+
+
+def score(m: IMacMap, events: np.ndarray, truth: Truth, params: ObjectParams
+          ) -> dict[str, Any]:
+    oc = m.origin_cell
+    h, w = m.shape
+    cells = (events[:, 1] - oc[1]) * w + (events[:, 0] - oc[0])
+    t0 = time.perf_counter()
+    objs = group_objects(cells, events[:, 2], (h, w), m.resolution, params)
+    t_group = time.perf_counter() - t0
+    base = m.layer("classes")
+    refined = refine_classes(base, objs, params.min_changes)
+    out: dict[str, Any] = {"events": int(events.shape[0]), "group_s": t_group,
+                           "objects": {OBJECT_CLASS_NAMES[c]: sum(o.object_class == c
+                                                                  for o in objs.table)
+                                       for c in OBJECT_CLASS_NAMES if c}}
+    common = dict(
+        static_map=align_to_truth(m.layer("static_map"), oc, truth, np.int8(-1)),
+        baseline_map=align_to_truth(m.layer("baseline_map"), oc, truth, np.int8(-1)),
+        occupancy=align_to_truth(m.layer("occupancy"), oc, truth, np.nan),
+        observations=align_to_truth(m.layer("observations"), oc, truth, 0),
+        min_observations=m.config.min_observations)
+    for name, cls in (("table_one", base), ("objects", refined)):
+        r = evaluate_layers(truth, classes=align_to_truth(cls, oc, truth, np.uint8(0)), **common)
+        out[name] = {"macro_f1_seen": r.macro_f1_seen, "class_f1_seen": r.class_f1_seen,
+                     "static_f1_tol": r.static_f1_tol}
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="demo:2")
+    ap.add_argument("--scans", type=int, default=0)
+    ap.add_argument("--beams", type=int, default=0)
+    ap.add_argument("--preset", default="robust")
+    ap.add_argument("--map", default="{}", help="MapConfig overrides (JSON)")
+    ap.add_argument("--sim", default="{}", help="SimConfig overrides (JSON)")
+    ap.add_argument("--params", default="{}", help="ObjectParams overrides (JSON)")
+    ap.add_argument("--cache", default="")
+    ap.add_argument("--out", default="")
+    args = ap.parse_args()
+    cfg = MapConfig.preset(args.preset, **json.loads(args.map))
+    sim_over: dict[str, Any] = json.loads(args.sim)
+    if args.scans:
+        sim_over["n_scans"] = args.scans
+    if args.beams:
+        sim_over["laser_n_beams"] = args.beams
+    params = ObjectParams(**json.loads(args.params))
+    report = []
+    for spec in filter(None, args.runs.split(",")):
+        preset, seed = spec.split(":")
+        m, ev, truth, tb = build(preset, int(seed), cfg, sim_over, args.cache)
+        r = {"run": spec, "build_s": tb, **score(m, ev, truth, params)}
+        report.append(r)
+        f = {k: {c: round(v, 3) if v == v else None for c, v in r[k]["class_f1_seen"].items()}
+             for k in ("table_one", "objects")}
+        print(f"{spec}: events {r['events']}, grouping {r['group_s']:.1f} s, {r['objects']}")
+        for k in ("table_one", "objects"):
+            print(f"  {k:9s} macro-F1 {r[k]['macro_f1_seen']:.3f} {f[k]}")
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(report, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,167 @@
+"""Objects from cells that change together (imac.objects): synthetic event logs whose objects
+are not in doubt, the linking against a brute-force reference, and the class refinement."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from imac import CellClass, IMacMap, MapConfig
+from imac.objects import (
+    ObjectClass,
+    ObjectParams,
+    episodes,
+    group_objects,
+    record_events_by_scan,
+    refine_classes,
+)
+
+H, W = 60, 80
+RES = 0.05
+
+
+def _scene() -> tuple[np.ndarray, np.ndarray]:
+    """A door (a 1 m segment, 3 openings), a pallet (1.0 x 1.2 m, placed and removed), a person
+    (a 0.45 m disc walking 4 m along a row, a cell a scan) and one stray hit."""
+    cells: list[int] = []
+    scans: list[int] = []
+
+    def ev(r: int, c: int, s: int) -> None:
+        cells.append(r * W + c)
+        scans.append(s)
+
+    for t0 in (100, 400, 700):
+        for c in range(10, 30):
+            ev(50, c, t0)
+            ev(50, c, t0 + 30)
+    for s in (200, 900):
+        for r in range(10, 30):
+            for c in range(50, 74):
+                ev(r, c, s)
+    for k in range(80):
+        for r in range(36, 45):
+            for c in (k - 4, k + 4):
+                if 0 <= c < W:
+                    ev(r, c, 300 + k)
+    ev(5, 5, 50)
+    ev(5, 5, 51)
+    return np.asarray(cells), np.asarray(scans)
+
+
+def test_the_scene_has_its_four_objects() -> None:
+    cells, scans = _scene()
+    objs = group_objects(cells, scans, (H, W), RES)
+    by_class = {ObjectClass(o.object_class): o for o in objs.table}
+    assert sorted(by_class) == [ObjectClass.DOOR, ObjectClass.PALLET, ObjectClass.MOVING,
+                                ObjectClass.NOISE]
+    door = by_class[ObjectClass.DOOR]
+    assert door.cells == 20 and door.bbox == (50, 10, 50, 29) and door.changes == 6
+    assert (door.first_scan, door.last_scan) == (100, 730)
+    pallet = by_class[ObjectClass.PALLET]
+    assert pallet.cells == 480 and pallet.changes == 2 and pallet.bbox == (10, 50, 29, 73)
+    person = by_class[ObjectClass.MOVING]
+    assert person.bbox[0] == 36 and person.bbox[2] == 44
+    assert (person.first_scan, person.last_scan) == (300, 379)
+    assert by_class[ObjectClass.NOISE].cells == 1
+    # the layers agree with the table
+    for o in objs.table:
+        sel = objs.labels == o.id
+        assert int(sel.sum()) == o.cells
+        assert np.all(objs.classes[sel] == o.object_class)
+    assert np.all((objs.labels == 0) == (objs.classes == 0))
+
+
+def test_a_wall_face_under_pose_noise_is_flicker_not_a_door() -> None:
+    # a 2 m wall face (one row) whose cells flip a random third at a time, every few scans
+    rng = np.random.default_rng(3)
+    cells, scans = [], []
+    state = np.ones(40, bool)
+    for s in range(0, 3000, 3):
+        flip = rng.random(40) < 0.15
+        state ^= flip
+        for c in np.flatnonzero(flip):
+            cells.append(20 * W + 10 + int(c))
+            scans.append(s)
+    objs = group_objects(np.asarray(cells), np.asarray(scans), (H, W), RES)
+    kinds = {o.object_class for o in objs.table}
+    assert ObjectClass.DOOR not in kinds and ObjectClass.PALLET not in kinds
+    assert ObjectClass.FLICKER in kinds
+
+
+def test_refinement() -> None:
+    cells, scans = _scene()
+    objs = group_objects(cells, scans, (H, W), RES)
+    table = np.full((H, W), CellClass.STATIC_FREE, np.uint8)
+    table[50, 10:30] = CellClass.STATIC_OCCUPIED  # a door shut most of the time
+    table[0, 0] = CellClass.UNKNOWN
+    out = refine_classes(table, objs)
+    assert np.all(out[50, 10:30] == CellClass.SEMI_STATIC_OCCUPIED)
+    assert np.all(out[10:30, 50:74] == CellClass.SEMI_STATIC)
+    # crossed once by a person: dynamic although Table I says static free
+    assert np.all(out[36:45, 10:70][objs.crossed[36:45, 10:70]] == CellClass.DYNAMIC)
+    assert out[5, 5] == CellClass.STATIC_FREE  # a stray hit keeps Table I's class
+    assert out[0, 0] == CellClass.UNKNOWN
+    untouched = objs.labels == 0
+    assert np.array_equal(out[untouched], table[untouched])
+
+
+def _episodes_brute(cells: np.ndarray, scans: np.ndarray, width: int, gap: int) -> np.ndarray:
+    n = cells.size
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for a in range(n):
+        for b in range(a + 1, n):
+            ra, ca = divmod(int(cells[a]), width)
+            rb, cb = divmod(int(cells[b]), width)
+            if abs(ra - rb) <= 1 and abs(ca - cb) <= 1 and abs(int(scans[a] - scans[b])) <= gap:
+                parent[find(a)] = find(b)
+    return np.array([find(i) for i in range(n)])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 6), st.integers(0, 7), st.integers(0, 30)),
+                min_size=1, max_size=60, unique=True), st.integers(0, 3))
+def test_episodes_equal_brute_force(events: list[tuple[int, int, int]], gap: int) -> None:
+    r, c, s = (np.array(v) for v in zip(*events, strict=True))
+    cells = r * 8 + c
+    got = episodes(cells, s, (7, 8), gap)
+    ref = _episodes_brute(cells, s, 8, gap)
+    # the same partition (labels may differ)
+    assert np.array_equal(got[:, None] == got[None, :], ref[:, None] == ref[None, :])
+    # labels are 0..E-1 in order of first event (scan, then cell)
+    order = np.lexsort((cells, s))
+    first = [int(got[i]) for i in order]
+    seen: list[int] = []
+    for v in first:
+        if v not in seen:
+            seen.append(v)
+    assert seen == list(range(len(seen)))
+
+
+def test_recorded_events_are_the_state_changes() -> None:
+    # one beam through a cell that is hit, then passed, then hit (a door closing, opening)
+    cfg = MapConfig()
+    m = IMacMap(cfg)
+    n = 12
+    occ = np.array([1, 1, 0, 0, 1, 1, 1, 0, 1, 0, 0, 1], bool)
+    ranges = np.where(occ, 1.0, np.inf)
+    ev = record_events_by_scan(m, np.tile([0.025, 0.025, 0.0], (n, 1)),
+                               np.arange(n + 1, dtype=np.int64), np.zeros(n), ranges,
+                               np.zeros(n), np.full(n, 2.0))
+    i, j = m.origin_cell
+    row, col = m.row_col(1.025, 0.025)
+    at_cell = ev[(ev[:, 0] == col + i) & (ev[:, 1] == row + j)]
+    expected = np.flatnonzero(occ[1:] != occ[:-1]) + 1
+    assert at_cell[:, 2].tolist() == expected.tolist()
+
+
+def test_empty_log() -> None:
+    objs = group_objects(np.zeros(0, np.int64), np.zeros(0, np.int64), (4, 5), RES)
+    assert objs.table == [] and not objs.labels.any() and objs.labels.shape == (4, 5)
+    assert ObjectParams().max_gap >= 1
