@@ -89,8 +89,8 @@ GRID: dict[str, list[float]] = {
     # exit_low <= 1/3 (a person standing 3 scans leaves quickly) and the grid jumped 0.2 -> 0.35
     # 0.015 and 0.02 added in session 5: a door opened often has lambda_exit 0.0102 ("low") and
     # a wall face with pose noise under exits-only effective events 0.044 ("high")
-    "exit_low": [0.01, 0.015, 0.02, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.35, 0.45, 0.6,
-                 0.8, 0.9, 1.0],
+    "exit_low": [0.01, 0.015, 0.02, 0.03, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3,
+                 0.35, 0.45, 0.6, 0.8, 0.9, 1.0],
     "exit_static_occupied": [1e-3, 2e-3, 3e-3, 1e-2, 3e-2, 0.05, 0.07, 0.08, 0.1, 0.12, 0.15, 0.2,
                              0.25, 0.3, 0.35, 0.45, 0.6, 0.8, 0.9, 1.0],
     "min_events": [1.0, 2.0, 3.0, 5.0],

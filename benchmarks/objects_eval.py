@@ -106,7 +106,8 @@ def main() -> None:
         m, ev, truth, tb = build(preset, int(seed), cfg, sim_over, args.cache)
         r = {"run": spec, "build_s": tb, **score(m, ev, truth, params)}
         report.append(r)
-        f = {k: {c: round(v, 3) if v == v else None for c, v in r[k]["class_f1_seen"].items()}
+        f = {k: {c: round(v, 3) if np.isfinite(v) else None
+                 for c, v in r[k]["class_f1_seen"].items()}
              for k in ("table_one", "objects")}
         print(f"{spec}: events {r['events']}, grouping {r['group_s']:.1f} s, {r['objects']}")
         for k in ("table_one", "objects"):
