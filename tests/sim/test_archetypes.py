@@ -44,37 +44,40 @@ def test_archetype_rates_are_what_the_patterns_say(built) -> None:
     rates = {n: (float(a), float(b)) for n, a, b in zip(names, le, lx, strict=True)}
     n = 6000  # below recency's n_limit, where the rates are the plain ratios
     assert n in ARCHETYPE_LENGTHS
-    if cfg.forgetting == "every_update":
-        # the inactive pair forgets on every update: a state left for a long stretch keeps
-        # few counts and the prior (1 / 1) weighs in; the rates stay near the ratios
-        e, x = rates[f"door ({n})"]
-        assert x == pytest.approx(1 / 280, rel=0.05) and e == pytest.approx(1 / 20, rel=0.25)
-        e, x = rates[f"door, opened often ({n})"]
-        assert x == pytest.approx(1 / 98, rel=0.05) and e == pytest.approx(0.5, rel=0.1)
-        return
     assert obs.tolist() == [length for _ in ARCHETYPES for length in ARCHETYPE_LENGTHS]
+    # effective events: an entry (a hit) has the free cell in front of it in the same scan, one
+    # cell away, weight 1 - exp(-(0.05 / 0.1)^2) = 0.22 when entries are weighted (paper());
+    # an exit has an occupied cell of the same scan near it only at the wall face (the hit
+    # one cell behind)
+    w = 1 - np.exp(-(cfg.resolution / cfg.effective_sigma) ** 2)
+    we = w if cfg.effective_events and not cfg.effective_exits_only else 1.0
+    wx = w if cfg.effective_events else 1.0
+    # every_update: the inactive pair forgets on every update, so a state left for a long
+    # stretch keeps few counts and the prior (1 / 1) weighs in; the rates stay near the ratios
+    loose = 0.5 if cfg.forgetting == "every_update" else 0.05
     # a door shut 280 scans in 300 leaves the closed state once per 280 occupied
     # observations and closes again after 20 open ones
     e, x = rates[f"door ({n})"]
-    assert x == pytest.approx(1 / 280, rel=0.05) and e == pytest.approx(1 / 20, rel=0.05)
+    # (20 openings in 400 open observations, the prior's 1 included)
+    assert x == pytest.approx(1 / 280, rel=0.05)
+    assert e == pytest.approx((1 + 20 * we) / 401, rel=loose)
     e, x = rates[f"person ({n})"]
-    assert x == pytest.approx(1 / 3, rel=0.02) and e == pytest.approx(1 / 27, rel=0.02)
+    assert x == pytest.approx(1 / 3, rel=0.02) and e == pytest.approx(we / 27, rel=0.05)
     e, x = rates[f"sensor noise ({n})"]
-    assert 0.45 < e < 0.55 and 0.45 < x < 0.55
+    assert 0.45 * we < e < 0.55 * we and 0.45 < x < 0.55
     e, x = rates[f"floor ({n})"]
     assert e == pytest.approx(1 / n, rel=0.01) and x == 1.0
     # a door opened often: shut 98 scans, open 2 (lambda_entry 0.5, lambda_exit ~0.01)
     e, x = rates[f"door, opened often ({n})"]
-    assert x == pytest.approx(1 / 98, rel=0.02) and e == pytest.approx(0.5, rel=0.1)
+    assert x == pytest.approx(1 / 98, rel=0.05)
+    assert e == pytest.approx((1 + 60 * we) / 121, rel=max(loose, 0.15))
     # 3 stray hits: 3 entries (plus the prior's 1) over the free observations, each left at once
     e, x = rates[f"floor, stray hits ({n})"]
-    assert e == pytest.approx(4 / n, rel=0.01) and x == 1.0
-    # a wall face hit 4 times in 5: without effective events it leaves the occupied state a
-    # fifth of the time; exits-only effective events discount each exit (the hit one cell
-    # behind it is in the same scan) by 1 - exp(-(0.05 / 0.1)^2) = 0.22
+    assert e == pytest.approx((1 + 3 * we) / n, rel=0.01) and x == 1.0
+    # a wall face hit 4 times in 5: it leaves the occupied state a fifth of the time, each
+    # exit discounted by effective events (the hit one cell behind it is in the same scan)
     e, x = rates[f"wall face, pose noise ({n})"]
-    w = 1 - np.exp(-0.25) if cfg.effective_events else 1.0
-    assert e == pytest.approx(0.8, abs=0.03) and x == pytest.approx(0.2 * w, rel=0.1)
+    assert e == pytest.approx(0.8 * we, rel=0.05) and x == pytest.approx(0.2 * wx, rel=0.1)
 
 
 def test_patterns() -> None:

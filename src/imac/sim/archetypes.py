@@ -47,14 +47,14 @@ either long-stay class is accepted; a door opened once in 3,000 scans may read a
 stray hit) the object grouping (:mod:`imac.objects`) decides from the neighbours.
 
 :func:`archetype_counters` builds each pattern through the real map and returns the counters
-:func:`imac.classes.classify` reads. The scene is one beam, so the cell has no occupied
-neighbour: effective events weigh every change 1 and the archetypes are the same counts for
-every preset (only the thresholds differ). Next to a wall they are not: with exits-only
-effective events (the robust preset) an exit beside a cell hit in the same scan is discounted
-(``w = 1 - exp(-d^2 / sigma^2)``, 0.22 at one 5 cm cell and sigma 0.1 m), which is what keeps
-flickering wall faces static; a coin-flip cell or a pausing person *beside a wall* then shows
-lambda_exit 0.11 / 0.075 and comes out static occupied / semi-static. That is the robust
-preset's deliberate trade (docs/EVALUATION.md), and not among these archetypes.
+:func:`imac.classes.classify` reads. The scene is one beam; the archetype's cell has no
+occupied neighbour in the same scan except at the wall face (the hit one cell behind it), so
+with effective events an exit weighs 1 there and 0.22 at the face
+(``w = 1 - exp(-d^2 / sigma^2)``, one 5 cm cell, sigma 0.1 m), and an entry, whose free
+neighbour in front is in the same scan, weighs 0.22 when entries are weighted (``paper()``)
+and 1 otherwise. Next to a wall the counts differ more: with exits-only effective events (the
+robust preset) a coin-flip cell or a pausing person *beside a wall* shows lambda_exit 0.11 /
+0.075; such cells are for :mod:`imac.objects`, not among these archetypes.
 """
 
 from __future__ import annotations
