@@ -39,7 +39,8 @@ def input_identity(paths: Sequence[str | os.PathLike[str]]) -> list[dict[str, An
 def save_checkpoint(path: str | os.PathLike[str], m: IMacMap,
                     inputs: list[dict[str, Any]]) -> None:
     """Write a checkpoint atomically (uncompressed: it is written often and read once)."""
-    save_map(path, m.state, m.config, m.n_scans, compress=False, extra={
+    save_map(path, m.state, m.config, m.n_scans, compress=False,
+             events=m.events() if m.has_events else None, extra={
         "checkpoint_scans": np.int64(m.n_scans),
         "checkpoint_inputs": np.array(json.dumps(inputs)),
     })

@@ -93,6 +93,9 @@ class MapConfig:
         count_dtype: dtype of the four counters (float32: 16 bytes per cell, exact counts
             up to 2**24 observations per state; float64 for longer logs without recency).
         max_cells: refuse to grow the map beyond this many cells (memory guard).
+        record_events: record every change of a cell (cell, scan; 12 bytes each, saved with
+            the map) so that :mod:`imac.objects` can group the cells that change together into
+            objects and refine ``classes``; off, ``classes`` is Table I's alone.
     """
 
     resolution: float = 0.05
@@ -130,6 +133,8 @@ class MapConfig:
     log_odds_max: float = 3.5
     count_dtype: CountDtype = "float32"
     max_cells: int = 300_000_000
+    # the event record that imac.objects groups into objects (12 bytes per change of a cell)
+    record_events: bool = True
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -309,6 +314,7 @@ _FIELD_TYPES: dict[str, type] = {
     "log_odds_hit": float,
     "log_odds_miss": float,
     "log_odds_min": float, "log_odds_max": float, "count_dtype": str, "max_cells": int,
+    "record_events": bool,
 }
 
 

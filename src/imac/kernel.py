@@ -595,6 +595,7 @@ def integrate_prepared(
     effective, sigma, radius,
     lo_hit, lo_miss, lo_min, lo_max,
     effective_exits_only=False,
+    ev_cell=None, ev_scan=None, ev_state=None,
 ):
     """Integrate prepared scans into the flat cell-state arrays, in order.
 
@@ -619,10 +620,20 @@ def integrate_prepared(
         lo_hit, lo_miss, lo_min, lo_max: baseline log-odds increments and clamps (int, fixed
             point like ``log_odds``).
 
+        ev_cell, ev_scan, ev_state: the event record (optional; ``None`` compiles it out).
+            Every change of a cell between known states (free <-> occupied) appends the flat
+            cell to ``ev_cell`` (int64) and the scan's index in the call to ``ev_scan``
+            (int32) at ``ev_state[0]`` (int64 ``[2]``: events written, scans integrated). A
+            scan starts only if ``touched.size`` more events fit (a scan changes at most the
+            cells it lists); otherwise the call stops before it, as if the batch ended there
+            (``ev_state[1]`` says where; the caller empties the record and continues).
+
     Returns:
         The number of cell observations applied.
     """
     total = np.int64(0)
+    if ev_state is not None:
+        ev_state[1] = poses.shape[0]
     # deferring pays when cells are seen in many scans of the call (not for one scan at a time)
     defer = poses.shape[0] >= DEFER_MIN_SCANS
     cmin = np.int64(2**62)
@@ -663,6 +674,10 @@ def integrate_prepared(
     row_lo = np.int64(2**62)
     row_hi = np.int64(-1)
     for k in range(poses.shape[0]):
+        if ev_state is not None:
+            if ev_state[0] + touched.size > ev_cell.size:
+                ev_state[1] = k
+                break
         sxm = poses[k, 0]
         sym = poses[k, 1]
         n = np.int64(0)
@@ -813,6 +828,11 @@ def integrate_prepared(
                         alpha_entry[c] = 1.0 + (alpha_entry[c] - 1.0) * eta
                         beta_entry[c] = 1.0 + (beta_entry[c] - 1.0) * eta
             if s != o:
+                if ev_state is not None and s >= 0:
+                    ne = ev_state[0]
+                    ev_cell[ne] = c
+                    ev_scan[ne] = k
+                    ev_state[0] = ne + 1
                 last_state[c] = o
         if nr > 0:
             _replay_free(rc, rp, nr, order, ga, gb, gx, gy, alpha_entry, beta_entry, alpha_exit,

@@ -8,6 +8,7 @@ demand, through :meth:`IMacMap.layer`.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from collections.abc import Iterable
@@ -20,9 +21,10 @@ import numpy.typing as npt
 from . import kernel, queries
 from .classes import CLASS_NAMES, ClassThresholds, classify
 from .config import MapConfig
-from .errors import MapSizeError, UnknownLayerError
+from .errors import MapFileError, MapSizeError, UnknownLayerError
 from .geometry import GridWindow, grown_window, window_for_cells
-from .mapfile import load_map, save_map
+from .mapfile import load_map, read_arrays, save_map
+from .objects import ObjectInfo, ObjectParams, Objects, group_objects, refine_classes
 from .scan import Scan
 from .state import LOG_ODDS_SCALE, CellState
 
@@ -48,8 +50,14 @@ LAYER_NAMES = (
     "revealed_free",
     "revealed_occupied",
     "dynamics_cost",
+    "table_one",
+    "objects",
+    "object_class",
 )
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
+
+#: events the kernel's record holds at least (it grows to twice the per-scan cell bound)
+_EVENT_CHUNK = 1 << 16
 
 _ACTIVITY = re.compile(r"^activity_(\d+)$")
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
@@ -112,6 +120,13 @@ class IMacMap:
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
         self.n_scans = 0
+        # the event record (config.record_events): chunks of (lattice i, lattice j, scan)
+        # int32 rows, one per change of a cell between known states; kernel scratch beside it
+        self._events: list[np.ndarray] = []
+        self._ev_cell = np.zeros(0, np.int64)
+        self._ev_scan = np.zeros(0, np.int32)
+        self._objects: Objects | None = None
+        self._has_record = True
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -218,19 +233,37 @@ class IMacMap:
         if self._live.size < need_live:
             self._live = np.empty(max(need_live, 2 * self._live.size), np.int64)
         st = self._state
-        kernel.integrate_prepared(
-            st.alpha_entry.reshape(-1), st.beta_entry.reshape(-1),
-            st.alpha_exit.reshape(-1), st.beta_exit.reshape(-1),
-            st.last_state.reshape(-1), st.observations.reshape(-1), st.log_odds.reshape(-1),
-            self._mark, self._touched, self._live,
-            w.i0, w.j0, w.width, w.height, cfg.resolution,
-            poses, offsets, ex, ey, kind,
-            cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
-            cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
-            *_log_odds_params(cfg),
-            cfg.effective_exits_only,
-        )
+        flat = (st.alpha_entry.reshape(-1), st.beta_entry.reshape(-1),
+                st.alpha_exit.reshape(-1), st.beta_exit.reshape(-1),
+                st.last_state.reshape(-1), st.observations.reshape(-1), st.log_odds.reshape(-1),
+                self._mark, self._touched, self._live,
+                w.i0, w.j0, w.width, w.height, cfg.resolution)
+        model = (cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
+                 cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
+                 *_log_odds_params(cfg), cfg.effective_exits_only)
+        if not cfg.record_events:
+            kernel.integrate_prepared(*flat, poses, offsets, ex, ey, kind, *model)
+            self.n_scans += k
+            return
+        done = 0
+        while done < k:
+            need = max(_EVENT_CHUNK, 2 * self._touched.size)
+            if self._ev_cell.size < need:
+                self._ev_cell = np.empty(need, np.int64)
+                self._ev_scan = np.empty(need, np.int32)
+            ev_state = np.zeros(2, np.int64)
+            kernel.integrate_prepared(*flat, poses[done:], offsets[done:], ex, ey, kind, *model,
+                                      self._ev_cell, self._ev_scan, ev_state)
+            ne = int(ev_state[0])
+            if ne:
+                c = self._ev_cell[:ne]
+                self._events.append(np.column_stack([
+                    (c % w.width + w.i0).astype(np.int32),
+                    (c // w.width + w.j0).astype(np.int32),
+                    self._ev_scan[:ne].astype(np.int32) + np.int32(self.n_scans + done)]))
+            done += int(ev_state[1])
         self.n_scans += k
+        self._objects = None
 
     def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                      ranges: np.ndarray, range_min: np.ndarray, range_max: np.ndarray) -> None:
@@ -318,6 +351,7 @@ class IMacMap:
                                self.resolution)
         out._state = self._state.moved_to(win)
         out._mark = np.zeros(win.n_cells, np.uint8)
+        out._events = [self.events()]  # events lie in observed cells, inside the box
         return out
 
     # ------------------------------------------------------------------- queries
@@ -357,9 +391,18 @@ class IMacMap:
         if name == "baseline_map":
             p = queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE)
             return _trinary(p, seen, 0.65, 0.196)
-        if name == "classes":
+        if name == "table_one":
             return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
                             st.observations, ClassThresholds.from_config(cfg))
+        if name == "classes":
+            table = self.layer("table_one")
+            if not self.has_events:
+                return table
+            return refine_classes(table, self._grouped(), ObjectParams().min_changes)
+        if name == "objects":
+            return self._grouped().labels.copy()
+        if name == "object_class":
+            return self._grouped().classes.copy()
         le, lx = self.rates()
         if name == "lambda_entry":
             return masked(le)
@@ -385,6 +428,47 @@ class IMacMap:
             steps = 2.0**n if cfg.activity_power_of_two else float(n)
             return masked(queries.activity(le, lx, steps))
         raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
+
+    # ------------------------------------------------------------------- objects
+    @property
+    def has_events(self) -> bool:
+        """Whether the map recorded the changes of its cells (``config.record_events``; a map
+        loaded from a version-1 file has no record)."""
+        return self.config.record_events and self._has_record
+
+    def events(self) -> npt.NDArray[np.int32]:
+        """The event record: ``(E, 3)`` int32 rows ``(lattice column i, lattice row j, scan
+        index)``, one per change of a cell between free and occupied, in scan order (a
+        first observation is no change). Empty without a record."""
+        if len(self._events) != 1:
+            self._events = [np.concatenate(self._events) if self._events
+                            else np.zeros((0, 3), np.int32)]
+        return self._events[0]
+
+    def _grouped(self) -> Objects:
+        """The objects of the whole log (:func:`imac.objects.group_objects`), computed when a
+        layer or :meth:`objects` first asks after an integration, then cached."""
+        if self._objects is None or self._objects.labels.shape != self.shape:
+            ev = self.events()
+            h, w = self.shape
+            i0, j0 = self.origin_cell
+            cells = (ev[:, 1].astype(np.int64) - j0) * w + (ev[:, 0].astype(np.int64) - i0)
+            self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution)
+        return self._objects
+
+    def objects(self) -> list[ObjectInfo]:
+        """The objects (:class:`imac.objects.ObjectInfo`: id as in the ``objects`` layer,
+        class, cells, bounding box in cells of the window and ``bbox_m`` in metres, changes,
+        first / last change scan), grouped from the cells that changed together. Empty for
+        a map without an event record."""
+        if not self.has_events:
+            return []
+        x0, y0 = self.origin
+        r = self.resolution
+        return [dataclasses.replace(o, bbox_m=(x0 + o.bbox[1] * r, y0 + o.bbox[0] * r,
+                                               x0 + (o.bbox[3] + 1) * r,
+                                               y0 + (o.bbox[2] + 1) * r))
+                for o in self._grouped().table]
 
     def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
         """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
@@ -436,7 +520,8 @@ class IMacMap:
     # ---------------------------------------------------------------------- files
     def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> None:
         """Write the map to a ``.npz`` file atomically (see :mod:`imac.mapfile`)."""
-        save_map(path, self._state, self.config, self.n_scans, compress=compress)
+        save_map(path, self._state, self.config, self.n_scans, compress=compress,
+                 events=self.events() if self.has_events else None)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
@@ -448,12 +533,32 @@ class IMacMap:
         m._state = state
         m._mark = np.zeros(state.window.n_cells, np.uint8)
         m.n_scans = n_scans
+        ev = read_arrays(path, ("events",)).get("events")
+        if ev is None:
+            m._has_record = False  # a version-1 file, or a map built without the record
+        else:
+            _check_events(path, ev, state.window, n_scans)
+            m._events = [np.ascontiguousarray(ev)]
         return m
 
     def __repr__(self) -> str:
         h, w = self.shape
         return (f"IMacMap({w}x{h} cells at {self.resolution} m, origin {self.origin}, "
                 f"{self.n_scans} scans)")
+
+
+def _check_events(path: str | os.PathLike[str], ev: np.ndarray, window: GridWindow,
+                  n_scans: int) -> None:
+    if ev.dtype != np.int32 or ev.ndim != 2 or ev.shape[1] != 3:
+        raise MapFileError(f"{path}: events must be int32 of shape (E, 3), got {ev.dtype} "
+                           f"{ev.shape}")
+    if ev.shape[0]:
+        i, j, s = ev[:, 0], ev[:, 1], ev[:, 2]
+        if (i.min() < window.i0 or i.max() >= window.i0 + window.width or j.min() < window.j0
+                or j.max() >= window.j0 + window.height):
+            raise MapFileError(f"{path}: events lie outside the map's window")
+        if s.min() < 0 or s.max() >= max(n_scans, 1):
+            raise MapFileError(f"{path}: events name scans outside 0..{n_scans - 1}")
 
 
 def _log_odds_params(cfg: MapConfig) -> tuple[int, int, int, int]:

@@ -15,7 +15,11 @@ resolution          float64 scalar                cell size in metres
 n_scans             int64 scalar                  scans integrated
 format_version      int64 scalar                  this module's :data:`FORMAT_VERSION`
 config              str scalar                    the :class:`MapConfig` as JSON
+events              int32 ``[E, 3]``              optional (version 2): the event record,
+                                                  ``(lattice i, lattice j, scan)`` per change
 ==================  ===========================  ==========================================
+
+Version 2 added ``events``; version-1 files load as maps without an event record.
 """
 
 from __future__ import annotations
@@ -40,10 +44,12 @@ from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "atomic_write", "fsync_dir", "load_map", "read_arrays",
+__all__ = ["FORMAT_VERSION", "READ_VERSIONS", "atomic_write", "fsync_dir", "load_map", "read_arrays",
            "remove_stale_temps", "save_map", "temp_prefix", "write_npz"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: versions this module reads (1: before the event record)
+READ_VERSIONS = (1, 2)
 
 _DTYPES: dict[str, tuple[str, ...]] = {
     "alpha_entry": ("float32", "float64"),
@@ -158,11 +164,13 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
-             *, compress: bool = True, extra: dict[str, Any] | None = None) -> None:
+             *, compress: bool = True, extra: dict[str, Any] | None = None,
+             events: np.ndarray | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
-    carry a fixed timestamp). ``extra`` adds arrays under other keys (checkpoints use it);
+    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional);
+    ``extra`` adds arrays under other keys (checkpoints use it);
     :func:`load_map` ignores keys it does not know.
     """
     w = state.window
@@ -175,6 +183,8 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         format_version=np.int64(FORMAT_VERSION),
         config=np.array(config.to_json()),
     )
+    if events is not None:
+        payload["events"] = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
     for key, value in (extra or {}).items():
         if key in payload:
             raise ValueError(f"extra key {key!r} clashes with a map key")
@@ -213,7 +223,7 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     if "format_version" not in data:
         raise MapFileError(f"{p}: not an imac map file (no format_version)")
     version = _scalar(p, data, "format_version", np.integer)
-    if version != FORMAT_VERSION:
+    if version not in READ_VERSIONS:
         newer = " (written by a newer imac)" if version > FORMAT_VERSION else ""
         raise MapFileError(
             f"{p}: map format version {version}{newer} is not supported "

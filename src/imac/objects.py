@@ -97,7 +97,8 @@ class ObjectInfo:
     """One object: ``id`` (>= 1), ``object_class`` (an :class:`ObjectClass` code), ``cells``
     (number of cells), ``bbox`` (``row_min, col_min, row_max, col_max`` in the window,
     inclusive), ``changes`` (episodes: times the object changed), ``first_scan`` /
-    ``last_scan`` (scan indices of its first and last event)."""
+    ``last_scan`` (scan indices of its first and last event); ``bbox_m`` (``x_min, y_min,
+    x_max, y_max`` in metres, the cells' outer edges) where the map filled it in."""
 
     id: int
     object_class: int
@@ -106,6 +107,7 @@ class ObjectInfo:
     changes: int
     first_scan: int
     last_scan: int
+    bbox_m: tuple[float, float, float, float] | None = None
 
     @property
     def class_name(self) -> str:
