@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -19,47 +18,25 @@ import numpy as np
 import numpy.typing as npt
 
 from . import kernel, queries
-from .classes import CLASS_NAMES, ClassThresholds, classify
+from .classes import CLASS_NAMES
 from .config import MapConfig
-from .errors import MapFileError, MapSizeError, UnknownLayerError
+from .errors import MapFileError, MapSizeError
 from .geometry import GridWindow, grown_window, window_for_cells
+from .layers import layer_names
+from .layers import resolve as resolve_layer
 from .mapfile import load_map, read_arrays, save_map
-from .objects import ObjectInfo, ObjectParams, Objects, group_objects, refine_classes
+from .objects import ObjectInfo, Objects, group_objects
 from .scan import Scan
-from .state import LOG_ODDS_SCALE, CellState
+from .state import CellState
 
 __all__ = ["LAYER_NAMES", "CellChain", "IMacMap"]
 
-LAYER_NAMES = (
-    "lambda_entry",
-    "lambda_exit",
-    "stationary_occupied",
-    "static_occupancy",
-    "static_map",
-    "occupancy",
-    "classes",
-    "activity_<N>",
-    "observations",
-    "log_odds_occupancy",
-    "baseline_map",
-    "last_state",
-    "alpha_entry",
-    "beta_entry",
-    "alpha_exit",
-    "beta_exit",
-    "revealed_free",
-    "revealed_occupied",
-    "dynamics_cost",
-    "table_one",
-    "objects",
-    "object_class",
-)
-"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``)."""
+LAYER_NAMES = layer_names()
+"""Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
+each one is: :data:`imac.layers.LAYERS`."""
 
 #: events the kernel's record holds at least (it grows to twice the per-scan cell bound)
 _EVENT_CHUNK = 1 << 16
-
-_ACTIVITY = re.compile(r"^activity_(\d+)$")
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
@@ -114,9 +91,8 @@ class IMacMap:
 
     def __init__(self, config: MapConfig | None = None) -> None:
         self.config = config if config is not None else MapConfig()
-        self._state = CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
-                                      self.config.count_dtype)
-        self._mark = np.zeros(0, np.uint8)
+        self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
+                                        self.config.count_dtype))
         self._touched = np.zeros(0, np.int64)
         self._live = np.zeros(0, np.int64)  # kept beams of one scan (kernel scratch)
         self.n_scans = 0
@@ -127,6 +103,18 @@ class IMacMap:
         self._ev_scan = np.zeros(0, np.int32)
         self._objects: Objects | None = None
         self._has_record = True
+        self._params_of: tuple[MapConfig, kernel.Params] | None = None
+
+    def _params(self) -> kernel.Params:
+        """The kernel's parameters, built once per config (``config`` may be replaced)."""
+        if self._params_of is None or self._params_of[0] is not self.config:
+            self._params_of = (self.config, kernel.Params.from_config(self.config))
+        return self._params_of[1]
+
+    def _set_state(self, state: CellState) -> None:
+        """Hold ``state``, with the integrator's scratch byte per cell (all zero)."""
+        self._state = state
+        self._mark = np.zeros(state.window.n_cells, np.uint8)
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -232,17 +220,12 @@ class IMacMap:
         need_live = int(np.diff(offsets).max())
         if self._live.size < need_live:
             self._live = np.empty(max(need_live, 2 * self._live.size), np.int64)
-        st = self._state
-        flat = (st.alpha_entry.reshape(-1), st.beta_entry.reshape(-1),
-                st.alpha_exit.reshape(-1), st.beta_exit.reshape(-1),
-                st.last_state.reshape(-1), st.observations.reshape(-1), st.log_odds.reshape(-1),
-                self._mark, self._touched, self._live,
-                w.i0, w.j0, w.width, w.height, cfg.resolution)
-        model = (cfg.recency, cfg.n_limit, cfg.eta, cfg.forgetting == "every_update",
-                 cfg.effective_events, cfg.effective_sigma, cfg.effective_radius,
-                 *_log_odds_params(cfg), cfg.effective_exits_only)
+        view = self._state.kernel_view()
+        scratch = kernel.Scratch(self._mark, self._touched, self._live)
+        win = kernel.Window(w.i0, w.j0, w.width, w.height, cfg.resolution)
         if not cfg.record_events:
-            kernel.integrate_prepared(*flat, poses, offsets, ex, ey, kind, *model)
+            kernel.integrate_prepared(view, scratch, win, kernel.Beams(poses, offsets, ex, ey,
+                                                                       kind), self._params())
             self.n_scans += k
             return
         done = 0
@@ -251,17 +234,18 @@ class IMacMap:
             if self._ev_cell.size < need:
                 self._ev_cell = np.empty(need, np.int64)
                 self._ev_scan = np.empty(need, np.int32)
-            ev_state = np.zeros(2, np.int64)
-            kernel.integrate_prepared(*flat, poses[done:], offsets[done:], ex, ey, kind, *model,
-                                      self._ev_cell, self._ev_scan, ev_state)
-            ne = int(ev_state[0])
+            rec = kernel.EventRecord(self._ev_cell, self._ev_scan, np.zeros(2, np.int64))
+            kernel.integrate_prepared(view, scratch, win,
+                                      kernel.Beams(poses[done:], offsets[done:], ex, ey, kind),
+                                      self._params(), rec)
+            ne = int(rec.state[0])
             if ne:
                 c = self._ev_cell[:ne]
                 self._events.append(np.column_stack([
                     (c % w.width + w.i0).astype(np.int32),
                     (c // w.width + w.j0).astype(np.int32),
                     self._ev_scan[:ne].astype(np.int32) + np.int32(self.n_scans + done)]))
-            done += int(ev_state[1])
+            done += int(rec.state[1])
         self.n_scans += k
         self._objects = None
 
@@ -303,8 +287,7 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
-        self._state = self._state.moved_to(new)
-        self._mark = np.zeros(new.n_cells, np.uint8)
+        self._set_state(self._state.moved_to(new))
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                       ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray) -> None:
@@ -349,8 +332,7 @@ class IMacMap:
         imin, imax, jmin, jmax = box
         win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
                                self.resolution)
-        out._state = self._state.moved_to(win)
-        out._mark = np.zeros(win.n_cells, np.uint8)
+        out._set_state(self._state.moved_to(win))
         out._events = [self.events()]  # events lie in observed cells, inside the box
         return out
 
@@ -363,71 +345,14 @@ class IMacMap:
     def layer(self, name: str) -> np.ndarray:
         """A grid-shaped layer by name (see :data:`LAYER_NAMES`); unknown float cells are NaN.
 
-        Rates and probabilities are per scan and dimensionless; ``static_map`` and
-        ``baseline_map`` are int8 0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes
-        of :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
+        Each layer's dtype, unit and meaning are in :data:`imac.layers.LAYERS`: rates are per
+        scan, probabilities dimensionless; ``static_map`` and ``baseline_map`` are int8
+        0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes of
+        :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
         0..100 (how dynamic a cell is, -1 unknown).
         """
-        st = self._state
-        cfg = self.config
-        seen = st.observations > 0
-        gated = st.observations >= max(cfg.min_observations, 1)
-
-        def masked(a: np.ndarray, where: np.ndarray = seen) -> np.ndarray:
-            return np.where(where, a, np.nan)
-
-        if name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit"):
-            return getattr(st, name).astype(np.float64)
-        if name == "observations":
-            return st.observations.copy()
-        if name == "last_state":
-            return st.last_state.copy()
-        if name == "revealed_free":
-            return (st.beta_entry - 1.0) >= cfg.min_observations
-        if name == "revealed_occupied":
-            return (st.beta_exit - 1.0) >= cfg.min_observations
-        if name == "log_odds_occupancy":
-            return masked(queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE))
-        if name == "baseline_map":
-            p = queries.log_odds_to_probability(st.log_odds / LOG_ODDS_SCALE)
-            return _trinary(p, seen, 0.65, 0.196)
-        if name == "table_one":
-            return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
-                            st.observations, ClassThresholds.from_config(cfg))
-        if name == "classes":
-            table = self.layer("table_one")
-            if not self.has_events:
-                return table
-            return refine_classes(table, self._grouped(), ObjectParams().min_changes)
-        if name == "objects":
-            return self._grouped().labels.copy()
-        if name == "object_class":
-            return self._grouped().classes.copy()
-        le, lx = self.rates()
-        if name == "lambda_entry":
-            return masked(le)
-        if name == "lambda_exit":
-            return masked(lx)
-        if name == "stationary_occupied":
-            return masked(queries.stationary_distribution(le, lx)[..., 1])
-        if name == "static_occupancy":
-            return masked(queries.static_occupancy(le, lx))
-        if name == "static_map":
-            p = queries.static_occupancy(le, lx)
-            out = np.where(p >= cfg.static_threshold, 100, 0).astype(np.int8)
-            out[~seen] = -1
-            return out
-        if name == "occupancy":
-            cur = queries.current_occupancy(st.last_state, le, lx, cfg.last_state_prior)
-            return masked(cur, gated)
-        if name == "dynamics_cost":
-            return self._dynamics_cost(le, lx, gated)
-        match = _ACTIVITY.match(name)
-        if match:
-            n = int(match.group(1))
-            steps = 2.0**n if cfg.activity_power_of_two else float(n)
-            return masked(queries.activity(le, lx, steps))
-        raise UnknownLayerError(f"unknown layer {name!r}; known: {', '.join(LAYER_NAMES)}")
+        spec, n = resolve_layer(name)
+        return spec.compute(self, n)
 
     # ------------------------------------------------------------------- objects
     @property
@@ -445,7 +370,7 @@ class IMacMap:
                             else np.zeros((0, 3), np.int32)]
         return self._events[0]
 
-    def _grouped(self) -> Objects:
+    def grouped_objects(self) -> Objects:
         """The objects of the whole log (:func:`imac.objects.group_objects`), computed when a
         layer or :meth:`objects` first asks after an integration, then cached."""
         if self._objects is None or self._objects.labels.shape != self.shape:
@@ -468,24 +393,7 @@ class IMacMap:
         return [dataclasses.replace(o, bbox_m=(x0 + o.bbox[1] * r, y0 + o.bbox[0] * r,
                                                x0 + (o.bbox[3] + 1) * r,
                                                y0 + (o.bbox[2] + 1) * r))
-                for o in self._grouped().table]
-
-    def _dynamics_cost(self, le: np.ndarray, lx: np.ndarray, gated: np.ndarray) -> np.ndarray:
-        """0..100: how often the cell changes state, for nav2 keepout / speed filter masks.
-
-        The expected state changes per scan at stationarity, ``2 le lx / (le + lx)``, on a log
-        scale from 1e-4 (0) to 1e-1 (100); static cells (either state unrevealed, i.e. a prior
-        rate) score 0. -1 where the evidence gate is not met.
-        """
-        st = self._state
-        revealed = ((st.beta_entry - 1.0) >= self.config.min_observations) & (
-            (st.beta_exit - 1.0) >= 1.0)
-        changes = 2.0 * le * lx / (le + lx)
-        score = np.clip((np.log10(changes) + 4.0) / 3.0, 0.0, 1.0) * 100.0
-        score = np.where(revealed, score, 0.0)
-        out = np.rint(score).astype(np.int8)
-        out[~gated] = -1
-        return out
+                for o in self.grouped_objects().table]
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able summary: size, extent (m), counts, class histogram, config."""
@@ -530,8 +438,7 @@ class IMacMap:
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
-        m._state = state
-        m._mark = np.zeros(state.window.n_cells, np.uint8)
+        m._set_state(state)
         m.n_scans = n_scans
         ev = read_arrays(path, ("events",)).get("events")
         if ev is None:
@@ -559,16 +466,3 @@ def _check_events(path: str | os.PathLike[str], ev: np.ndarray, window: GridWind
             raise MapFileError(f"{path}: events lie outside the map's window")
         if s.min() < 0 or s.max() >= max(n_scans, 1):
             raise MapFileError(f"{path}: events name scans outside 0..{n_scans - 1}")
-
-
-def _log_odds_params(cfg: MapConfig) -> tuple[int, int, int, int]:
-    s = LOG_ODDS_SCALE
-    return (round(cfg.log_odds_hit * s), round(cfg.log_odds_miss * s),
-            round(cfg.log_odds_min * s), round(cfg.log_odds_max * s))
-
-
-def _trinary(p: np.ndarray, seen: np.ndarray, occ: float, free: float) -> np.ndarray:
-    out = np.full(p.shape, -1, np.int8)
-    out[seen & (p >= occ)] = 100
-    out[seen & (p <= free)] = 0
-    return out

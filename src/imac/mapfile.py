@@ -44,21 +44,17 @@ from .errors import ConfigError, MapFileError
 from .geometry import GridWindow
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
 
-__all__ = ["FORMAT_VERSION", "READ_VERSIONS", "atomic_write", "fsync_dir", "load_map", "read_arrays",
-           "remove_stale_temps", "save_map", "temp_prefix", "write_npz"]
+__all__ = ["FORMAT_VERSION", "READ_VERSIONS", "atomic_write", "fsync_dir", "load_map",
+           "read_arrays", "remove_stale_temps", "save_map", "temp_prefix", "write_npz"]
 
 FORMAT_VERSION = 2
 #: versions this module reads (1: before the event record)
 READ_VERSIONS = (1, 2)
 
+#: the dtypes each per-cell array may have (from :class:`imac.state.CellState`'s fields)
 _DTYPES: dict[str, tuple[str, ...]] = {
-    "alpha_entry": ("float32", "float64"),
-    "beta_entry": ("float32", "float64"),
-    "alpha_exit": ("float32", "float64"),
-    "beta_exit": ("float32", "float64"),
-    "last_state": ("int8",),
-    "observations": ("uint32",),
-    "log_odds": ("int16",),
+    name: tuple(sorted({CellState.array_dtypes(c)[name].name for c in ("float32", "float64")}))
+    for name in CellState.ARRAY_NAMES
 }
 
 
