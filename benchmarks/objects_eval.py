@@ -13,6 +13,7 @@ grouping parameters skips simulation and mapping::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import time
@@ -26,43 +27,36 @@ from imac.objects import OBJECT_CLASS_NAMES, ObjectParams, group_objects, refine
 from imac.sim import Truth, simulate, truth_for_window
 
 
-def _events(m: IMacMap) -> np.ndarray:
-    ev = getattr(m, "events", None)
-    return ev() if callable(ev) else np.zeros((0, 3), np.int64)
-
-
 def build(preset: str, seed: int, cfg: MapConfig, sim_over: dict[str, Any], cache: str
-          ) -> tuple[IMacMap, np.ndarray, Truth, float]:
-    tag = f"{preset}_{seed}_{abs(hash(json.dumps([cfg.to_json(), sim_over], sort_keys=True)))}"
+          ) -> tuple[IMacMap, Truth, float]:
+    key = json.dumps([cfg.to_json(), sim_over], sort_keys=True)
+    tag = f"{preset}_{seed}_{hashlib.sha1(key.encode()).hexdigest()[:10]}"
     mp = os.path.join(cache, f"{tag}_map.npz") if cache else ""
-    ep = os.path.join(cache, f"{tag}_events.npy") if cache else ""
     tp = os.path.join(cache, f"{tag}_truth.npz") if cache else ""
-    if mp and os.path.exists(mp) and os.path.exists(tp) and os.path.exists(ep):
-        return IMacMap.load(mp), np.load(ep), Truth.load(tp), 0.0
+    if mp and os.path.exists(mp) and os.path.exists(tp):
+        return IMacMap.load(mp), Truth.load(tp), 0.0
     sim = simulate(preset, seed, **sim_over)
     m = IMacMap(cfg)
     t0 = time.perf_counter()
-    from imac.objects import record_events_by_scan
-    events = np.concatenate([record_events_by_scan(m, *b) for b in sim.batches(2000)])
+    sim.integrate_into(m)
     t_build = time.perf_counter() - t0
     truth = truth_for_window(sim, m.window, stride=1, occupancy="overlap")
     if cache:
         os.makedirs(cache, exist_ok=True)
         m.save(mp)
-        np.save(ep, events)
         truth.save(tp)
-    return m, events, truth, t_build
+    return m, truth, t_build
 
 
-def score(m: IMacMap, events: np.ndarray, truth: Truth, params: ObjectParams
-          ) -> dict[str, Any]:
+def score(m: IMacMap, truth: Truth, params: ObjectParams) -> dict[str, Any]:
+    events = m.events()
     oc = m.origin_cell
     h, w = m.shape
     cells = (events[:, 1] - oc[1]) * w + (events[:, 0] - oc[0])
     t0 = time.perf_counter()
     objs = group_objects(cells, events[:, 2], (h, w), m.resolution, params)
     t_group = time.perf_counter() - t0
-    base = m.layer("classes")
+    base = m.layer("table_one")
     refined = refine_classes(base, objs, params.min_changes)
     out: dict[str, Any] = {"events": int(events.shape[0]), "group_s": t_group,
                            "objects": {OBJECT_CLASS_NAMES[c]: sum(o.object_class == c
@@ -103,8 +97,8 @@ def main() -> None:
     report = []
     for spec in filter(None, args.runs.split(",")):
         preset, seed = spec.split(":")
-        m, ev, truth, tb = build(preset, int(seed), cfg, sim_over, args.cache)
-        r = {"run": spec, "build_s": tb, **score(m, ev, truth, params)}
+        m, truth, tb = build(preset, int(seed), cfg, sim_over, args.cache)
+        r = {"run": spec, "build_s": tb, **score(m, truth, params)}
         report.append(r)
         f = {k: {c: round(v, 3) if np.isfinite(v) else None
                  for c, v in r[k]["class_f1_seen"].items()}

@@ -4,6 +4,7 @@ are not in doubt, the linking against a brute-force reference, and the class ref
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -165,3 +166,89 @@ def test_empty_log() -> None:
     objs = group_objects(np.zeros(0, np.int64), np.zeros(0, np.int64), (4, 5), RES)
     assert objs.table == [] and not objs.labels.any() and objs.labels.shape == (4, 5)
     assert ObjectParams().max_gap >= 1
+
+
+# ------------------------------------------------------------------ the map's event record
+
+
+@pytest.fixture(scope="module")
+def tiny_sim():
+    from imac.sim import simulate
+
+    return simulate("tiny", 0, n_scans=400, laser_n_beams=91)
+
+
+def _sorted(ev: np.ndarray) -> np.ndarray:
+    return ev[np.lexsort((ev[:, 1], ev[:, 0], ev[:, 2]))].astype(np.int64)
+
+
+def test_the_kernel_records_what_the_definition_says(tiny_sim) -> None:
+    m = IMacMap(MapConfig.robust())
+    for b in tiny_sim.batches(150):  # batches that defer (>= 16 scans) and one that does not
+        m.integrate_arrays(*b)
+    ref_map = IMacMap(MapConfig.robust(record_events=False))
+    ref = np.concatenate([record_events_by_scan(ref_map, *b) for b in tiny_sim.batches(150)])
+    assert ref.shape[0] > 1000
+    assert np.array_equal(_sorted(m.events()), _sorted(ref))
+    # recording changes no cell
+    for name in ("alpha_entry", "beta_exit", "observations", "last_state"):
+        assert np.array_equal(m.cropped().layer(name), ref_map.cropped().layer(name))
+    assert not ref_map.has_events and ref_map.objects() == []
+    assert np.array_equal(ref_map.layer("classes"), ref_map.layer("table_one"))
+
+
+def test_a_small_record_fills_and_the_batch_goes_on(tiny_sim, monkeypatch) -> None:
+    import imac.map as map_module
+
+    whole = IMacMap(MapConfig.robust())
+    tiny_sim.integrate_into(whole, batch=400)
+    monkeypatch.setattr(map_module, "_EVENT_CHUNK", 1)  # the record holds one scan
+    monkeypatch.setattr(map_module, "_EVENT_SCANS", 1)
+    small = IMacMap(MapConfig.robust())
+    tiny_sim.integrate_into(small, batch=400)
+    assert small._ev_cell.size < whole.events().shape[0]
+    assert np.array_equal(small.events(), whole.events())
+    assert np.array_equal(small.layer("alpha_exit"), whole.layer("alpha_exit"))
+
+
+def test_events_survive_save_and_load(tiny_sim, tmp_path) -> None:
+    m = IMacMap(MapConfig.robust())
+    tiny_sim.integrate_into(m, batch=200)
+    m.save(tmp_path / "m.npz")
+    back = IMacMap.load(tmp_path / "m.npz")
+    assert back.has_events and np.array_equal(back.events(), m.events())
+    assert np.array_equal(back.layer("objects"), m.layer("objects"))
+    assert np.array_equal(back.layer("classes"), m.layer("classes"))
+    objs = back.objects()
+    assert objs and all(o.bbox_m is not None for o in objs)
+    ids = back.layer("objects")
+    assert sorted({int(v) for v in np.unique(ids) if v}) == [o.id for o in objs]
+    # a version-1 file (no events) still loads, as a map without a record
+    from imac.mapfile import save_map
+
+    save_map(tmp_path / "v1.npz", m.state, m.config, m.n_scans)
+    with np.load(tmp_path / "v1.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["format_version"] = np.int64(1)
+    np.savez(tmp_path / "v1.npz", **arrays)
+    old = IMacMap.load(tmp_path / "v1.npz")
+    assert not old.has_events and old.objects() == []
+    assert np.array_equal(old.layer("classes"), m.layer("table_one"))
+
+
+def test_bad_events_in_a_file_are_refused(tiny_sim, tmp_path) -> None:
+    from imac.errors import MapFileError
+
+    m = IMacMap(MapConfig.robust())
+    tiny_sim.integrate_into(m, batch=200)
+    m.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    bad = arrays["events"].copy()
+    bad[0, 2] = m.n_scans + 5
+    np.savez(tmp_path / "bad.npz", **{**arrays, "events": bad})
+    with pytest.raises(MapFileError, match="scans outside"):
+        IMacMap.load(tmp_path / "bad.npz")
+    np.savez(tmp_path / "bad2.npz", **{**arrays, "events": bad.astype(np.int64)})
+    with pytest.raises(MapFileError, match="int32"):
+        IMacMap.load(tmp_path / "bad2.npz")

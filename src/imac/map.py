@@ -35,8 +35,10 @@ LAYER_NAMES = layer_names()
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
 each one is: :data:`imac.layers.LAYERS`."""
 
-#: events the kernel's record holds at least (it grows to twice the per-scan cell bound)
+#: events the kernel's record holds at least, and in scans of cells (the per-scan bound of
+#: changes): a call stops early, and goes on with a fresh record, only when it fills
 _EVENT_CHUNK = 1 << 16
+_EVENT_SCANS = 2
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
@@ -230,7 +232,7 @@ class IMacMap:
             return
         done = 0
         while done < k:
-            need = max(_EVENT_CHUNK, 2 * self._touched.size)
+            need = max(_EVENT_CHUNK, _EVENT_SCANS * self._touched.size)
             if self._ev_cell.size < need:
                 self._ev_cell = np.empty(need, np.int64)
                 self._ev_scan = np.empty(need, np.int32)

@@ -253,18 +253,24 @@ def episodes(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
     return out
 
 
-def _principal_extent(rows: np.ndarray, cols: np.ndarray) -> tuple[float, float]:
-    """Extent (cells, end to end, plus one) of a set of cells along and across its principal
-    axis."""
-    if rows.size == 1:
-        return 1.0, 1.0
-    pts = np.column_stack([rows, cols]).astype(np.float64)
-    pts -= pts.mean(axis=0)
-    cov = pts.T @ pts / pts.shape[0]
-    _, vec = np.linalg.eigh(cov)
-    major = pts @ vec[:, 1]
-    minor = pts @ vec[:, 0]
-    return float(np.ptp(major) + 1.0), float(np.ptp(minor) + 1.0)
+@nb.njit(**_JIT)
+def _union_groups(group: np.ndarray, item: np.ndarray, parent: np.ndarray) -> None:
+    """Union the items of each group (``group`` sorted; ``parent`` initialised by the caller)
+    and leave every item's root in ``parent``."""
+    first = -1
+    for i in range(group.size):
+        if i == 0 or group[i] != group[i - 1]:
+            first = item[i]
+            continue
+        a = _find(parent, first)
+        b = _find(parent, item[i])
+        if a != b:
+            if a < b:
+                parent[b] = a
+            else:
+                parent[a] = b
+    for i in range(parent.size):
+        parent[i] = _find(parent, i)
 
 
 def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
@@ -281,115 +287,140 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
     cells = np.asarray(cells, np.int64).reshape(-1)
     scans = np.asarray(scans, np.int64).reshape(-1)
     height, width = int(shape[0]), int(shape[1])
-    labels = np.zeros(height * width, np.int32)
-    oclass = np.zeros(height * width, np.uint8)
-    crossed = np.zeros(height * width, bool)
+    ncell = height * width
+    labels = np.zeros(ncell, np.int32)
+    oclass = np.zeros(ncell, np.uint8)
+    crossed = np.zeros(ncell, bool)
     if cells.size == 0:
         return Objects(labels.reshape(shape), oclass.reshape(shape), crossed.reshape(shape), [])
     ep = episodes(cells, scans, shape, p.max_gap)
     n_ep = int(ep.max()) + 1
-    order = np.lexsort((scans, ep))  # by episode, then scan
-    e_sorted = ep[order]
-    bounds = np.flatnonzero(np.diff(e_sorted)) + 1
-    starts = np.concatenate([[0], bounds])
-    ends = np.concatenate([bounds, [e_sorted.size]])
-    moving = np.zeros(n_ep, bool)
-    n_cells_ep = np.zeros(n_ep, np.int64)
-    travel_cells = p.min_travel / resolution
-    for e, (a, b) in enumerate(zip(starts, ends, strict=True)):
-        idx = order[a:b]
-        c = cells[idx]
-        uc = np.unique(c)
-        n_cells_ep[e] = uc.size
-        if uc.size < 2:
-            continue
-        s = scans[idx]
-        if s[-1] == s[0]:
-            continue
-        # centroids of the first and the last quarter of the episode's time
-        q = 0.25 * (s[-1] - s[0])
-        head = s <= s[0] + q
-        tail = s >= s[-1] - q
-        r, cc = c // width, c % width
-        d = np.hypot(r[head].mean() - r[tail].mean(), cc[head].mean() - cc[tail].mean())
-        moving[e] = d >= travel_cells
+    rows, cols = cells // width, cells % width
+    # per episode: distinct cells, time span, and whether its footprint travelled
+    ep_cell = np.unique(ep * ncell + cells)
+    n_cells_ep = np.bincount(ep_cell // ncell, minlength=n_ep)
+    first = np.full(n_ep, np.iinfo(np.int64).max)
+    last = np.full(n_ep, -1, np.int64)
+    np.minimum.at(first, ep, scans)
+    np.maximum.at(last, ep, scans)
+    q = 0.25 * (last - first)
+    head = scans <= (first + q)[ep]
+    tail = scans >= (last - q)[ep]
+
+    def mean_of(mask: np.ndarray, v: np.ndarray) -> np.ndarray:
+        n = np.bincount(ep[mask], minlength=n_ep)
+        return np.bincount(ep[mask], weights=v[mask], minlength=n_ep) / np.maximum(n, 1)
+
+    d = np.hypot(mean_of(head, rows) - mean_of(tail, rows),
+                 mean_of(head, cols) - mean_of(tail, cols))
+    moving = (n_cells_ep >= 2) & (last > first) & (d >= p.min_travel / resolution)
     ev_moving = moving[ep]
-    crossed[np.unique(cells[ev_moving])] = True
-    # stationary episodes: union their (distinct) cells; episodes sharing a cell join
-    st = ~ev_moving
-    st_cells, st_ep = cells[st], ep[st]
-    pairs = np.unique(np.column_stack([st_ep, st_cells]), axis=0) if st_cells.size else \
-        np.zeros((0, 2), np.int64)
-    ucells, cinv = np.unique(pairs[:, 1], return_inverse=True)
+    crossed[cells[ev_moving]] = True
+    # stationary episodes: the cells of one episode are one object; episodes sharing a cell
+    # join (union-find over the distinct cells)
+    st_pairs = ep_cell[~moving[ep_cell // ncell]]
+    st_ep, st_cells = st_pairs // ncell, st_pairs % ncell
+    ucells, cinv = np.unique(st_cells, return_inverse=True)
     cinv = cinv.reshape(-1)
-    # union-find over the distinct cells: the cells of one episode are one object
     parent = np.arange(ucells.size, dtype=np.int64)
-    if pairs.shape[0]:
-        first_of_ep = {}
-        for e, ci in zip(pairs[:, 0].tolist(), cinv.tolist(), strict=True):
-            f = first_of_ep.setdefault(e, ci)
-            if f != ci:
-                a, b = _find(parent, f), _find(parent, ci)
-                if a != b:
-                    parent[max(a, b)] = min(a, b)
-    roots = np.array([_find(parent, i) for i in range(ucells.size)], np.int64)
-    _, obj_of_cell = np.unique(roots, return_inverse=True)
+    _union_groups(st_ep, cinv, parent)
+    _, obj_of_cell = np.unique(parent, return_inverse=True)
     obj_of_cell = obj_of_cell.reshape(-1)
     n_obj = int(obj_of_cell.max()) + 1 if obj_of_cell.size else 0
-    # per object: its cells, its episodes (with their cell counts) and its scans
-    ep_obj = np.full(n_ep, -1, np.int64)
-    if pairs.shape[0]:
-        ep_obj[pairs[:, 0]] = obj_of_cell[cinv]
     table: list[ObjectInfo] = []
-    obj_cells = [[] for _ in range(n_obj)]
-    for ci, o in enumerate(obj_of_cell.tolist()):
-        obj_cells[o].append(int(ucells[ci]))
-    ep_first = np.full(n_ep, np.iinfo(np.int64).max)
-    ep_last = np.full(n_ep, -1)
-    np.minimum.at(ep_first, ep, scans)
-    np.maximum.at(ep_last, ep, scans)
-    eps_of_obj = [[] for _ in range(n_obj)]
-    for e in np.flatnonzero(ep_obj >= 0).tolist():
-        eps_of_obj[int(ep_obj[e])].append(e)
     next_id = 1
-    for o in range(n_obj):
-        oc = np.asarray(obj_cells[o], np.int64)
-        es = np.asarray(eps_of_obj[o], np.int64)
-        r, c = oc // width, oc % width
-        if n_cells_ep[es].max() < 2:
-            kind = ObjectClass.NOISE
-        elif float(np.mean(n_cells_ep[es] / oc.size)) < p.min_coherence:
-            kind = ObjectClass.FLICKER
-        else:
-            along, across = _principal_extent(r, c)
-            if (across * resolution <= p.door_thickness
-                    and along * resolution >= p.door_length):
-                kind = ObjectClass.DOOR
-            else:
-                kind = ObjectClass.PALLET
-        labels[oc] = next_id
-        oclass[oc] = kind
-        table.append(ObjectInfo(next_id, int(kind), int(oc.size),
-                                (int(r.min()), int(c.min()), int(r.max()), int(c.max())),
-                                int(es.size), int(ep_first[es].min()), int(ep_last[es].max())))
-        next_id += 1
+    if n_obj:
+        ep_obj = np.full(n_ep, -1, np.int64)
+        ep_obj[st_ep] = obj_of_cell[cinv]
+        n_cells = np.bincount(obj_of_cell, minlength=n_obj).astype(np.float64)
+        has = ep_obj >= 0
+        eo = ep_obj[has]
+        changes = np.bincount(eo, minlength=n_obj)
+        coherence = np.bincount(eo, weights=n_cells_ep[has] / n_cells[eo],
+                                minlength=n_obj) / np.maximum(changes, 1)
+        widest = np.zeros(n_obj, np.int64)
+        np.maximum.at(widest, eo, n_cells_ep[has])
+        o_first = np.full(n_obj, np.iinfo(np.int64).max)
+        o_last = np.full(n_obj, -1, np.int64)
+        np.minimum.at(o_first, eo, first[has])
+        np.maximum.at(o_last, eo, last[has])
+        # extent along and across the principal axis from the second moments (a uniform
+        # segment of n cells has variance (n^2 - 1) / 12)
+        r = (ucells // width).astype(np.float64)
+        c = (ucells % width).astype(np.float64)
+
+        def msum(v: np.ndarray) -> np.ndarray:
+            return np.bincount(obj_of_cell, weights=v, minlength=n_obj) / n_cells
+
+        mr, mc = msum(r), msum(c)
+        vr, vc, vrc = msum(r * r) - mr * mr, msum(c * c) - mc * mc, msum(r * c) - mr * mc
+        half = np.sqrt(np.maximum(0.25 * (vr - vc) ** 2 + vrc * vrc, 0.0))
+        lam1 = np.maximum(0.5 * (vr + vc) + half, 0.0)
+        lam2 = np.maximum(0.5 * (vr + vc) - half, 0.0)
+        along = np.sqrt(12.0 * lam1 + 1.0) * resolution
+        across = np.sqrt(12.0 * lam2 + 1.0) * resolution
+        kind = np.full(n_obj, ObjectClass.PALLET, np.uint8)
+        kind[(across <= p.door_thickness) & (along >= p.door_length)] = ObjectClass.DOOR
+        kind[coherence < p.min_coherence] = ObjectClass.FLICKER
+        kind[widest < 2] = ObjectClass.NOISE
+        cell_kind = kind[obj_of_cell]
+        solid = (cell_kind == ObjectClass.DOOR) | (cell_kind == ObjectClass.PALLET)
+        oclass[ucells[solid]] = cell_kind[solid]
+        # a crossed cell outside doors and pallets belongs to the moving object, not to noise
+        # or flicker: those objects keep their other cells (and are dropped if none is left)
+        keep = solid | ~crossed[ucells]
+        kept_cells, kept_obj = ucells[keep], obj_of_cell[keep]
+        n_kept = np.bincount(kept_obj, minlength=n_obj)
+        ids = np.zeros(n_obj, np.int32)
+        alive = np.flatnonzero(n_kept > 0)
+        ids[alive] = np.arange(1, alive.size + 1, dtype=np.int32)
+        labels[kept_cells] = ids[kept_obj]
+        oclass[kept_cells] = kind[kept_obj]
+        kr, kc = kept_cells // width, kept_cells % width
+        big = np.iinfo(np.int64).max
+        bb = [np.full(n_obj, big, np.int64), np.full(n_obj, big, np.int64),
+              np.full(n_obj, -1, np.int64), np.full(n_obj, -1, np.int64)]
+        np.minimum.at(bb[0], kept_obj, kr)
+        np.minimum.at(bb[1], kept_obj, kc)
+        np.maximum.at(bb[2], kept_obj, kr)
+        np.maximum.at(bb[3], kept_obj, kc)
+        for o in alive.tolist():
+            table.append(ObjectInfo(int(ids[o]), int(kind[o]), int(n_kept[o]),
+                                    (int(bb[0][o]), int(bb[1][o]), int(bb[2][o]),
+                                     int(bb[3][o])),
+                                    int(changes[o]), int(o_first[o]), int(o_last[o])))
+        next_id = alive.size + 1
     # moving objects: 8-connected regions of crossed cells outside doors and pallets
     free_cross = crossed & ~np.isin(oclass, (ObjectClass.DOOR, ObjectClass.PALLET))
     if free_cross.any():
-        reg = np.zeros(height * width, np.int64)
+        reg = np.zeros(ncell, np.int64)
         n_reg = int(_label8(free_cross, width, height, reg))
-        ev_reg = reg[cells]
+        sel = np.flatnonzero(reg)
+        rk = reg[sel]
+        labels[sel] = (next_id - 1 + rk).astype(np.int32)
+        oclass[sel] = ObjectClass.MOVING
+        n_in = np.bincount(rk, minlength=n_reg + 1)
+        big = np.iinfo(np.int64).max
+        bb = [np.full(n_reg + 1, big, np.int64), np.full(n_reg + 1, big, np.int64),
+              np.full(n_reg + 1, -1, np.int64), np.full(n_reg + 1, -1, np.int64)]
+        np.minimum.at(bb[0], rk, sel // width)
+        np.minimum.at(bb[1], rk, sel % width)
+        np.maximum.at(bb[2], rk, sel // width)
+        np.maximum.at(bb[3], rk, sel % width)
+        ev_reg = np.where(ev_moving, reg[cells], 0)
+        mv = ev_reg > 0
+        pair = np.unique(ev_reg[mv] * n_ep + ep[mv])
+        n_changes = np.bincount(pair // n_ep, minlength=n_reg + 1)
+        f = np.full(n_reg + 1, big, np.int64)
+        g = np.full(n_reg + 1, -1, np.int64)
+        np.minimum.at(f, ev_reg[mv], scans[mv])
+        np.maximum.at(g, ev_reg[mv], scans[mv])
         for k in range(1, n_reg + 1):
-            sel = np.flatnonzero(reg == k)
-            r, c = sel // width, sel % width
-            evk = ev_moving & (ev_reg == k)
-            n_changes = int(np.unique(ep[evk]).size)
-            labels[sel] = next_id
-            oclass[sel] = ObjectClass.MOVING
-            table.append(ObjectInfo(next_id, int(ObjectClass.MOVING), int(sel.size),
-                                    (int(r.min()), int(c.min()), int(r.max()), int(c.max())),
-                                    n_changes, int(scans[evk].min()), int(scans[evk].max())))
-            next_id += 1
+            table.append(ObjectInfo(next_id - 1 + k, int(ObjectClass.MOVING), int(n_in[k]),
+                                    (int(bb[0][k]), int(bb[1][k]), int(bb[2][k]),
+                                     int(bb[3][k])),
+                                    int(n_changes[k]), int(f[k]) if n_changes[k] else -1,
+                                    int(g[k]) if n_changes[k] else -1))
     return Objects(labels.reshape(shape), oclass.reshape(shape), crossed.reshape(shape), table)
 
 
