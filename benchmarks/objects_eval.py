@@ -23,7 +23,7 @@ import numpy as np
 
 from imac import IMacMap, MapConfig
 from imac.evaluate import align_to_truth, evaluate_layers
-from imac.objects import OBJECT_CLASS_NAMES, ObjectParams, group_objects, refine_classes
+from imac.objects import OBJECT_CLASS_NAMES, ObjectParams, group_objects
 from imac.sim import Truth, simulate, truth_for_window
 
 
@@ -54,12 +54,15 @@ def score(m: IMacMap, truth: Truth, params: ObjectParams) -> dict[str, Any]:
     h, w = m.shape
     cells = (events[:, 1] - oc[1]) * w + (events[:, 0] - oc[0])
     t0 = time.perf_counter()
-    objs = group_objects(cells, events[:, 2], (h, w), m.resolution, params)
+    with np.errstate(invalid="ignore"):
+        floor = m.layer("stationary_occupied") < 0.5
+    objs = group_objects(cells, events[:, 2], (h, w), m.resolution, params, floor=floor)
+    m._objects = objs  # the refinement of m.layer("classes") uses these parameters
     t_group = time.perf_counter() - t0
     base = m.layer("table_one")
-    refined = refine_classes(base, objs, params.min_changes)
+    refined = m.layer("classes")
     out: dict[str, Any] = {"events": int(events.shape[0]), "group_s": t_group,
-                           "objects": {OBJECT_CLASS_NAMES[c]: sum(o.object_class == c
+                           "object_counts": {OBJECT_CLASS_NAMES[c]: sum(o.object_class == c
                                                                   for o in objs.table)
                                        for c in OBJECT_CLASS_NAMES if c}}
     common = dict(
@@ -103,7 +106,8 @@ def main() -> None:
         f = {k: {c: round(v, 3) if np.isfinite(v) else None
                  for c, v in r[k]["class_f1_seen"].items()}
              for k in ("table_one", "objects")}
-        print(f"{spec}: events {r['events']}, grouping {r['group_s']:.1f} s, {r['objects']}")
+        print(f"{spec}: events {r['events']}, grouping {r['group_s']:.1f} s, "
+              f"{r['object_counts']}")
         for k in ("table_one", "objects"):
             print(f"  {k:9s} macro-F1 {r[k]['macro_f1_seen']:.3f} {f[k]}")
     if args.out:

@@ -92,19 +92,37 @@ def test_a_wall_face_under_pose_noise_is_flicker_not_a_door() -> None:
 
 def test_refinement() -> None:
     cells, scans = _scene()
-    objs = group_objects(cells, scans, (H, W), RES)
+    # and a flickering wall face: row 20, cols 10..49, a few cells at a time
+    rng = np.random.default_rng(1)
+    fc, fs = [], []
+    for s in range(0, 3000, 3):
+        for c in np.flatnonzero(rng.random(40) < 0.15):
+            fc.append(20 * W + 10 + int(c))
+            fs.append(s)
+    objs = group_objects(np.concatenate([cells, fc]), np.concatenate([scans, fs]), (H, W), RES)
+    assert np.all(objs.classes[20, 10:50] == ObjectClass.FLICKER)
     table = np.full((H, W), CellClass.STATIC_FREE, np.uint8)
-    table[50, 10:30] = CellClass.STATIC_OCCUPIED  # a door shut most of the time
+    table[20, 10:50] = CellClass.SENSOR_NOISE  # Table I: both rates high
+    table[50, 10:30] = CellClass.STATIC_OCCUPIED
     table[0, 0] = CellClass.UNKNOWN
-    out = refine_classes(table, objs)
-    assert np.all(out[50, 10:30] == CellClass.SEMI_STATIC_OCCUPIED)
-    assert np.all(out[10:30, 50:74] == CellClass.SEMI_STATIC)
+    surface = table.copy()
+    surface[20, 10:50] = CellClass.STATIC_OCCUPIED  # what the surface thresholds say
+    surface[0:4, 30:40] = CellClass.SEMI_STATIC  # not in a flicker object: not taken
+    out = refine_classes(table, objs, surface)
+    assert np.all(out[20, 10:50] == CellClass.STATIC_OCCUPIED)
+    assert np.array_equal(out[0:4, 30:40], table[0:4, 30:40])
     # crossed once by a person: dynamic although Table I says static free
-    assert np.all(out[36:45, 10:70][objs.crossed[36:45, 10:70]] == CellClass.DYNAMIC)
-    assert out[5, 5] == CellClass.STATIC_FREE  # a stray hit keeps Table I's class
-    assert out[0, 0] == CellClass.UNKNOWN
-    untouched = objs.labels == 0
+    crossed = objs.crossed.copy()
+    assert crossed[40, 10:70].all()
+    assert np.all(out[crossed] == CellClass.DYNAMIC)
+    # door, pallet and noise objects keep Table I's class; unknown stays unknown
+    assert np.all(out[50, 10:30] == CellClass.STATIC_OCCUPIED)
+    assert np.all(out[10:30, 50:74] == CellClass.STATIC_FREE)
+    assert out[5, 5] == CellClass.STATIC_FREE and out[0, 0] == CellClass.UNKNOWN
+    untouched = (objs.labels == 0) & ~crossed
     assert np.array_equal(out[untouched], table[untouched])
+    # without surface classes, flicker cells keep Table I's
+    assert np.all(refine_classes(table, objs)[20, 10:50] == CellClass.SENSOR_NOISE)
 
 
 def _episodes_brute(cells: np.ndarray, scans: np.ndarray, width: int, gap: int) -> np.ndarray:

@@ -18,6 +18,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ import numpy as np
 from . import queries
 from .classes import ClassThresholds, classify
 from .errors import UnknownLayerError
-from .objects import refine_classes
+from .objects import SURFACE_THRESHOLDS, refine_classes
 from .state import LOG_ODDS_SCALE
 
 if TYPE_CHECKING:
@@ -126,7 +127,11 @@ def _classes(m: IMacMap, n: int) -> np.ndarray:
     table = _table_one(m, n)
     if not m.has_events:
         return table
-    return refine_classes(table, m.grouped_objects())
+    st = m.state
+    surface = classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                       st.observations, dataclasses.replace(
+                           SURFACE_THRESHOLDS, min_observations=m.config.min_observations))
+    return refine_classes(table, m.grouped_objects(), surface)
 
 
 def _occupancy(m: IMacMap, n: int) -> np.ndarray:

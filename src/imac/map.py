@@ -380,7 +380,10 @@ class IMacMap:
             h, w = self.shape
             i0, j0 = self.origin_cell
             cells = (ev[:, 1].astype(np.int64) - j0) * w + (ev[:, 0].astype(np.int64) - i0)
-            self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution)
+            with np.errstate(invalid="ignore"):
+                floor = self.layer("stationary_occupied") < 0.5  # NaN (unobserved): False
+            self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution,
+                                          floor=floor)
         return self._objects
 
     def objects(self) -> list[ObjectInfo]:

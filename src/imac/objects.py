@@ -49,10 +49,11 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from .classes import CellClass
+from .classes import CellClass, ClassThresholds
 
-__all__ = ["OBJECT_CLASS_NAMES", "ObjectClass", "ObjectInfo", "ObjectParams", "Objects",
-           "episodes", "group_objects", "refine_classes"]
+__all__ = ["OBJECT_CLASS_NAMES", "SURFACE_THRESHOLDS", "ObjectClass", "ObjectInfo",
+           "ObjectParams", "Objects", "episodes", "group_objects", "record_events_by_scan",
+           "refine_classes"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -274,7 +275,8 @@ def _union_groups(group: np.ndarray, item: np.ndarray, parent: np.ndarray) -> No
 
 
 def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
-                  resolution: float, params: ObjectParams | None = None) -> Objects:
+                  resolution: float, params: ObjectParams | None = None,
+                  floor: npt.ArrayLike | None = None) -> Objects:
     """Group the event log into objects and classify them (the module docstring's steps 1-3).
 
     Args:
@@ -282,6 +284,11 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
         shape: ``(rows, cols)`` of the window the cells index.
         resolution: cell size (m).
         params: the grouping's parameters (:class:`ObjectParams`).
+        floor: optional boolean ``(rows, cols)``: the cells that are free most of the time
+            (the map passes stationary P(occupied) < 0.5). Only their events can make a
+            moving episode: a person or a vehicle crosses floor, while the face of a wall
+            under pose noise, whose flicker travels along the wall as the robot drives, is
+            occupied most of the time. None: every cell.
     """
     p = params or ObjectParams()
     cells = np.asarray(cells, np.int64).reshape(-1)
@@ -314,6 +321,12 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
     d = np.hypot(mean_of(head, rows) - mean_of(tail, rows),
                  mean_of(head, cols) - mean_of(tail, cols))
     moving = (n_cells_ep >= 2) & (last > first) & (d >= p.min_travel / resolution)
+    if floor is not None:
+        # an episode moves only if most of its cells are floor
+        on_floor = np.asarray(floor, bool).reshape(-1)[ep_cell % ncell]
+        frac = np.bincount(ep_cell // ncell, weights=on_floor, minlength=n_ep) / np.maximum(
+            n_cells_ep, 1)
+        moving &= frac >= 0.5
     ev_moving = moving[ep]
     crossed[cells[ev_moving]] = True
     # stationary episodes: the cells of one episode are one object; episodes sharing a cell
@@ -424,27 +437,36 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
     return Objects(labels.reshape(shape), oclass.reshape(shape), crossed.reshape(shape), table)
 
 
-def refine_classes(classes: npt.ArrayLike, objects: Objects, min_changes: int = 2
-                   ) -> npt.NDArray[np.uint8]:
+#: the thresholds a flickering surface's cells are judged by (:func:`refine_classes`): the
+#: robust preset's before session 5, calibrated on simulated walls whose faces flicker under
+#: pose noise (exits 0.05-0.13 per observation even with effective events)
+SURFACE_THRESHOLDS = ClassThresholds(entry_static_free=0.0, entry_high=0.3, exit_low=0.2,
+                                     exit_static_occupied=0.2, min_observations=100,
+                                     min_events=2.0, door_occupancy=1.0)
+
+
+def refine_classes(classes: npt.ArrayLike, objects: Objects,
+                   surface_classes: npt.ArrayLike | None = None) -> npt.NDArray[np.uint8]:
     """Per-cell classes refined by their object (the module docstring's step 4).
 
-    Door cells become door-like (5), pallet cells semi-static (4), cells a moving episode
-    crossed dynamic (3); a static-occupied cell of an object that changed fewer than
-    ``min_changes`` times, and cells of noise and flicker objects, keep their class; unknown
-    cells (0) stay unknown.
+    ``classes`` are Table I's (:func:`imac.classes.classify`); ``surface_classes`` the same
+    cells classified with :data:`SURFACE_THRESHOLDS` (None: ``classes``). Cells of flicker
+    objects (a surface whose cells change a few at a time with their neighbours: pose noise
+    on a wall face, a slot's or a door's edge) take their surface class: their exits are
+    mostly the surface's jitter, which the single chain takes for changes. Cells that a
+    moving episode crossed, outside flicker objects, and that Table I calls static free
+    (a person who passed once or twice: a low entry rate) are dynamic. Unknown cells (0) stay
+    unknown; door, pallet and noise objects leave the class as it is (measured: overriding
+    the classes of door and pallet objects lowered the class F1 on simulated runs).
     """
     out = np.array(classes, np.uint8, copy=True)
     oc = objects.classes
-    changes = np.zeros(len(objects.table) + 1, np.int64)
-    for info in objects.table:
-        changes[info.id] = info.changes
-    few = changes[objects.labels] < min_changes
     known = out != CellClass.UNKNOWN
-    keep_static = (out == CellClass.STATIC_OCCUPIED) & few
-    crossed = objects.crossed & known & ~np.isin(oc, (ObjectClass.DOOR, ObjectClass.PALLET))
+    flicker = (oc == ObjectClass.FLICKER) & known
+    if surface_classes is not None:
+        out[flicker] = np.asarray(surface_classes, np.uint8)[flicker]
+    crossed = objects.crossed & ~flicker & (out == CellClass.STATIC_FREE)
     out[crossed] = CellClass.DYNAMIC
-    out[(oc == ObjectClass.PALLET) & known & ~keep_static] = CellClass.SEMI_STATIC
-    out[(oc == ObjectClass.DOOR) & known & ~keep_static] = CellClass.SEMI_STATIC_OCCUPIED
     return out
 
 
