@@ -209,6 +209,37 @@ def section_kernel(n_scans: int, reps: int, oct_step: int, ref_scans: int) -> li
     return rows
 
 
+def section_events(n_scans: int, reps: int) -> list[str]:
+    """The event record's cost: the default build (which records every change of a cell)
+    against the same build with ``record_events=False`` (the kernel compiled without the
+    record, as before it existed), interleaved on the same scans; and the grouping of the
+    record into objects (once, at the end or when a layer first asks)."""
+    rows = [f"{'beams':>5} {'record':<8} {'scans/s':>9} {'ratio':>6} {'events/scan':>11} "
+            f"{'grouping s':>10}"]
+    for n_beams in (541,):
+        _, args = packed_sim(n_scans, n_beams)
+        fns = {}
+        maps = {}
+        for name, rec in (("off", False), ("on", True)):
+            fns[name], maps[name], _ = imac_timer(MapConfig(record_events=rec), args)
+        med = median_time(fns, reps)
+        m = maps["on"]
+        n_ev = m.events().shape[0]
+        t = time.perf_counter()
+        m.grouped_objects()
+        t_group = time.perf_counter() - t
+        passes = reps + 1  # the window-growing pass and the timed ones
+        for name in ("off", "on"):
+            rate = n_scans / med[name]
+            ratio = med["off"] / med[name]
+            per = f"{n_ev / (passes * n_scans):>11.1f}" if name == "on" else f"{'':>11}"
+            grp = f"{t_group:>10.2f}" if name == "on" else f"{'':>10}"
+            rows.append(f"{n_beams:>5} {name:<8} {rate:>9.0f} {ratio:>6.3f} {per} {grp}")
+    rows.append("(ratio: the speed relative to record off; grouping of every event of the "
+                "timed passes, the same scans integrated again each pass)")
+    return rows
+
+
 def section_memory(m: IMacMap) -> list[str]:
     st = m.state
     n = st.window.n_cells
@@ -344,6 +375,9 @@ def main() -> None:
     rows = section_kernel(n_scans=600 if q else 1500, reps=3 if q else 5,
                           oct_step=30 if q else 10, ref_scans=2 if q else 4)
     print("\n".join(rows), flush=True)
+    print("event record (default build vs record_events=False, interleaved):", flush=True)
+    print("\n".join(section_events(n_scans=600 if q else 1500, reps=3 if q else 5)),
+          flush=True)
     m = IMacMap(MapConfig())
     _, args = packed_sim(200, 541)
     m.integrate_arrays(*args)
