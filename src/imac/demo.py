@@ -121,10 +121,33 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
         "fig6_occupancy": "Fig. 6: current occupancy / standard occupancy grid / static map.",
         "fig7_recency": "Fig. 7: static map with and without recency weighting.",
         "fig8_activity": "Fig. 8: timescale activity for N = 8, 16, 32.",
-        "classes": "Functional classes (Table I).",
+        "classes": "Functional classes (Table I, refined by the objects).",
+        "objects": "Objects from cells that change together (layer `object_class`; "
+                   "`m.objects()` lists them): doors, pallets, moving (paths of people and "
+                   "vehicles), noise (a change with no partner), flicker (surfaces whose "
+                   "cells change a few at a time).",
     }
     for key, path in figs.items():
         lines += [f"**{captions.get(key, key)}**", "", f"![{key}]({rel(path)})", ""]
+    objs = m.objects()
+    if objs:
+        from .objects import OBJECT_CLASS_NAMES
+
+        counts = {name: sum(o.object_class == c for o in objs)
+                  for c, name in OBJECT_CLASS_NAMES.items() if c}
+        lines += ["## Objects", "",
+                  f"{m.events().shape[0]:,} changes of cells recorded, grouped into "
+                  + ", ".join(f"{v:,} {k}" for k, v in counts.items()) + " objects. "
+                  "The largest doors, pallets and moving objects:", "",
+                  "| id | class | cells | bounding box (m) | changes | first / last scan |",
+                  "|---|---|---|---|---|---|"]
+        for c in (1, 2, 3):
+            top = sorted((o for o in objs if o.object_class == c), key=lambda o: -o.cells)[:3]
+            for o in top:
+                bb = ", ".join(f"{v:.1f}" for v in (o.bbox_m or ()))
+                lines.append(f"| {o.id} | {o.class_name} | {o.cells} | {bb} | {o.changes} | "
+                             f"{o.first_scan} / {o.last_scan} |")
+        lines.append("")
     lines += ["## Exports", ""]
     lines += [f"- `{rel(p)}`" for p in exported]
     lines += ["", "Load `ros/static_map.yaml` with nav2's map_server; `ros/keepout_mask.yaml` "

@@ -436,7 +436,8 @@ def fig8_activity(m: IMacMap, horizons: Sequence[int] = (8, 16, 32), *,
 
 
 def class_map(m: IMacMap, *, crop: bool = True) -> Figure:
-    """The functional classes of Table I (layer ``classes``) with a legend of their colours.
+    """The functional classes (layer ``classes``: Table I, refined by the objects where the map
+    recorded its events) with a legend of their colours.
 
     Class 0 (unknown: fewer than ``min_observations`` observations) is drawn in its own grey;
     cells never observed at all are masked in pale blue. The legend gives cell counts.
@@ -451,7 +452,7 @@ def class_map(m: IMacMap, *, crop: bool = True) -> Figure:
     seen = m.state.observations > 0
     grid = np.where(seen, classes.astype(np.float64), np.nan)
     _imshow(ax, grid, m, cmap, norm)
-    _map_axes(ax, f"functional classes (Table I) after {m.n_scans} scans", view)
+    _map_axes(ax, f"functional classes after {m.n_scans} scans", view)
     _empty_note(ax, m)
     counts = np.bincount(classes[seen].ravel(), minlength=len(codes))
     gate = m.config.min_observations
@@ -462,6 +463,43 @@ def class_map(m: IMacMap, *, crop: bool = True) -> Figure:
     handles.append(_unknown_handle(f"never observed: {int((~seen).sum()):,}"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.03, 1.0),
               fontsize="small", frameon=False, title="class: cells", borderaxespad=0.0)
+    return fig
+
+
+OBJECT_COLORS: dict[int, str] = {1: "#984ea3", 2: "#377eb8", 3: "#e41a1c", 4: "#ff7f00",
+                                 5: "#4d4d4d"}
+
+
+def object_map(m: IMacMap, *, crop: bool = True) -> Figure:
+    """The objects grouped from the cells that change together (layer ``object_class``): doors,
+    pallets, moving (the paths of people and vehicles), noise (a change with no partner) and
+    flicker (surfaces whose cells change a few at a time), with counts of objects and cells."""
+    from .objects import OBJECT_CLASS_NAMES
+
+    view = _view([m], crop)
+    fig = _map_figure(view, 1, 1, 3.2, 1.0)
+    ax = fig.subplots()
+    codes = sorted(OBJECT_COLORS)
+    seen = m.state.observations > 0
+    oc = m.layer("object_class")
+    colors = ["#ffffff"] + [OBJECT_COLORS[c] for c in codes]
+    cmap = ListedColormap(colors).with_extremes(bad=UNKNOWN_COLOR)
+    norm = BoundaryNorm(np.arange(len(colors) + 1) - 0.5, len(colors))
+    grid = np.where(seen, oc.astype(np.float64), np.nan)
+    _imshow(ax, grid, m, cmap, norm)
+    _map_axes(ax, f"objects from cells that change together, {m.n_scans} scans", view)
+    _empty_note(ax, m)
+    objs = m.objects()
+    n_obj = np.bincount([o.object_class for o in objs], minlength=len(colors))
+    n_cell = np.bincount(oc[seen].ravel(), minlength=len(colors))
+    handles = [Patch(facecolor=OBJECT_COLORS[c], edgecolor="0.4",
+                     label=f"{OBJECT_CLASS_NAMES[c]}: {n_obj[c]:,} ({n_cell[c]:,} cells)")
+               for c in codes]
+    handles.append(Patch(facecolor="#ffffff", edgecolor="0.4", label="in no object"))
+    handles.append(_unknown_handle(f"never observed: {int((~seen).sum()):,}"))
+    title = "object: objects (cells)" if m.has_events else "no event record in this map"
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.03, 1.0),
+              fontsize="small", frameon=False, title=title, borderaxespad=0.0)
     return fig
 
 
@@ -483,7 +521,8 @@ def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,
     Writes ``fig4_rates.png`` (the ``snapshots`` if given, else ``[m]``),
     ``fig5_histogram.png``, ``fig6_occupancy.png``, ``fig7_recency.png`` (only when
     ``without_recency``, the same scans integrated without recency weighting, is given),
-    ``fig8_activity.png`` and ``classes.png``. Each file is written to a temporary file in
+    ``fig8_activity.png``, ``classes.png`` and, for a map with an event record,
+    ``objects.png``. Each file is written to a temporary file in
     ``out_dir`` and moved into place, so a reader never sees a partial PNG.
 
     Args:
@@ -504,6 +543,8 @@ def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,
         jobs.append(("fig7_recency", lambda: fig7_recency(m, without_recency, crop=crop)))
     jobs += [("fig8_activity", lambda: fig8_activity(m, crop=crop)),
              ("classes", lambda: class_map(m, crop=crop))]
+    if m.has_events:
+        jobs.append(("objects", lambda: object_map(m, crop=crop)))
     written: dict[str, Path] = {}
     for stem, make in jobs:
         fig = make()  # type: ignore[operator]
