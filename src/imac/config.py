@@ -122,8 +122,8 @@ class MapConfig:
     # "Table I archetypes (session 4)"); the robust preset has its own (ROBUST below)
     entry_static_free: float = 0.005
     entry_high: float = 0.1
-    exit_low: float = 0.02
-    exit_static_occupied: float = 0.002
+    exit_low: float = 0.03
+    exit_static_occupied: float = 0.003
     min_events: float = 2.0
     # the door rule: chosen by the same calibration (off for the robust preset)
     door_occupancy: float = 0.7
@@ -297,8 +297,8 @@ ROBUST: dict[str, Any] = {
     "effective_exits_only": True,
     "entry_static_free": 0.005,
     "entry_high": 0.1,
-    "exit_low": 0.02,
-    "exit_static_occupied": 0.002,
+    "exit_low": 0.03,
+    "exit_static_occupied": 0.003,
     "min_events": 2.0,
     "door_occupancy": 1.0,
 }
