@@ -130,7 +130,8 @@ def _classes(m: IMacMap, n: int) -> np.ndarray:
     st = m.state
     surface = classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
                        st.observations, dataclasses.replace(
-                           SURFACE_THRESHOLDS, min_observations=m.config.min_observations))
+                           SURFACE_THRESHOLDS, min_observations=m.config.min_observations,
+                           door_occupancy=m.config.door_occupancy))
     return refine_classes(table, m.grouped_objects(), surface)
 
 

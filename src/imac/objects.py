@@ -439,11 +439,12 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
 
 #: the thresholds a flickering surface's cells are judged by (:func:`refine_classes`): the
 #: robust preset's rates before session 5, calibrated on simulated walls whose faces flicker
-#: under pose noise (exits 0.05-0.13 per observation even with effective events), with the
-#: door rule of ``MapConfig()`` before session 5 (a mostly shut leaf in a flickering wall)
+#: under pose noise (exits 0.05-0.13 per observation even with effective events); the map
+#: applies them with its own ``min_observations`` and door rule (``door_occupancy``: 0.7 in
+#: ``MapConfig()``, a mostly shut leaf in a flickering wall is door-like; off in ``robust``)
 SURFACE_THRESHOLDS = ClassThresholds(entry_static_free=0.0, entry_high=0.3, exit_low=0.2,
                                      exit_static_occupied=0.2, min_observations=100,
-                                     min_events=2.0, door_occupancy=0.7)
+                                     min_events=2.0, door_occupancy=1.0)
 
 
 def refine_classes(classes: npt.ArrayLike, objects: Objects,
