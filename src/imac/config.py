@@ -116,16 +116,18 @@ class MapConfig:
     static_threshold: float = 0.6
     last_state_prior: float = 0.8
     activity_power_of_two: bool = False
-    # calibrated on simulated truth (the overlap rule) for these defaults (no effective
-    # events) over all five scenario families at 100k scans, among the thresholds that
-    # classify Table I's archetypes as Table I does (imac.sim.archetypes; docs/EVALUATION.md,
-    # "Table I archetypes (session 4)"); the robust preset has its own (ROBUST below)
+    # forced by Table I's archetypes since session 5 (imac.sim.archetypes, both forgetting
+    # readings, every preset): the door opened often (exit 0.0102) needs "-> 0" below it and
+    # "low" above it, a wall face under pose noise (exit 0.044 with exits-only effective
+    # events) must not be "low", 3 stray hits in 1,500 observations (entry 0.0027) are "-> 0";
+    # no grid point honouring them scores better by Table I alone on simulated truth
+    # (docs/EVALUATION.md, session 5); the classes layer refines them by imac.objects
     entry_static_free: float = 0.005
     entry_high: float = 0.1
     exit_low: float = 0.03
     exit_static_occupied: float = 0.003
     min_events: float = 2.0
-    # the door rule: chosen by the same calibration (off for the robust preset)
+    # the door rule: chosen by session 4's calibration (off for the robust preset)
     door_occupancy: float = 0.7
     log_odds_hit: float = 0.85
     log_odds_miss: float = -0.4
@@ -232,9 +234,9 @@ class MapConfig:
 
     @classmethod
     def robust(cls, **overrides: Any) -> MapConfig:
-        """The defaults plus exits-only effective events and the class thresholds calibrated
-        on maps built with them against the overlap-rule truth, among those that honour
-        Table I's archetypes (docs/EVALUATION.md, "Table I archetypes (session 4)"): keeps
+        """The defaults plus exits-only effective events, with the class thresholds Table I's
+        archetypes force (the defaults' since session 5) and the door rule off
+        (docs/EVALUATION.md, sessions 4 and 5): keeps
         flickering wall faces in the static map (held-out static F1 with one-cell tolerance
         at 15k scans 0.970-0.986, the defaults 0.835-0.962; under 3 cm pose noise 0.85, the
         defaults 0.46).
@@ -289,10 +291,9 @@ class MapConfig:
 #: names accepted by :meth:`MapConfig.preset`
 PRESETS = ("default", "basic", "paper", "robust")
 
-#: the ``robust`` preset's changes to the defaults: exits-only effective events and the class
-#: thresholds calibrated on maps built with them against the overlap-rule truth at 100k
-#: scans, among those that honour Table I's archetypes, the door rule off (it turns mostly
-#: full pallet slots into doors; docs/EVALUATION.md, "Table I archetypes (session 4)")
+#: the ``robust`` preset's changes to the defaults: exits-only effective events, the class
+#: thresholds Table I's archetypes force (the defaults' since session 5), the door rule off
+#: (it turns mostly full pallet slots into doors; docs/EVALUATION.md, sessions 4 and 5)
 ROBUST: dict[str, Any] = {
     "effective_events": True,
     "effective_exits_only": True,
