@@ -62,6 +62,7 @@ __all__ = [
     "fig6_occupancy",
     "fig7_recency",
     "fig8_activity",
+    "object_map",
     "write_figures",
 ]
 
@@ -72,7 +73,7 @@ UNREVEALED_COLOR = "#8c8c8c"
 """Colour of cells whose state was observed fewer than ``min_observations`` times (Fig. 4)."""
 
 FIGURE_NAMES = ("fig4_rates", "fig5_histogram", "fig6_occupancy", "fig7_recency",
-                "fig8_activity", "classes")
+                "fig8_activity", "classes", "objects")
 """Stems of the files :func:`write_figures` may write (``<stem>.png``)."""
 
 _RATE_FLOOR = 1e-6
