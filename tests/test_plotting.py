@@ -240,12 +240,12 @@ def test_write_figures_without_recency_map_skips_fig7(door_maps, tmp_path: Path)
     written = write_figures(full, tmp_path, dpi=30, crop=False)
     assert "fig7_recency" not in written
     assert set(written) == set(plotting.FIGURE_NAMES) - {"fig7_recency"}
+    assert all(_is_png(p) for p in written.values())
+    assert not [p for p in tmp_path.iterdir() if not p.name.endswith(".png")]
     # a map without an event record has no objects figure
     old = IMacMap(full.config.replace(record_events=False))
     old.integrate_many(static_room_scans(30, res=0.1, n_beams=60, door=True, seed=2))
     assert "objects" not in write_figures(old, tmp_path / "old", dpi=30)
-    assert all(_is_png(p) for p in written.values())
-    assert not [p for p in tmp_path.iterdir() if not p.name.endswith(".png")]
 
 
 def test_write_figures_failure_leaves_no_temp_file(door_maps, tmp_path: Path,
