@@ -73,6 +73,14 @@ class MapConfig:
             for ``occupancy`` and ``classes``, and a state seen fewer times is "not revealed".
         static_threshold: ``static_occupancy`` at or above this is occupied (100) in
             ``static_map``, below it free (0); never-observed cells are unknown (-1).
+        flicker_occupancy, flicker_exit: the flicker rule of ``static_map`` (a wall face
+            under pose and range noise, :func:`imac.queries.flicker_occupied`): a cell whose
+            stationary occupancy ``le / (le + lx)`` is at or above ``flicker_occupancy`` (0..1)
+            and whose ``lambda_exit`` is at or above ``flicker_exit`` (per scan) is occupied in
+            ``static_map`` too. ``flicker_occupancy = 1`` disables it (``MapConfig()`` and
+            ``paper()``: Eq. 11 alone); on in the ``robust`` preset (0.6 and 0.1), measured
+            on real corrected logs and simulated pose noise (docs/REAL_DATA.md,
+            docs/EVALUATION.md).
         last_state_prior: the current-occupancy prior, ``(0.2, 0.8)`` after an occupied
             observation for the default 0.8.
         activity_power_of_two: ``activity_N`` uses ``2**N`` steps (the authors' code) instead
@@ -115,7 +123,7 @@ class MapConfig:
         'recency: forgetting factor of the inactive state', ''))
     # SPEC 4: the paper and the authors' code forget on every update ("at_limit" the option)
     forgetting: Forgetting = field(default="every_update", metadata=_meta(
-        "recency: inactive pair forgets 'at_limit' or 'every_update'", ''))
+        "recency: inactive pair forgets 'every_update' or 'at_limit'", ''))
     # off: the public contract's default (the basic model of SPEC 3). Exits-only effective
     # events were measured to help, with and without pose noise (docs/EVALUATION.md): they are
     # the "robust" preset, which the CLI uses by default
@@ -131,6 +139,13 @@ class MapConfig:
         'evidence gate for occupancy / classes / revealed rates', ''))
     static_threshold: float = field(default=0.6, metadata=_meta(
         'static map: occupied at or above this static occupancy', ''))
+    # the flicker rule of static_map: off here (the contract's Eq. 11), on in robust
+    flicker_occupancy: float = field(default=1.0, metadata=_meta(
+        'static map: also occupied if le / (le + lx) >= this and lambda_exit >= '
+        'flicker_exit (1 = off)', ''))
+    flicker_exit: float = field(default=0.1, metadata=_meta(
+        'static map flicker rule: lambda_exit at or above this (a wall face under pose '
+        'noise)', '1/scan'))
     last_state_prior: float = field(default=0.8, metadata=_meta(
         'current occupancy: prior of the last observed state', ''))
     activity_power_of_two: bool = field(default=False, metadata=_meta(
@@ -212,6 +227,8 @@ class MapConfig:
              f"effective_radius must be 0..10 cells, got {self.effective_radius}")
         need(self.min_observations >= 0, "min_observations must be >= 0")
         need(0.5 <= self.static_threshold < 1, "static_threshold must be in [0.5, 1)")
+        need(0.5 <= self.flicker_occupancy <= 1, "flicker_occupancy must be in [0.5, 1]")
+        need(0 < self.flicker_exit <= 1, "flicker_exit must be in (0, 1]")
         need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
         for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied",
                      "door_occupancy"):
@@ -271,7 +288,10 @@ class MapConfig:
         (docs/EVALUATION.md, sessions 4 and 5): keeps
         flickering wall faces in the static map (held-out static F1 with one-cell tolerance
         at 15k scans 0.970-0.986, the defaults 0.835-0.962; under 3 cm pose noise 0.85, the
-        defaults 0.46).
+        defaults 0.46), and the flicker rule of ``static_map`` (``flicker_occupancy`` 0.6,
+        ``flicker_exit`` 0.1), which keeps wall faces that flicker under pose error (held-out
+        demo:2 under 3 cm pose noise 0.83 -> 0.96; FR079's walls at 0.1 m found 0.60 -> 0.84,
+        docs/REAL_DATA.md).
         """
         base: dict[str, Any] = dict(ROBUST)
         base.update(overrides)
@@ -328,6 +348,11 @@ PRESETS = ("default", "basic", "paper", "robust")
 #: (it turns mostly full pallet slots into doors; docs/EVALUATION.md, sessions 4 and 5)
 ROBUST: dict[str, Any] = {
     "effective_events": True,
+    # the flicker rule: wall faces that flicker under pose noise stay in static_map (chosen
+    # on demo:0 with and without 3 cm pose noise; docs/REAL_DATA.md: FR079 wall recall at
+    # 0.1 m 0.60 -> 0.84, docs/EVALUATION.md: static F1 under pose noise 0.83 -> 0.96)
+    "flicker_occupancy": 0.6,
+    "flicker_exit": 0.1,
     "effective_exits_only": True,
     "entry_static_free": 0.005,
     "entry_high": 0.1,
