@@ -34,6 +34,7 @@ demo: $(STAMP)
 bench: $(STAMP) browser
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/fleet.py
 	$(BIN)/python benchmarks/viewer_load.py
 
 lint: $(STAMP)

@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import shutil
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -39,7 +40,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
               checkpoint_every: int = 0, resume: Path | None = None,
               write_config: bool = True,
               observer: Callable[[IMacMap, Any, Any], None] | None = None,
-              observe_every: int = 0) -> IMacMap:
+              observe_every: int = 0, tile: int | None = None) -> IMacMap:
     """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
 
     Outputs are all or none: the map, its effective configuration ``MAP.config.json``
@@ -130,6 +131,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     else:
         m = IMacMap(config)
     t0 = time.perf_counter()
+    last_time = None  # of the last scan integrated (a Zarr store keeps it for --update)
     pending = [s for s in sorted(snap_paths) if s > skip]
     staged: list[tuple[Path, Path]] = []  # (temporary file, target), renamed at the end
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -143,8 +145,16 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
         staged.append((tmp, target))
         return tmp
 
+    from .zarrstore import commit_store, is_store, save_store
+
     def save_staged(mm: IMacMap, target: Path) -> None:
         try:
+            if is_store(target):  # a Zarr store (a folder) of ``tile``-cell chunks
+                from .fleet.engine import DEFAULT_TILE
+
+                save_store(stage(target), mm.state, mm.config, mm.n_scans,
+                           tile=tile or DEFAULT_TILE, last_time=last_time)
+                return
             mm.save(stage(target))
         except OSError as exc:  # name the target, not the staged file
             raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from None
@@ -195,6 +205,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                         verified = True
                     else:
                         part = batch
+                    if part.n_scans:  # a Zarr store keeps it, for --update
+                        last_time = float(part.times[-1])
                     seen += batch.n_scans
                     n0 = m.n_scans
                     marks = sorted({*pending, *(
@@ -207,7 +219,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                     for piece in _split_at(part, n0, marks):
                         if hashing:
                             digest.update(piece)
-                        m.integrate_arrays(*piece.arrays())
+                        m.integrate_arrays(*piece.arrays(), times=piece.times)
                         if observer is not None:
                             since.append(piece.poses)
                             if observe_every > 0 and m.n_scans % observe_every == 0:
@@ -265,10 +277,15 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                 json.dump(out.config.to_dict(), fh, indent=2, sort_keys=True)
                 fh.write("\n")
         for tmp, target in staged:  # all renamed, or (on failure) all removed below
-            os.replace(tmp, target.resolve() if target.is_symlink() else target)
+            if tmp.is_dir():
+                commit_store(tmp, target)
+            else:
+                os.replace(tmp, target.resolve() if target.is_symlink() else target)
             forget_temp(tmp)
     except BaseException:
         for tmp, _ in staged:
+            if tmp.is_dir():
+                shutil.rmtree(tmp, ignore_errors=True)
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
             forget_temp(tmp)

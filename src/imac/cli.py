@@ -310,7 +310,9 @@ class _Progress:
 def _build_command(
     logs: list[Path] = typer.Argument(..., help="CARMEN logs (.log/.clf[.gz]) or ROS bags "
                                       "(.bag, ROS2 folder, .mcap), read in order"),
-    output: Path = typer.Option(..., "-o", "--output", help="map file to write (.npz)"),
+    output: Optional[Path] = typer.Option(None, "-o", "--output",  # noqa: UP045
+                                          help="map to write: a .npz file, or a .zarr map "
+                                          "store"),
     preset: str = typer.Option(DEFAULT_PRESET, "--preset",
                                help="config preset: robust (exits-only effective events, the "
                                "calibrated setting), default (the basic model, as "
@@ -358,6 +360,20 @@ def _build_command(
     resume: Optional[Path] = typer.Option(None, "--resume",  # noqa: UP045
                                           help="continue a build from its checkpoint (same "
                                           "inputs and options)"),
+    engine: str = typer.Option("local", "--engine", help="local (one process, the default) "
+                               "or dask (tile by tile on a Dask cluster; needs -o MAP.zarr)"),
+    workers: Optional[int] = typer.Option(None, "--workers",  # noqa: UP045
+                                          help="dask: start a LocalCluster of N worker "
+                                          "processes (default 2)"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler",  # noqa: UP045
+                                            help="dask: join the running scheduler at this "
+                                            "address (tcp://HOST:PORT)"),
+    tile: Optional[int] = typer.Option(None, "--tile",  # noqa: UP045
+                                       help="tile side in cells of a .zarr store (default "
+                                       "512)"),
+    update: Optional[Path] = typer.Option(None, "--update",  # noqa: UP045
+                                          help="add these logs to an existing MAP.zarr "
+                                          "(their scans must be later than its last)"),
     rerun: bool = typer.Option(False, "--rerun", help="stream the layers, pose and scan to "
                                "a Rerun viewer while building (needs rerun-sdk)"),
     rerun_save: Optional[Path] = typer.Option(None, "--rerun-save",  # noqa: UP045
@@ -382,6 +398,10 @@ def _build_command(
 
       imac build long.log.gz -o long.npz --checkpoint long.ckpt.npz --resume long.ckpt.npz
 
+      imac build robot1.log.gz robot2.log.gz -o fleet.zarr --engine dask --workers 2
+
+      imac build day2.log.gz --update fleet.zarr --engine dask --scheduler tcp://127.0.0.1:8786
+
       imac build fr079_corrected.log.gz -o fr079.npz --rerun --rerun-save fr079.rrd
     """
     with _known_errors():
@@ -398,8 +418,32 @@ def _build_command(
                 raise CliError(f"--stamp must be header or receive, got {stamp!r}")
             opts["stamp"] = stamp
         opts = _split_for_bag_options(logs, fmt, opts)
-        if output.suffix != ".npz":
-            raise CliError(f"output {output} must end in .npz")
+        if update is not None:
+            if output is not None and output != update:
+                raise CliError(f"--update {update} writes that store; -o {output} differs")
+            output = update
+        if output is None:
+            raise CliError("give the map to write with -o MAP.npz (or MAP.zarr)")
+        if output.suffix not in (".npz", ".zarr"):
+            raise CliError(f"output {output} must end in .npz or .zarr")
+        if engine not in ("local", "dask"):
+            raise CliError(f"--engine must be local or dask, got {engine!r}")
+        tiled = engine == "dask" or update is not None
+        if engine == "dask" and output.suffix != ".zarr":
+            raise CliError(f"--engine dask writes a Zarr store: -o {output.with_suffix('.zarr')}")
+        if update is not None and update.suffix != ".zarr":
+            raise CliError(f"--update takes a .zarr map store, not {update}")
+        if engine != "dask" and (workers is not None or scheduler is not None):
+            raise CliError("--workers / --scheduler need --engine dask")
+        if tile is not None and output.suffix != ".zarr":
+            raise CliError("--tile applies to a .zarr store")
+        if tiled and (snapshots or checkpoint or resume or rerun or rerun_save):
+            raise CliError("--snapshots / --checkpoint / --resume / --rerun are for the local "
+                           "engine")
+        if tiled:
+            _build_tiled(logs, output, config, opts, fmt, engine, workers, scheduler, tile,
+                         update is not None, quiet)
+            return
         from .build import build_map
         from .checkpoint import input_identity
 
@@ -413,7 +457,7 @@ def _build_command(
                       snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
                       echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
                       checkpoint_every=checkpoint_every, resume=resume,
-                      observer=live, observe_every=rerun_every)
+                      observer=live, observe_every=rerun_every, tile=tile)
         finally:
             bar.close()
             if live is not None:
@@ -433,6 +477,66 @@ def _live_stream(rerun: bool, save: Path | None) -> Any:
     return RerunStream(save=save, spawn=rerun)
 
 
+def _build_tiled(logs: list[Path], output: Path, config: MapConfig, opts: dict[str, Any],
+                 fmt: str | None, engine: str, workers: int | None, scheduler: str | None,
+                 tile: int | None, update: bool, quiet: bool) -> None:
+    """``imac build`` with ``--engine dask`` or ``--update``: the tiled build (imac.fleet)."""
+    from .build import Interrupted
+    from .fleet import DaskExecutor, SerialExecutor, build_tiled
+
+    def stderr(s: str) -> None:
+        typer.echo(s, err=True)
+
+    echo = (lambda s: None) if quiet else stderr
+    executor = (DaskExecutor(workers=workers, scheduler=scheduler) if engine == "dask"
+                else SerialExecutor())
+    bar = _TileProgress(_progress_enabled())
+    try:
+        r = build_tiled(logs, output, config, reader_options=opts, fmt=fmt, tile=tile,
+                        executor=executor, update=update, progress=bar.update, echo=echo,
+                        warn=stderr)
+    except KeyboardInterrupt:
+        raise Interrupted("interrupted; the cluster was stopped and no store written "
+                          f"({output} is unchanged)") from None
+    finally:
+        bar.close()
+    from .mapfile import atomic_write
+
+    with atomic_write(output.with_suffix(".config.json"), "w") as fh:
+        json.dump(config.to_dict(), fh, indent=2, sort_keys=True)
+        fh.write("\n")
+    rate = r.n_scans / max(r.parse_seconds + r.tile_seconds, 1e-9)
+    echo(f"{r.n_scans:,} scans into {r.tiles} tiles ({r.duplication:.2f} tile scans per scan) "
+         f"in {r.parse_seconds + r.tile_seconds:.1f} s ({rate:,.0f} scans/s; parse "
+         f"{r.parse_seconds:.1f} s, tiles {r.tile_seconds:.1f} s) -> {output}")
+
+
+class _TileProgress:
+    """Tiles done, tile scans per second, on stderr (silent when not a TTY)."""
+
+    def __init__(self, enabled: bool) -> None:
+        self._p = None
+        if enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self._p = Progress(TextColumn("tiles"), BarColumn(),
+                               TextColumn("{task.completed}/{task.total}"),
+                               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+                               console=Console(stderr=True), transient=True)
+            self._task = self._p.add_task("tiles", total=None, rate="")
+            self._p.start()
+
+    def update(self, done: int, total: int, scans: int, seconds: float) -> None:
+        if self._p is not None:
+            self._p.update(self._task, completed=done, total=total,
+                           rate=f"{scans / max(seconds, 1e-9):,.0f} tile scans/s")
+
+    def close(self) -> None:
+        if self._p is not None:
+            self._p.stop()
+
+
 _build_command.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
     [p for p in inspect.signature(_build_command).parameters.values()
      if p.kind is not inspect.Parameter.VAR_KEYWORD] + _config_options())
@@ -441,7 +545,7 @@ app.command("build")(_build_command)
 
 # ----------------------------------------------------------------------------------- info
 @app.command("info")
-def info(map_path: Path = typer.Argument(..., help="map file (.npz)"),
+def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
          as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
     """Size, extent, counts, configuration and class histogram of a map.
 
@@ -464,6 +568,19 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz)"),
         typer.echo(f"observed     {summary['observed_cells']:,} cells "
                    f"({summary['gated_cells']:,} with >= {summary['min_observations']} "
                    f"observations); max {summary['max_observations']:,} per cell")
+        typer.echo(f"memory       {summary['bytes_per_cell']:.1f} bytes per cell")
+        tb = summary.get("time_bins")
+        if tb:
+            width = tb["period_s"] / tb["bins"]
+            typer.echo(f"time bins    {tb['bins']} of {width:g} s over a period of "
+                       f"{tb['period_s']:g} s, local time UTC{tb['utc_offset_s'] / 3600:+g} h; "
+                       f"{tb['cells_with_bins']:,} cells with bins "
+                       f"({tb['cells_whose_bins_differ']:,} whose bins differ)")
+            scans = tb["scans_per_bin"]
+            for b0 in range(0, len(scans), 6):
+                row = "  ".join(f"{b:>3}: {n:>8,}" for b, n in
+                                enumerate(scans[b0:b0 + 6], start=b0))
+                typer.echo(f"  scans      {row}")
         typer.echo("classes      (cells with enough observations)")
         for name, n in summary["classes"].items():
             typer.echo(f"  {name:<30} {n:>10,}")
@@ -481,11 +598,12 @@ def _load(path: Path) -> IMacMap:
 # --------------------------------------------------------------------------------- export
 @app.command("export")
 def export(
-    map_path: Path = typer.Argument(..., help="map file (.npz)"),
+    map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
     layer: str = typer.Option("static_map", "--layer", help="layer name, e.g. static_map, "
                               "occupancy, baseline_map, lambda_entry, activity_32, classes"),
     fmt: str = typer.Option("ros", "--format", help="ros (YAML+PGM), npy (+YAML), png, bag "
-                            "(ROS 2 MCAP, OccupancyGrid), costmap (nav2 filter mask)"),
+                            "(ROS 2 MCAP, OccupancyGrid), costmap (nav2 filter mask), or the "
+                            "whole map as npz / zarr (lossless)"),
     output: Path = typer.Option(..., "-o", "--output", help="output prefix (or path for "
                                 "png/bag)"),
     mode: Optional[str] = typer.Option(None, "--mode",  # noqa: UP045
@@ -494,6 +612,10 @@ def export(
     threshold: int = typer.Option(50, "--threshold", help="costmap keepout: dynamics cost "
                                   "(0..100) at or above which a cell is kept out"),
     scale: int = typer.Option(1, "--scale", help="png: pixels per cell"),
+    at_time: Optional[str] = typer.Option(None, "--time",  # noqa: UP045
+                                          help="the layer at this time (a map built with "
+                                          "--time-bins): ISO 8601 with a zone, e.g. "
+                                          "2026-03-02T14:00:00Z, or Unix seconds"),
 ) -> None:
     """Export a layer for ROS/nav2, numpy, a quick-look PNG or a ROS 2 bag.
 
@@ -508,9 +630,28 @@ def export(
       imac export map.npz --layer lambda_exit --format npy -o layers/lambda_exit
 
       imac export map.npz --layer static_map,occupancy --format bag -o maps/layers_bag
+
+      imac export fleet.zarr --format npz -o fleet.npz   # and back: --format zarr
+
+      imac export map.npz --layer static_map --time 2026-03-02T14:00:00Z --format ros -o day
     """
     with _known_errors():
-        m = _load(map_path)
+        m: Any = _load(map_path)
+        if fmt in ("npz", "zarr"):
+            # the whole map, losslessly, in the other file format
+            target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                m.save(target)
+            except ValueError as exc:  # what a store cannot hold (time bins, event record)
+                raise CliError(str(exc)) from None
+            typer.echo(str(target))
+            return
+        if at_time is not None:
+            if m.time_bins is None:
+                raise CliError(f"{map_path}: --time needs a map built with --time-bins "
+                               "(this one has none)")
+            m = m.at(parse_time(at_time))
         names = [n.strip() for n in layer.split(",") if n.strip()]
         if fmt != "bag" and len(names) != 1:
             raise CliError("only --format bag takes several layers")
@@ -525,10 +666,44 @@ def export(
             typer.echo(str(p))
 
 
+def parse_time(text: str) -> float:
+    """Unix seconds of ``text``: a number (s) or ISO 8601 with a zone (``Z`` or ``+01:00``)."""
+    import datetime as dt
+
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    try:
+        t = dt.datetime.fromisoformat(text.replace("Z", "+00:00").replace("z", "+00:00"))
+    except ValueError:
+        raise CliError(f"--time {text!r}: not Unix seconds nor ISO 8601 "
+                       "(e.g. 2026-03-02T14:00:00Z)") from None
+    if t.tzinfo is None:
+        raise CliError(f"--time {text!r} has no time zone; add Z (UTC) or an offset "
+                       "such as +01:00")
+    return t.timestamp()
+
+
+def _parse_box(text: str | None) -> tuple[float, float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) == 2:
+        return (v[0], v[1], v[0], v[1])
+    if len(v) != 4 or v[0] > v[2] or v[1] > v[3]:
+        raise CliError(f"--cell {text!r}: expected X,Y or X0,Y0,X1,Y1 (m) with X0 <= X1, "
+                       "Y0 <= Y1")
+    return (v[0], v[1], v[2], v[3])
+
+
 # -------------------------------------------------------------------------------- figures
 @app.command("figures")
 def figures(
-    map_path: Path = typer.Argument(..., help="map file (.npz)"),
+    map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
     output: Path = typer.Option(..., "-o", "--output", help="folder for the PNGs"),
     snapshot: list[Path] = typer.Option([], "--snapshot", help="maps of the same run at "
                                         "earlier points, for Fig. 4 (repeat)"),
@@ -537,18 +712,34 @@ def figures(
                                                    "--no-recency, for Fig. 7"),
     dpi: int = typer.Option(150, "--dpi", min=10, max=1200,
                             help="resolution of the PNGs (10..1200)"),
+    hourly: Optional[str] = typer.Option(None, "--hourly",  # noqa: UP045
+                                         help="a map with time bins: draw this layer bin by "
+                                         "bin (e.g. stationary_occupied: 24 small multiples)"),
+    cell: Optional[str] = typer.Option(None, "--cell",  # noqa: UP045
+                                       help="with --hourly: the per-bin curve of the cell at "
+                                       "X,Y or the mean over the region X0,Y0,X1,Y1 (m)"),
 ) -> None:
     """Draw the paper's figures (Fig. 4-8) and the class map as PNGs.
 
-    Example:
+    Examples:
 
       imac figures wh.npz -o figs --snapshot wh_scan20000.npz --without-recency wh_norec.npz
+
+      imac figures days.npz -o figs --hourly stationary_occupied --cell 12.5,23.9
     """
     with _known_errors():
         from .plotting import write_figures
         from .snapshots import same_scans_mismatch, snapshot_mismatch
 
         m = _load(map_path)
+        if hourly is not None:
+            from .plotting import write_hourly_figures
+
+            if m.time_bins is None:
+                raise CliError(f"{map_path}: --hourly needs a map built with --time-bins")
+            for p in write_hourly_figures(m, hourly, output, box=_parse_box(cell), dpi=dpi):
+                typer.echo(str(p))
+            return
         snaps = [_load(p) for p in snapshot] + [m] if snapshot else None
         for path, snap in zip(snapshot, snaps or []):
             why = snapshot_mismatch(m, snap)
@@ -570,7 +761,8 @@ def figures(
 @app.command("simulate")
 def simulate(
     preset: str = typer.Argument(..., help="tiny, demo, warehouse, warehouse_b, "
-                                 "warehouse_busy"),
+                                 "warehouse_busy, or daily / daily_b (3 days on wall-clock "
+                                 "schedules, Unix times; truth per hour of day)"),
     output: Path = typer.Option(..., "-o", "--output", help="folder to write into"),
     seed: int = typer.Option(0, "--seed", help="random seed"),
     scans: Optional[int] = typer.Option(None, "--scans",  # noqa: UP045

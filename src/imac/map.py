@@ -9,6 +9,8 @@ demand, through :meth:`IMacMap.layer`.
 from __future__ import annotations
 
 import dataclasses
+import datetime as _dt
+import math
 import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -20,26 +22,43 @@ import numpy.typing as npt
 from . import kernel, queries
 from .classes import CLASS_NAMES
 from .config import MapConfig
-from .errors import MapFileError, MapSizeError, ScanError
+from .errors import MapSizeError, ScanError
 from .geometry import GridWindow, grown_window, window_for_cells
 from .layers import layer_names
 from .layers import resolve as resolve_layer
-from .mapfile import load_map, read_arrays, save_map
+from .mapfile import load_map, save_map
 from .memory import PEAK_BYTES_PER_CELL, cell_budget
 from .objects import ObjectInfo, Objects, group_objects
 from .scan import Scan
 from .state import CellState
+from .timebins import TimeBins, bin_segments
 
-__all__ = ["LAYER_NAMES", "CellChain", "IMacMap"]
+__all__ = ["LAYER_NAMES", "TIME_FALLBACK", "TIME_LAYERS", "CellChain", "IMacMap", "MapAtTime",
+           "unix_time"]
 
 LAYER_NAMES = layer_names()
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
-each one is: :data:`imac.layers.LAYERS`."""
+each one is: :data:`imac.layers.LAYERS`. At a time, also :data:`TIME_FALLBACK`."""
 
 #: events the kernel's record holds at least, and in scans of cells (the per-scan bound of
 #: changes): a call stops early, and goes on with a fresh record, only when it fills
 _EVENT_CHUNK = 1 << 16
 _EVENT_SCANS = 2
+TIME_FALLBACK = "time_fallback"
+"""The layer only a time has (a map with bins): bool, True where the whole-day chain answers
+at that time (the bin never observed the cell, or the cell's bins do not differ)."""
+
+#: layers that ``layer(name, time=t)`` answers from the bin of ``t`` (the others do not
+#: depend on the time of day and are the same at every time)
+TIME_LAYERS = ("lambda_entry", "lambda_exit", "stationary_occupied", "static_occupancy",
+               "static_map", "occupancy", "classes", "activity_<N>", "dynamics_cost",
+               "observations", "alpha_entry", "beta_entry", "alpha_exit", "beta_exit",
+               "revealed_free", "revealed_occupied", "time_fallback")
+
+TimeLike = float | int | _dt.datetime
+
+#: what a map loaded from a Zarr store reads on first use
+_LAZY = ("_state", "_mark", "_view", "_win", "_scratch")
 _MAX_COORD_CELLS = 2.0**40  # |x|, |y| of a pose in cells: beyond, float64 loses the grid
 
 
@@ -56,6 +75,13 @@ class CellChain:
     observations_occupied: float
     last_state: int
     class_code: int
+    #: ``(K, 2)`` rates answering in each time bin (None: a map without bins)
+    bin_rates: np.ndarray | None = None
+    #: ``(bins, period s, utc_offset s)`` of the map's time bins
+    time_spec: tuple[int, float, float] | None = None
+    #: Unix time (s) of the map's last scan and its scans per second (for ``predict_at``)
+    last_time: float = math.nan
+    scans_per_second: float = math.nan
 
     @property
     def class_name(self) -> str:
@@ -75,6 +101,35 @@ class CellChain:
         if start is None:
             start = [0.0, 1.0] if self.last_state == 1 else [1.0, 0.0]
         return queries.predict(start, self.lambda_entry, self.lambda_exit, n)
+
+    def predict_at(self, t_future: TimeLike, start: npt.ArrayLike | None = None, *,
+                   now: TimeLike | None = None, scans_per_second: float | None = None
+                   ) -> np.ndarray:
+        """Distribution ``(P(free), P(occupied))`` at Unix time ``t_future`` (s, or an aware
+        datetime), stepping the chain of each time bin between ``now`` (default: the map's
+        last scan) and ``t_future``: ``u P_b1^n1 P_b2^n2 ...`` with ``n`` the scans spent in
+        each bin at ``scans_per_second`` (default: the log's mean rate). ``start`` defaults to
+        the last observed state. Needs a map built with ``time_bins > 0``."""
+        if self.bin_rates is None or self.time_spec is None:
+            raise ValueError("predict_at needs a map built with time_bins > 0 "
+                             "(MapConfig(time_bins=24) or imac build --time-bins 24)")
+        if start is None:
+            start = [0.0, 1.0] if self.last_state == 1 else [1.0, 0.0]
+        t0 = self.last_time if now is None else unix_time(now)
+        t1 = unix_time(t_future)
+        rate = self.scans_per_second if scans_per_second is None else float(scans_per_second)
+        if not (math.isfinite(t0) and math.isfinite(rate) and rate > 0):
+            raise ValueError("predict_at needs now= and scans_per_second= (the map holds "
+                             "no scan times)")
+        if t1 < t0:
+            raise ValueError(f"t_future {t1} lies before now {t0}")
+        bins, period, offset = self.time_spec
+        segs = bin_segments(t0, t1, bins, period, offset)
+        # whole scans: the cumulative count rounded, so the total is the span's
+        edges = np.rint(np.cumsum([0.0] + [s for _, s in segs]) * rate).astype(np.int64)
+        steps = np.diff(edges)
+        rates = self.bin_rates[[b for b, _ in segs]] if segs else np.zeros((0, 2))
+        return queries.predict_through(start, rates, steps)
 
     def steps_to_converge(self, eps: float = 0.01) -> float:
         """Scans until ``(1, 0) P^k`` lies within ``eps`` of stationary (inf: never)."""
@@ -106,6 +161,10 @@ class IMacMap:
         self._ev_scan = np.zeros(0, np.int32)
         self._objects: Objects | None = None
         self._has_record = True
+        cfg = self.config
+        self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
+                               cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit)
+                      if cfg.time_bins > 0 else None)
         self._params_of: tuple[MapConfig, kernel.Params] | None = None
 
     def _params(self) -> kernel.Params:
@@ -124,7 +183,8 @@ class IMacMap:
         w = state.window
         self._view = state.kernel_view()
         self._win = kernel.Window(w.i0, w.j0, w.width, w.height, w.resolution)
-        self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+        self._stamp = np.array([2, 2**62, -1], np.int64)  # see kernel.Scratch
+        self._scratch = kernel.Scratch(self._mark, self._touched, self._live, self._stamp)
 
     def _apply_pending(self) -> None:
         """Apply the free observations that one-scan calls left deferred (see
@@ -142,15 +202,24 @@ class IMacMap:
         self._apply_pending()
         return self._state
 
+    def __getattr__(self, name: str) -> Any:
+        # a map loaded from a Zarr store reads its cells on first use (see load)
+        if name in _LAZY and "_store" in self.__dict__:
+            self._set_state(self.__dict__["_store"].read_state())
+            return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     @property
     def window(self) -> GridWindow:
         """The window of the lattice the map holds."""
+        if "_state" not in self.__dict__ and "_store" in self.__dict__:
+            return self.__dict__["_store"].loaded_window()
         return self._state.window
 
     @property
     def shape(self) -> tuple[int, int]:
         """Grid shape ``(rows, cols)``."""
-        return self._state.window.shape
+        return self.window.shape
 
     @property
     def resolution(self) -> float:
@@ -189,7 +258,7 @@ class IMacMap:
         self._integrate_packed(np.array([[x, y, th]]), np.array([0, n], np.int64),
                                scan.angles, scan.ranges, np.array([float(scan.range_min)]),
                                np.array([min(float(scan.range_max), self.config.max_range)]),
-                               n)
+                               n, np.array([float(scan.time)]))
 
     @staticmethod
     def _checked(scans: Iterable[Scan]) -> Iterator[Scan]:
@@ -204,13 +273,13 @@ class IMacMap:
 
         count = 0
         for batch in batches_from_scans(self._checked(scans)):
-            self.integrate_arrays(*batch.arrays())
+            self.integrate_arrays(*batch.arrays(), times=batch.times)
             count += batch.n_scans
         return count
 
     def integrate_arrays(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                          ranges: np.ndarray, range_min: np.ndarray,
-                         range_max: np.ndarray) -> None:
+                         range_max: np.ndarray, times: np.ndarray | None = None) -> None:
         """Integrate a packed batch of scans (the fast path that readers may call directly).
 
         Args:
@@ -218,6 +287,9 @@ class IMacMap:
             offsets: ``(K + 1,)`` int64 beam offsets; scan ``k`` owns ``offsets[k]:offsets[k+1]``.
             angles, ranges: ``(B,)`` float64 beam bearings (rad) and ranges (m).
             range_min, range_max: ``(K,)`` per-scan sensor limits (m).
+            times: ``(K,)`` Unix times (s) of the scans; needed (and only read) when the map
+                has time bins (``time_bins > 0``): the batch is cut at bin boundaries and
+                each part integrated as a batch of its own.
         """
         cfg = self.config
         try:
@@ -238,13 +310,14 @@ class IMacMap:
             raise ValueError(f"scan {self.n_scans + bad}: pose is not finite")
         self._integrate_packed(poses, offsets, angles, ranges, range_min,
                                np.minimum(range_max, cfg.max_range),
-                               int(np.diff(offsets).max()))
+                               int(np.diff(offsets).max()), times)
 
     def _integrate_packed(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                           ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray,
-                          most_beams: int) -> None:
+                          most_beams: int, times: np.ndarray | None = None) -> None:
         """Integrate a checked, contiguous batch (``limit``: the no-hit limit of each scan,
-        ``most_beams``: the largest beam count of a scan)."""
+        ``most_beams``: the largest beam count of a scan; ``times``: Unix s, read with time
+        bins, which cut the batch at bin boundaries)."""
         cfg = self.config
         k = poses.shape[0]
         if self.n_scans + k > 2**32 - 1:
@@ -253,6 +326,29 @@ class IMacMap:
         far = np.abs(poses[:, :2]).max(axis=1) > _MAX_COORD_CELLS * cfg.resolution
         if far.any():
             self._raise_far(poses, int(np.flatnonzero(far)[0]))
+        if self._bins is None:
+            self._integrate_checked(poses, offsets, angles, ranges, range_min, limit,
+                                    most_beams)
+            return
+        if times is None:
+            raise ValueError("a map with time_bins > 0 needs the scans' times "
+                             "(integrate_arrays(..., times=...))")
+        times = np.ascontiguousarray(times, np.float64).reshape(-1)
+        if times.shape != (k,) or not np.all(np.isfinite(times)):
+            raise ValueError(f"batch of {k} scans needs {k} finite times, got {times.size}")
+        for lo, hi, b in self._bins.runs(times):
+            a, e = int(offsets[lo]), int(offsets[hi])
+            self._bins.begin(self.state, b)  # pending deferred work applied first
+            self._integrate_checked(poses[lo:hi], offsets[lo:hi + 1] - a, angles[a:e],
+                                    ranges[a:e], range_min[lo:hi], limit[lo:hi], most_beams)
+            self._bins.count_scans(b, times[lo:hi])
+
+    def _integrate_checked(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
+                           ranges: np.ndarray, range_min: np.ndarray, limit: np.ndarray,
+                           most_beams: int) -> None:
+        """Integrate a checked batch (one kernel call; with bins, scans of one bin)."""
+        cfg = self.config
+        k = poses.shape[0]
         nb = ranges.shape[0]
         ex = np.empty(nb)
         ey = np.empty(nb)
@@ -272,7 +368,7 @@ class IMacMap:
                 self._touched = np.empty(max(need_touched, 2 * self._touched.size), np.int64)
             if self._live.size < most_beams:
                 self._live = np.empty(max(most_beams, 2 * self._live.size), np.int64)
-            self._scratch = kernel.Scratch(self._mark, self._touched, self._live)
+            self._scratch = kernel.Scratch(self._mark, self._touched, self._live, self._stamp)
         # Calls of few scans (online use) defer free observations of free cells across calls
         # (the kernel's deferral, left pending in last_state until the state is read or the
         # window moves; later calls handle pending cells as they do within a call): one scan
@@ -348,6 +444,8 @@ class IMacMap:
             new = window_for_cells(lo_i, hi_i, lo_j, hi_j, w.resolution)
             if new.n_cells > budget:
                 self._raise_budget(*batch)
+        if self._bins is not None:  # the slots and the open interval move with the cells
+            self._bins.moved_to(self.state, new)
         self._set_state(self.state.moved_to(new))
 
     def _raise_budget(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
@@ -394,15 +492,34 @@ class IMacMap:
         """A copy holding only the bounding box of observed cells plus ``margin`` cells."""
         out = IMacMap(self.config)
         out.n_scans = self.n_scans
+        bins = self._closed_bins()
         box = self.state.observed_box()
         if box is None:
+            if bins is not None:
+                out._bins = bins.copy()
+                out._bins.moved_to(self.state, out.window)
             return out
         imin, imax, jmin, jmax = box
         win = window_for_cells(imin - margin, imax + margin, jmin - margin, jmax + margin,
                                self.resolution)
+        if bins is not None:
+            out._bins = bins.copy()
+            out._bins.moved_to(self.state, win)
         out._set_state(self.state.moved_to(win))
         out._events = [self.events()]  # events lie in observed cells, inside the box
         return out
+
+    def _closed_bins(self) -> TimeBins | None:
+        """The time bins with the open interval counted, in a copy if one is open (queries and
+        saves read them; the live interval goes on)."""
+        if self._bins is None:
+            return None
+        return self._bins.closed(self.state)
+
+    @property
+    def time_bins(self) -> TimeBins | None:
+        """The per-bin state (:class:`imac.timebins.TimeBins`), None without bins."""
+        return self._closed_bins()
 
     # ------------------------------------------------------------------- queries
     def rates(self) -> tuple[np.ndarray, np.ndarray]:
@@ -410,7 +527,8 @@ class IMacMap:
         st = self.state
         return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
 
-    def layer(self, name: str) -> np.ndarray:
+    def layer(self, name: str, window: tuple[float, float, float, float] | None = None,
+              time: TimeLike | None = None) -> np.ndarray:
         """A grid-shaped layer by name (see :data:`LAYER_NAMES`); unknown float cells are NaN.
 
         Each layer's dtype, unit and meaning are in :data:`imac.layers.LAYERS`: rates are per
@@ -418,9 +536,77 @@ class IMacMap:
         0 free / 100 occupied / -1 unknown; ``classes`` uint8 codes of
         :class:`imac.classes.CellClass`; ``observations`` counts; ``dynamics_cost`` int8
         0..100 (how dynamic a cell is, -1 unknown).
+
+        ``window=(x0, y0, x1, y1)`` (m, world frame) gives the layer over the cells covering
+        that rectangle instead (row 0 at ``y0``; cells outside the map are never observed);
+        for a map loaded from a Zarr store only those cells are read (maps bigger than memory).
+
+        ``time`` (a map built with ``time_bins > 0``): a Unix time in seconds or an aware
+        ``datetime``; the layers of :data:`TIME_LAYERS` are then computed from the chain of
+        the time bin holding it. Where that bin never observed the cell, or the cell's bins
+        do not differ (see :mod:`imac.timebins`), the whole-day chain answers;
+        ``time_fallback`` (bool) marks those cells. The evidence gate (``min_observations``)
+        of ``occupancy`` and ``classes`` counts the bin's observations where the bin answers.
+        Without ``time`` every layer is the whole-day one, as on a map without bins.
+        ``time`` and ``window`` together are refused (ValueError).
         """
+        if time is not None:
+            if window is not None:
+                raise ValueError("layer(): give either time= or window=, not both")
+            return self._layer_at(name, time)
+        if name == TIME_FALLBACK:
+            raise ValueError("layer 'time_fallback' needs a time (layer(name, time=t))")
         spec, n = resolve_layer(name)
-        return spec.compute(self, n)
+        if window is None:
+            return spec.compute(self, n)
+        view = IMacMap(self.config)
+        view._set_state(self._window_state(window))
+        return spec.compute(view, n)
+
+    def _window_state(self, window: tuple[float, float, float, float]) -> CellState:
+        """The cells covering the world rectangle ``(x0, y0, x1, y1)`` (m)."""
+        x0, y0, x1, y1 = (float(v) for v in window)
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"window {window}: need x0 < x1 and y0 < y1 (m)")
+        res = self.config.resolution
+        box = (math.floor(x0 / res), math.ceil(x1 / res) - 1,
+               math.floor(y0 / res), math.ceil(y1 / res) - 1)
+        if (box[1] - box[0] + 1) * (box[3] - box[2] + 1) > self.config.max_cells:
+            raise MapSizeError(f"window {window} spans more than max_cells="
+                               f"{self.config.max_cells:,} cells")
+        if "_state" not in self.__dict__ and "_store" in self.__dict__:
+            return self.__dict__["_store"].read_state(box)
+        return self._state.moved_to(window_for_cells(*box, res))
+
+    def time_bin(self, time: TimeLike) -> int:
+        """The time bin (0..K-1) holding ``time`` (Unix s or an aware datetime)."""
+        bins = self._need_bins()
+        return int(bins.bin_of(unix_time(time)))
+
+    def at(self, time: TimeLike) -> MapAtTime:
+        """A read-only view whose ``layer(name)`` is ``self.layer(name, time=time)`` (for code
+        that takes a map, such as the exporters); other attributes are the map's."""
+        self._need_bins()
+        return MapAtTime(self, unix_time(time))
+
+    def _need_bins(self) -> TimeBins:
+        bins = self._closed_bins()
+        if bins is None:
+            raise ValueError("this map was built without time bins (time_bins=0): a layer at "
+                             "a time needs MapConfig(time_bins=24) or imac build --time-bins 24")
+        return bins
+
+    def _layer_at(self, name: str, time: TimeLike) -> np.ndarray:
+        spec, n = resolve_layer(name) if name != TIME_FALLBACK else (None, 0)
+        bins = self._need_bins()
+        b = int(bins.bin_of(unix_time(time)))
+        c = bins.counters_at(self.state, b, self.config.time_split_p)
+        if spec is None:
+            return c.fallback.copy()
+        st = self.state
+        view = _StateView(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit,
+                          st.last_state, c.observations, st.log_odds)
+        return spec.compute(_MapAtBin(view, self.config), n)
 
     # ------------------------------------------------------------------- objects
     @property
@@ -480,8 +666,27 @@ class IMacMap:
             "min_observations": self.config.min_observations,
             "max_observations": int(obs.max()) if obs.size else 0,
             "classes": {CLASS_NAMES[i]: int(hist[i]) for i in range(len(CLASS_NAMES))},
+            "bytes_per_cell": self.nbytes() / max(w * h, 1),
+            "time_bins": self._time_summary(),
             "config": self.config.to_dict(),
         }
+
+    def nbytes(self) -> int:
+        """Bytes of the map's state (cell arrays and per-bin state; no scratch)."""
+        st = self.state
+        n = sum(a.nbytes for a in st.arrays().values())
+        return n + (self._bins.nbytes() if self._bins is not None else 0)
+
+    def _time_summary(self) -> dict[str, Any] | None:
+        bins = self._closed_bins()
+        if bins is None:
+            return None
+        split = bins.split_cells(self.config.time_split_p)
+        return {"bins": bins.bins, "period_s": bins.period, "utc_offset_s": bins.utc_offset,
+                "scans_per_bin": bins.scans.tolist(), "cells_with_bins": bins.n_slots,
+                "cells_whose_bins_differ": int(split.sum()),
+                "bin_bytes": bins.nbytes(), "first_time": bins.first_time,
+                "last_time": bins.last_time}
 
     def cell(self, x: float, y: float) -> CellChain:
         """The chain of the cell holding world point ``(x, y)`` (m)."""
@@ -493,30 +698,74 @@ class IMacMap:
         ae, be = float(st.alpha_entry[row, col]), float(st.beta_entry[row, col])
         ax, bx = float(st.alpha_exit[row, col]), float(st.beta_exit[row, col])
         code = int(self.layer("classes")[row, col])
+        extra: dict[str, Any] = {}
+        bins = self._closed_bins()
+        if bins is not None:
+            span = bins.last_time - bins.first_time
+            extra = dict(
+                bin_rates=bins.cell_rates(st, row, col, self.config.time_split_p),
+                time_spec=(bins.bins, bins.period, bins.utc_offset), last_time=bins.last_time,
+                scans_per_second=(self.n_scans - 1) / span if span > 0 else math.nan)
         return CellChain(row, col, ae / be, ax / bx, int(st.observations[row, col]), be - 1.0,
-                         bx - 1.0, int(st.last_state[row, col]), code)
+                         bx - 1.0, int(st.last_state[row, col]), code, **extra)
 
     # ---------------------------------------------------------------------- files
-    def save(self, path: str | os.PathLike[str], *, compress: bool = True) -> None:
-        """Write the map to a ``.npz`` file atomically (see :mod:`imac.mapfile`)."""
-        save_map(path, self.state, self.config, self.n_scans, compress=compress,
-                 events=self.events() if self.has_events else None)
+    def save(self, path: str | os.PathLike[str], *, compress: bool = True,
+             tile: int | None = None) -> None:
+        """Write the map atomically: a ``.npz`` file (see :mod:`imac.mapfile`), or a Zarr map
+        store of ``tile``-cell chunks (default 512) when ``path`` ends in ``.zarr`` (see
+        :mod:`imac.zarrstore`; a map with time bins or an
+        event record is written as ``.npz`` only)."""
+        from .zarrstore import is_store
+
+        bins = self._closed_bins()
+        events = self.events() if self.has_events else None
+        if is_store(path):
+            if bins is not None:
+                raise ValueError(f"{os.fspath(path)}: a map with time bins is saved as .npz "
+                                 "(the Zarr store holds no time bins)")
+            if events is not None:
+                raise ValueError(f"{os.fspath(path)}: a map with an event record is saved as "
+                                 ".npz (the Zarr store holds no event record; build with "
+                                 "record_events=False to write a store)")
+            from .fleet.engine import DEFAULT_TILE
+            from .zarrstore import save_store
+
+            save_store(path, self.state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
+                       last_time=getattr(self, "last_time", None))
+            return
+        save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins,
+                 events=events)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
-        """Read a map written by :meth:`save` (validated; no pickle)."""
-        state, config, n_scans = load_map(path)
+        """Read a map written by :meth:`save` (validated; no pickle): a ``.npz`` file, or a
+        Zarr map store (``MAP.zarr``), whose cells are read only when first needed (the
+        observed box, as a cropped ``.npz`` holds it) or window by window
+        (``layer(name, window=...)``)."""
+        from .zarrstore import ZarrStore, is_store
+
+        if is_store(path):
+            store = ZarrStore(path)
+            m = cls(store.config)
+            for name in _LAZY:  # read on first use (__getattr__)
+                del m.__dict__[name]
+            m._store = store
+            m.n_scans = store.n_scans
+            m.last_time = store.last_time
+            m._has_record = False  # a store holds no event record: classes, but no objects
+            return m
+        state, config, n_scans, bins, ev = load_map(path, with_bins=True, with_events=True)
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
         m._set_state(state)
+        m._bins = bins
         m.n_scans = n_scans
-        ev = read_arrays(path, ("events",)).get("events")
         if ev is None:
             m._has_record = False  # a version-1 file, or a map built without the record
         else:
-            _check_events(path, ev, state.window, n_scans)
-            m._events = [np.ascontiguousarray(ev)]
+            m._events = [ev]
         return m
 
     def __repr__(self) -> str:
@@ -525,15 +774,56 @@ class IMacMap:
                 f"{self.n_scans} scans)")
 
 
-def _check_events(path: str | os.PathLike[str], ev: np.ndarray, window: GridWindow,
-                  n_scans: int) -> None:
-    if ev.dtype != np.int32 or ev.ndim != 2 or ev.shape[1] != 3:
-        raise MapFileError(f"{path}: events must be int32 of shape (E, 3), got {ev.dtype} "
-                           f"{ev.shape}")
-    if ev.shape[0]:
-        i, j, s = ev[:, 0], ev[:, 1], ev[:, 2]
-        if (i.min() < window.i0 or i.max() >= window.i0 + window.width or j.min() < window.j0
-                or j.max() >= window.j0 + window.height):
-            raise MapFileError(f"{path}: events lie outside the map's window")
-        if s.min() < 0 or s.max() >= max(n_scans, 1):
-            raise MapFileError(f"{path}: events name scans outside 0..{n_scans - 1}")
+class MapAtTime:
+    """A map seen at one time (see :meth:`IMacMap.at`)."""
+
+    def __init__(self, m: IMacMap, time: float) -> None:
+        self._map = m
+        self.time = time
+
+    def layer(self, name: str) -> np.ndarray:
+        """The layer at this view's time."""
+        return self._map.layer(name, time=self.time)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._map, name)
+
+
+class _MapAtBin:
+    """What a layer's compute function reads, for one time bin."""
+
+    def __init__(self, state: _StateView, config: MapConfig) -> None:
+        self.state = state
+        self.config = config
+
+    def rates(self) -> tuple[np.ndarray, np.ndarray]:
+        st = self.state
+        return queries.rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit)
+
+
+@dataclass(frozen=True)
+class _StateView:
+    """The arrays a layer reads, for one time bin (counters of the bin, the rest shared)."""
+
+    alpha_entry: np.ndarray
+    beta_entry: np.ndarray
+    alpha_exit: np.ndarray
+    beta_exit: np.ndarray
+    last_state: np.ndarray
+    observations: np.ndarray
+    log_odds: np.ndarray
+
+
+def unix_time(t: TimeLike) -> float:
+    """Unix seconds of ``t``: a number (s) or a timezone-aware ``datetime``."""
+    if isinstance(t, _dt.datetime):
+        if t.tzinfo is None or t.utcoffset() is None:
+            raise ValueError(f"time {t.isoformat()} has no time zone; give an aware datetime "
+                             "(e.g. tzinfo=datetime.timezone.utc) or Unix seconds")
+        return t.timestamp()
+    if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
+        raise TypeError(f"time must be Unix seconds or an aware datetime, got {t!r}")
+    v = float(t)
+    if not math.isfinite(v):
+        raise ValueError(f"time {t!r} is not finite")
+    return v

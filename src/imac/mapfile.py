@@ -15,11 +15,24 @@ resolution          float64 scalar                cell size in metres
 n_scans             int64 scalar                  scans integrated
 format_version      int64 scalar                  this module's :data:`FORMAT_VERSION`
 config              str scalar                    the :class:`MapConfig` as JSON
-events              int32 ``[E, 3]``              optional (version 2): the event record,
-                                                  ``(lattice i, lattice j, scan)`` per change
+time_cells          int64 ``[S]``                 (time bins) flat ``row * W + col`` of the
+                                                  cells with per-bin counters, increasing
+time_counts         counter dtype ``[S, K, 4]``   (time bins) their counters per bin:
+                                                  ``alpha_entry, beta_entry, alpha_exit,
+                                                  beta_exit``
+time_pruned         int64 ``[P]``                 (time bins) flat cells whose bins were
+                                                  dropped as alike (never slotted again)
+time_scans          int64 ``[K]``                 (time bins) scans integrated per bin
+time_span           float64 ``[2]``               (time bins) Unix times (s) of the first and
+                                                  last scan (NaN when none)
+events              int32 ``[E, 3]``              (event record) ``(lattice i, lattice j,
+                                                  scan)`` per change of a cell
 ==================  ===========================  ==========================================
 
-Version 2 added ``events``; version-1 files load as maps without an event record.
+Version 2 added two optional key sets: the ``time_*`` keys (present when
+``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
+``config.record_events``). Files of version 1 (neither) still load, as maps without bins
+and without an event record.
 """
 
 from __future__ import annotations
@@ -44,10 +57,11 @@ from .errors import ConfigError, MapFileError, MapSizeError
 from .geometry import GridWindow
 from .memory import PEAK_BYTES_PER_CELL, available_bytes
 from .state import COUNTER_NAMES, LOG_ODDS_SCALE, CellState
+from .timebins import TimeBins
 
 __all__ = [
     "FORMAT_VERSION",
-    "READ_VERSIONS",
+    "READABLE_VERSIONS",
     "atomic_write",
     "forget_temp",
     "fsync_dir",
@@ -61,8 +75,9 @@ __all__ = [
 ]
 
 FORMAT_VERSION = 2
-#: versions this module reads (1: before the event record)
-READ_VERSIONS = (1, 2)
+"""The version :func:`save_map` writes; :data:`READABLE_VERSIONS` are read."""
+
+READABLE_VERSIONS = (1, 2)
 
 #: the dtypes each per-cell array may have (from :class:`imac.state.CellState`'s fields)
 _DTYPES: dict[str, tuple[str, ...]] = {
@@ -190,7 +205,7 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
              *, compress: bool = True, extra: dict[str, Any] | None = None,
-             events: np.ndarray | None = None) -> None:
+             bins: TimeBins | None = None, events: np.ndarray | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
@@ -208,6 +223,16 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         format_version=np.int64(FORMAT_VERSION),
         config=np.array(config.to_json()),
     )
+    if bins is not None:
+        flat = bins.slot.reshape(-1)
+        cells = np.flatnonzero(flat >= 0)
+        payload.update(
+            time_cells=cells.astype(np.int64),
+            time_counts=bins.counts[flat[cells]],
+            time_pruned=np.flatnonzero(flat == -2).astype(np.int64),
+            time_scans=bins.scans.astype(np.int64),
+            time_span=np.array([bins.first_time, bins.last_time], np.float64),
+        )
     if events is not None:
         payload["events"] = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
     for key, value in (extra or {}).items():
@@ -229,8 +254,11 @@ def write_npz(fh: Any, arrays: dict[str, np.ndarray], *, compress: bool = True) 
                 np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
-def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
-    """Read and validate a map file; return ``(state, config, n_scans)``.
+def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
+             with_events: bool = False) -> Any:
+    """Read and validate a map file; return ``(state, config, n_scans)``, then with
+    ``with_bins`` the :class:`TimeBins` (None for a map without bins), then with
+    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one).
 
     Raises:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
@@ -252,11 +280,11 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
     if "format_version" not in data:
         raise MapFileError(f"{p}: not an imac map file (no format_version)")
     version = _scalar(p, data, "format_version", np.integer)
-    if version not in READ_VERSIONS:
+    if version not in READABLE_VERSIONS:
         newer = " (written by a newer imac)" if version > FORMAT_VERSION else ""
         raise MapFileError(
             f"{p}: map format version {version}{newer} is not supported "
-            f"(this imac reads version {FORMAT_VERSION})"
+            f"(this imac reads versions {', '.join(map(str, READABLE_VERSIONS))})"
         )
     missing = [k for k in (*_DTYPES, "origin_cell", "resolution", "config") if k not in data]
     if missing:
@@ -304,11 +332,80 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
                            f"{_MAX_RESOLUTION:g} m")
     window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
     state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
-    return state, config, n_scans
+    bins = _bins_of(p, data, config, state) if config.time_bins > 0 else None
+    out: tuple[Any, ...] = (state, config, n_scans)
+    if with_bins:
+        out += (bins,)
+    if with_events:
+        ev = data.get("events")
+        if ev is not None:
+            _check_events(p, ev, window, n_scans)
+            ev = np.ascontiguousarray(ev)
+        out += (ev,)
+    return out
+
+
+def _check_events(p: Path, ev: np.ndarray, window: GridWindow, n_scans: int) -> None:
+    """The event record of a map file: int32 ``(E, 3)`` in the window and the scans."""
+    if ev.dtype != np.int32 or ev.ndim != 2 or ev.shape[1] != 3:
+        raise MapFileError(f"{p}: events must be int32 of shape (E, 3), got {ev.dtype} "
+                           f"{ev.shape}")
+    if ev.shape[0]:
+        i, j, s = ev[:, 0], ev[:, 1], ev[:, 2]
+        if (i.min() < window.i0 or i.max() >= window.i0 + window.width or j.min() < window.j0
+                or j.max() >= window.j0 + window.height):
+            raise MapFileError(f"{p}: events lie outside the map's window")
+        if s.min() < 0 or s.max() >= max(n_scans, 1):
+            raise MapFileError(f"{p}: events name scans outside 0..{n_scans - 1}")
+
+
+_TIME_KEYS = ("time_cells", "time_counts", "time_pruned", "time_scans", "time_span")
+
+
+def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: CellState
+             ) -> TimeBins:
+    """The per-bin state of a map with ``time_bins > 0``, validated."""
+    missing = [k for k in _TIME_KEYS if k not in data]
+    if missing:
+        raise MapFileError(f"{p}: config has time_bins={config.time_bins} but the file lacks "
+                           f"{', '.join(missing)}")
+    k = config.time_bins
+    shape = state.window.shape
+    cells, counts = data["time_cells"], data["time_counts"]
+    scans, span = data["time_scans"], data["time_span"]
+    n = cells.shape[0] if cells.ndim == 1 else -1
+    if cells.dtype != np.int64 or n < 0 or counts.shape != (n, k, 4):
+        raise MapFileError(f"{p}: time_cells / time_counts must be [S] int64 and "
+                           f"[S, {k}, 4], got {cells.shape} and {counts.shape}")
+    if counts.dtype != state.alpha_entry.dtype:
+        raise MapFileError(f"{p}: time_counts has dtype {counts.dtype}, the counters "
+                           f"{state.alpha_entry.dtype}")
+    if n and (cells[0] < 0 or cells[-1] >= shape[0] * shape[1] or np.any(np.diff(cells) <= 0)):
+        raise MapFileError(f"{p}: time_cells must be increasing cells of the window")
+    if not np.all(np.isfinite(counts)) or np.any(counts[..., (0, 2)] < 0) or np.any(
+            counts[..., (1, 3)] < 1.0 - 1e-6):
+        raise MapFileError(f"{p}: time_counts holds non-finite or negative counts")
+    if scans.shape != (k,) or not np.issubdtype(scans.dtype, np.integer) or np.any(scans < 0):
+        raise MapFileError(f"{p}: time_scans must be {k} counts")
+    if span.shape != (2,) or span.dtype != np.float64:
+        raise MapFileError(f"{p}: time_span must be two float64 times")
+    bins = TimeBins(k, config.time_period, config.time_utc_offset, shape,
+                    state.alpha_entry.dtype.name, recency=config.recency,
+                    n_limit=config.n_limit)
+    pruned = data["time_pruned"]
+    if pruned.ndim != 1 or pruned.dtype != np.int64 or (pruned.size and (
+            pruned.min() < 0 or pruned.max() >= shape[0] * shape[1])):
+        raise MapFileError(f"{p}: time_pruned must be [P] int64 cells of the window")
+    bins.slot.reshape(-1)[pruned] = -2
+    bins.slot.reshape(-1)[cells] = np.arange(n, dtype=np.int32)
+    bins.counts = np.ascontiguousarray(counts)
+    bins.scans = scans.astype(np.int64)
+    bins.first_time, bins.last_time = float(span[0]), float(span[1])
+    return bins
 
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
-               "format_version", "config")
+               "format_version", "config", *_TIME_KEYS, "events")
 _MAX_CONFIG_BYTES = 1 << 20
 _MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
 _MAX_ORIGIN = 2**40
