@@ -202,9 +202,10 @@ def test_interrupted_build_leaves_no_store(logs, tmp_path):
 
 
 def test_store_round_trip_and_windows(logs, tmp_path):
-    """npz -> zarr -> npz is lossless (same bytes); windows read equal the full layer's."""
+    """npz -> zarr -> npz is lossless (same bytes); windows read equal the full layer's.
+    (A store holds no event record: a map with one is refused, see the next test.)"""
     whole, _, _ = logs
-    cfg = CONFIGS["robust"]
+    cfg = CONFIGS["robust"].replace(record_events=False)
     npz = tmp_path / "one.npz"
     m = _one_machine([whole], npz, cfg)
     assert main(["export", str(npz), "--format", "zarr", "-o", str(tmp_path / "m.zarr")]) == 0
@@ -226,6 +227,24 @@ def test_store_round_trip_and_windows(logs, tmp_path):
     assert_same_cells(m, lazy)
     assert main(["info", str(tmp_path / "m.zarr"), "--json"]) == 0
 
+
+
+def test_store_refuses_event_record_and_loads_without_objects(logs, tmp_path):
+    """A map with an event record is not written as a store (clear error, nothing written);
+    a map loaded from a store answers classes, and has no objects."""
+    whole, _, _ = logs
+    npz = tmp_path / "rec.npz"
+    m = _one_machine([whole], npz, CONFIGS["basic"])
+    assert m.has_events
+    with pytest.raises(ValueError, match="event record"):
+        m.save(tmp_path / "rec.zarr")
+    assert not (tmp_path / "rec.zarr").exists()
+    assert main(["export", str(npz), "--format", "zarr", "-o", str(tmp_path / "rec.zarr")]) != 0
+    store = tmp_path / "s.zarr"
+    build_tiled([whole], store, CONFIGS["basic"], reader_options={}, tile=64)
+    lazy = IMacMap.load(store)
+    assert lazy.layer("classes").shape == lazy.shape
+    assert lazy.objects() == [] and not lazy.has_events
 
 def test_damaged_store_is_a_one_line_error(tmp_path, capsys):
     bad = tmp_path / "bad.zarr"

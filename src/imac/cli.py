@@ -695,7 +695,10 @@ def export(
             # the whole map, losslessly, in the other file format
             target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
             target.parent.mkdir(parents=True, exist_ok=True)
-            m.save(target)
+            try:
+                m.save(target)
+            except ValueError as exc:  # what a store cannot hold (time bins, event record)
+                raise CliError(str(exc)) from None
             typer.echo(str(target))
             return
         if at_time is not None:

@@ -120,6 +120,9 @@ class MapConfig:
         count_dtype: dtype of the four counters (float32: 16 bytes per cell, exact counts
             up to 2**24 observations per state; float64 for longer logs without recency).
         max_cells: refuse to grow the map beyond this many cells (memory guard).
+        record_events: record every change of a cell (cell, scan; 12 bytes each, saved with
+            the map) so that :mod:`imac.objects` can group the cells that change together into
+            objects and refine ``classes``; off, ``classes`` is Table I's alone.
     """
 
     resolution: float = field(default=0.05, metadata=_meta(
@@ -161,21 +164,23 @@ class MapConfig:
         'current occupancy: prior of the last observed state', ''))
     activity_power_of_two: bool = field(default=False, metadata=_meta(
         "activity_N uses 2**N steps (the authors' code)", ''))
-    # calibrated on simulated truth (the overlap rule) for these defaults (no effective
-    # events) over all five scenario families at 100k scans, among the thresholds that
-    # classify Table I's archetypes as Table I does (imac.sim.archetypes; docs/EVALUATION.md,
-    # "Table I archetypes (session 4)"); the robust preset has its own (ROBUST below)
-    entry_static_free: float = field(default=0.0, metadata=_meta(
+    # forced by Table I's archetypes since session 5 (imac.sim.archetypes, both forgetting
+    # readings, every preset): the door opened often (exit 0.0102) needs "-> 0" below it and
+    # "low" above it, a wall face under pose noise (exit 0.044 with exits-only effective
+    # events) must not be "low", 3 stray hits in 1,500 observations (entry 0.0027) are "-> 0";
+    # no grid point honouring them scores better by Table I alone on simulated truth
+    # (docs/EVALUATION.md, session 5); the classes layer refines them by imac.objects
+    entry_static_free: float = field(default=0.005, metadata=_meta(
         "classes: lambda_entry below this is '-> 0'", '1/scan'))
-    entry_high: float = field(default=0.35, metadata=_meta(
+    entry_high: float = field(default=0.1, metadata=_meta(
         "classes: lambda_entry at or above this is 'high'", '1/scan'))
-    exit_low: float = field(default=0.3, metadata=_meta(
+    exit_low: float = field(default=0.03, metadata=_meta(
         "classes: lambda_exit below this is 'low'", '1/scan'))
-    exit_static_occupied: float = field(default=0.3, metadata=_meta(
+    exit_static_occupied: float = field(default=0.003, metadata=_meta(
         "classes: lambda_exit below this is '-> 0'", '1/scan'))
     min_events: float = field(default=2.0, metadata=_meta(
         "classes: a revealed state with fewer changes is '-> 0'", ''))
-    # the door rule: chosen by the same calibration (off for the robust preset)
+    # the door rule: chosen by session 4's calibration (off for the robust preset)
     door_occupancy: float = field(default=0.7, metadata=_meta(
         'classes: semi-static cells with le/(le+lx) at or above this are door-like (1 = off)', ''))
     log_odds_hit: float = field(default=0.85, metadata=_meta(
@@ -201,6 +206,9 @@ class MapConfig:
         'counter dtype: float32 or float64', ''))
     max_cells: int = field(default=300_000_000, metadata=_meta(
         'refuse to grow the map beyond this many cells', ''))
+    # the event record that imac.objects groups into objects (12 bytes per change of a cell)
+    record_events: bool = field(default=True, metadata=_meta(
+        'record every change of a cell for the objects (imac.objects)', ''))
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -304,9 +312,9 @@ class MapConfig:
 
     @classmethod
     def robust(cls, **overrides: Any) -> MapConfig:
-        """The defaults plus exits-only effective events and the class thresholds calibrated
-        on maps built with them against the overlap-rule truth, among those that honour
-        Table I's archetypes (docs/EVALUATION.md, "Table I archetypes (session 4)"): keeps
+        """The defaults plus exits-only effective events, with the class thresholds Table I's
+        archetypes force (the defaults' since session 5) and the door rule off
+        (docs/EVALUATION.md, sessions 4 and 5): keeps
         flickering wall faces in the static map (held-out static F1 with one-cell tolerance
         at 15k scans 0.970-0.986, the defaults 0.835-0.962; under 3 cm pose noise 0.85, the
         defaults 0.46), and the flicker rule of ``static_map`` (``flicker_occupancy`` 0.6,
@@ -364,10 +372,9 @@ class MapConfig:
 #: names accepted by :meth:`MapConfig.preset`
 PRESETS = ("default", "basic", "paper", "robust")
 
-#: the ``robust`` preset's changes to the defaults: exits-only effective events and the class
-#: thresholds calibrated on maps built with them against the overlap-rule truth at 100k
-#: scans, among those that honour Table I's archetypes, the door rule off (it turns mostly
-#: full pallet slots into doors; docs/EVALUATION.md, "Table I archetypes (session 4)")
+#: the ``robust`` preset's changes to the defaults: exits-only effective events, the class
+#: thresholds Table I's archetypes force (the defaults' since session 5), the door rule off
+#: (it turns mostly full pallet slots into doors; docs/EVALUATION.md, sessions 4 and 5)
 ROBUST: dict[str, Any] = {
     "effective_events": True,
     # the flicker rule: wall faces that flicker under pose noise stay in static_map (chosen
@@ -376,10 +383,10 @@ ROBUST: dict[str, Any] = {
     "flicker_occupancy": 0.6,
     "flicker_exit": 0.1,
     "effective_exits_only": True,
-    "entry_static_free": 0.0,
-    "entry_high": 0.3,
-    "exit_low": 0.2,
-    "exit_static_occupied": 0.2,
+    "entry_static_free": 0.005,
+    "entry_high": 0.1,
+    "exit_low": 0.03,
+    "exit_static_occupied": 0.003,
     "min_events": 2.0,
     "door_occupancy": 1.0,
 }

@@ -25,10 +25,14 @@ time_pruned         int64 ``[P]``                 (time bins) flat cells whose b
 time_scans          int64 ``[K]``                 (time bins) scans integrated per bin
 time_span           float64 ``[2]``               (time bins) Unix times (s) of the first and
                                                   last scan (NaN when none)
+events              int32 ``[E, 3]``              (event record) ``(lattice i, lattice j,
+                                                  scan)`` per change of a cell
 ==================  ===========================  ==========================================
 
-Version 2 added the ``time_*`` keys (present when ``config.time_bins > 0``); files of
-version 1 (no time bins) still load, as maps without bins.
+Version 2 added two optional key sets: the ``time_*`` keys (present when
+``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
+``config.record_events``). Files of version 1 (neither) still load, as maps without bins
+and without an event record.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ from .timebins import TimeBins
 
 __all__ = [
     "FORMAT_VERSION",
+    "READABLE_VERSIONS",
     "atomic_write",
     "forget_temp",
     "fsync_dir",
@@ -200,11 +205,12 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
              *, compress: bool = True, extra: dict[str, Any] | None = None,
-             bins: TimeBins | None = None) -> None:
+             bins: TimeBins | None = None, events: np.ndarray | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
-    carry a fixed timestamp). ``extra`` adds arrays under other keys (checkpoints use it);
+    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional);
+    ``extra`` adds arrays under other keys (checkpoints use it);
     :func:`load_map` ignores keys it does not know.
     """
     w = state.window
@@ -227,6 +233,8 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
             time_scans=bins.scans.astype(np.int64),
             time_span=np.array([bins.first_time, bins.last_time], np.float64),
         )
+    if events is not None:
+        payload["events"] = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
     for key, value in (extra or {}).items():
         if key in payload:
             raise ValueError(f"extra key {key!r} clashes with a map key")
@@ -246,9 +254,11 @@ def write_npz(fh: Any, arrays: dict[str, np.ndarray], *, compress: bool = True) 
                 np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
-def load_map(path: str | os.PathLike[str], *, with_bins: bool = False) -> Any:
-    """Read and validate a map file; return ``(state, config, n_scans)``, and with
-    ``with_bins`` also the :class:`TimeBins` (None for a map without bins).
+def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
+             with_events: bool = False) -> Any:
+    """Read and validate a map file; return ``(state, config, n_scans)``, then with
+    ``with_bins`` the :class:`TimeBins` (None for a map without bins), then with
+    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one).
 
     Raises:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
@@ -323,9 +333,30 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False) -> Any:
     window = GridWindow(int(origin[0]), int(origin[1]), shape[1], shape[0], resolution)
     state = CellState(window, **{k: np.ascontiguousarray(data[k]) for k in CellState.ARRAY_NAMES})
     bins = _bins_of(p, data, config, state) if config.time_bins > 0 else None
-    if not with_bins:
-        return state, config, n_scans
-    return state, config, n_scans, bins
+    out: tuple[Any, ...] = (state, config, n_scans)
+    if with_bins:
+        out += (bins,)
+    if with_events:
+        ev = data.get("events")
+        if ev is not None:
+            _check_events(p, ev, window, n_scans)
+            ev = np.ascontiguousarray(ev)
+        out += (ev,)
+    return out
+
+
+def _check_events(p: Path, ev: np.ndarray, window: GridWindow, n_scans: int) -> None:
+    """The event record of a map file: int32 ``(E, 3)`` in the window and the scans."""
+    if ev.dtype != np.int32 or ev.ndim != 2 or ev.shape[1] != 3:
+        raise MapFileError(f"{p}: events must be int32 of shape (E, 3), got {ev.dtype} "
+                           f"{ev.shape}")
+    if ev.shape[0]:
+        i, j, s = ev[:, 0], ev[:, 1], ev[:, 2]
+        if (i.min() < window.i0 or i.max() >= window.i0 + window.width or j.min() < window.j0
+                or j.max() >= window.j0 + window.height):
+            raise MapFileError(f"{p}: events lie outside the map's window")
+        if s.min() < 0 or s.max() >= max(n_scans, 1):
+            raise MapFileError(f"{p}: events name scans outside 0..{n_scans - 1}")
 
 
 _TIME_KEYS = ("time_cells", "time_counts", "time_pruned", "time_scans", "time_span")
@@ -374,7 +405,7 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
 
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
-               "format_version", "config", *_TIME_KEYS)
+               "format_version", "config", *_TIME_KEYS, "events")
 _MAX_CONFIG_BYTES = 1 << 20
 _MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
 _MAX_ORIGIN = 2**40
