@@ -202,10 +202,10 @@ def test_interrupted_build_leaves_no_store(logs, tmp_path):
 
 
 def test_store_round_trip_and_windows(logs, tmp_path):
-    """npz -> zarr -> npz is lossless (same bytes); windows read equal the full layer's.
-    (A store holds no event record: a map with one is refused, see the next test.)"""
+    """npz -> zarr -> npz is lossless (same bytes, the event record included); windows read
+    equal the full layer's."""
     whole, _, _ = logs
-    cfg = CONFIGS["robust"].replace(record_events=False)
+    cfg = CONFIGS["robust"]
     npz = tmp_path / "one.npz"
     m = _one_machine([whole], npz, cfg)
     assert main(["export", str(npz), "--format", "zarr", "-o", str(tmp_path / "m.zarr")]) == 0
@@ -229,22 +229,25 @@ def test_store_round_trip_and_windows(logs, tmp_path):
 
 
 
-def test_store_refuses_event_record_and_loads_without_objects(logs, tmp_path):
-    """A map with an event record is not written as a store (clear error, nothing written);
-    a map loaded from a store answers classes, and has no objects."""
+def test_store_keeps_the_event_record_and_a_tiled_store_has_none(logs, tmp_path):
+    """A store written from a map keeps its event record (the same objects after loading); a
+    tiled build records no events: its map answers classes and has no objects."""
     whole, _, _ = logs
     npz = tmp_path / "rec.npz"
     m = _one_machine([whole], npz, CONFIGS["basic"])
-    assert m.has_events
-    with pytest.raises(ValueError, match="event record"):
-        m.save(tmp_path / "rec.zarr")
-    assert not (tmp_path / "rec.zarr").exists()
-    assert main(["export", str(npz), "--format", "zarr", "-o", str(tmp_path / "rec.zarr")]) != 0
+    assert m.has_events and len(m.events())
+    m.save(tmp_path / "rec.zarr")
+    back = IMacMap.load(tmp_path / "rec.zarr")
+    assert back.has_events
+    np.testing.assert_array_equal(back.events(), m.events())
+    assert [o.id for o in back.objects()] == [o.id for o in m.objects()]
+    np.testing.assert_array_equal(back.layer("classes"), m.layer("classes"))
     store = tmp_path / "s.zarr"
     build_tiled([whole], store, CONFIGS["basic"], reader_options={}, tile=64)
     lazy = IMacMap.load(store)
     assert lazy.layer("classes").shape == lazy.shape
     assert lazy.objects() == [] and not lazy.has_events
+
 
 def test_damaged_store_is_a_one_line_error(tmp_path, capsys):
     bad = tmp_path / "bad.zarr"

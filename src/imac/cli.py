@@ -697,7 +697,7 @@ def export(
             target.parent.mkdir(parents=True, exist_ok=True)
             try:
                 m.save(target)
-            except ValueError as exc:  # what a store cannot hold (time bins, event record)
+            except ValueError as exc:  # what a store cannot hold (time bins)
                 raise CliError(str(exc)) from None
             typer.echo(str(target))
             return

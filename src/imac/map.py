@@ -714,8 +714,8 @@ class IMacMap:
              tile: int | None = None) -> None:
         """Write the map atomically: a ``.npz`` file (see :mod:`imac.mapfile`), or a Zarr map
         store of ``tile``-cell chunks (default 512) when ``path`` ends in ``.zarr`` (see
-        :mod:`imac.zarrstore`; a map with time bins or an
-        event record is written as ``.npz`` only)."""
+        :mod:`imac.zarrstore`, with the event record; a map with time bins is written as
+        ``.npz`` only)."""
         from .zarrstore import is_store
 
         bins = self._closed_bins()
@@ -724,15 +724,11 @@ class IMacMap:
             if bins is not None:
                 raise ValueError(f"{os.fspath(path)}: a map with time bins is saved as .npz "
                                  "(the Zarr store holds no time bins)")
-            if events is not None:
-                raise ValueError(f"{os.fspath(path)}: a map with an event record is saved as "
-                                 ".npz (the Zarr store holds no event record; build with "
-                                 "record_events=False to write a store)")
             from .fleet.engine import DEFAULT_TILE
             from .zarrstore import save_store
 
             save_store(path, self.state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
-                       last_time=getattr(self, "last_time", None))
+                       last_time=getattr(self, "last_time", None), events=events)
             return
         save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins,
                  events=events)
@@ -753,7 +749,11 @@ class IMacMap:
             m._store = store
             m.n_scans = store.n_scans
             m.last_time = store.last_time
-            m._has_record = False  # a store holds no event record: classes, but no objects
+            ev = store.events()
+            if ev is None:
+                m._has_record = False  # no record (a tiled build): classes, but no objects
+            else:
+                m._events = [ev]
             return m
         state, config, n_scans, bins, ev = load_map(path, with_bins=True, with_events=True)
         if state.alpha_entry.dtype.name != config.count_dtype:

@@ -20,6 +20,11 @@ costs only the tiles it observed. Group attributes:
 ``count_dtype``    dtype of the counters
 =================  ==========================================================================
 
+An optional array ``events`` (int32 ``[E, 3]``: lattice ``i, j`` and scan of each change of a
+cell, the map's event record, :meth:`imac.map.IMacMap.events`) is written when the map has
+one (a one-machine build or export); the tiled engine records no events, and an ``--update``
+leaves a store without a record (its objects then need a one-machine build).
+
 Writes are atomic at the level of the store: everything is written into a temporary folder
 beside the target (tile by tile, possibly by many processes, each chunk by one) and renamed
 over it when complete (:func:`commit_store`). xarray and dask read the arrays lazily as they
@@ -118,7 +123,8 @@ def commit_store(tmp: str | os.PathLike[str], target: str | os.PathLike[str]) ->
 
 
 def save_store(path: str | os.PathLike[str], state: CellState, config: MapConfig,
-               n_scans: int, *, tile: int, last_time: float | None = None) -> None:
+               n_scans: int, *, tile: int, last_time: float | None = None,
+               events: Any = None) -> None:
     """Write a whole in-memory map as a store atomically (what ``-o MAP.zarr`` writes from one
     machine, and ``imac export --format zarr``)."""
     box = state.observed_box()
@@ -135,6 +141,15 @@ def save_store(path: str | os.PathLike[str], state: CellState, config: MapConfig
             part = state.moved_to(tw)
             if (part.observations > 0).any():
                 store.write_tile(ti, tj, part)
+        if events is not None:
+            import numpy as np
+
+            ev = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
+            arr = store._group.create_array("events", shape=ev.shape, dtype="int32",
+                                            chunks=(max(1, min(len(ev), 1 << 20)), 3),
+                                            fill_value=0)
+            if len(ev):
+                arr[:] = ev
         commit_store(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -180,6 +195,7 @@ class ZarrStore:
             arr = g["observations"]
             rows, cols = arr.shape
             self.arrays = {name: g[name] for name in CellState.ARRAY_NAMES}
+            self._events = g["events"] if "events" in g else None  # noqa: SIM401 (zarr Group)
         except (KeyError, TypeError, ValueError) as exc:
             raise MapFileError(f"{self.path}: damaged map store ({exc})") from None
         for name, a in self.arrays.items():
@@ -188,6 +204,17 @@ class ZarrStore:
         if self.arrays["alpha_entry"].dtype.name != self.config.count_dtype:
             self.config = self.config.replace(count_dtype=self.arrays["alpha_entry"].dtype.name)
         self.window = GridWindow(i0, j0, cols, rows, float(attrs["resolution"]))
+
+    def events(self) -> Any:
+        """The event record (int32 ``[E, 3]``), or None when the store holds none."""
+        if self._events is None:
+            return None
+        import numpy as np
+
+        ev = np.asarray(self._events[:], np.int32)
+        if ev.ndim != 2 or ev.shape[1] != 3:
+            raise MapFileError(f"{self.path}: damaged event record (shape {ev.shape})")
+        return ev
 
     # ------------------------------------------------------------------ geometry
     def tiles(self) -> Iterator[tuple[int, int]]:
