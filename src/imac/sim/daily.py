@@ -34,9 +34,9 @@ import numpy as np
 
 from ..geometry import GridWindow
 from .laser import LaserSpec, add_noise, cast_scans, compose
-from .presets import SimConfig, SimResult, _layout, _transpose_box, _walk
+from .presets import SimConfig, SimResult, _layout, _place, _walk
 from .truth import _rect_cells, default_window
-from .world import Agent, Rect, TimedRect, Trajectory, World, alternating_toggles
+from .world import Agent, TimedRect, Trajectory, World, alternating_toggles
 
 __all__ = ["DAILY_PRESETS", "DailyConfig", "HourlyTruth", "build_daily_world", "hourly_truth",
            "simulate_daily"]
@@ -204,24 +204,9 @@ def build_daily_world(cfg: DailyConfig, seed: int) -> tuple[World, Trajectory, n
         is_night.append(False)
     seq = _walk(lay.nodes, lay.edges, base.robot_speed * dur + 20.0, rng, start=0, cover=True)
     robot = Trajectory.from_path(lay.nodes[seq], base.robot_speed, t0=t0)
-    statics = lay.statics
-    w, h = base.width, base.height
-    if base.transpose:
-        statics = [Rect(*_transpose_box(r.box), r.kind) for r in statics]
-        timed = [TimedRect(_transpose_box(r.box), r.kind, r.toggles, r.present_at_start)
-                 for r in timed]
-        agents = [Agent(a.kind, a.size, Trajectory(a.trajectory.t, a.trajectory.xy[:, ::-1]))
-                  for a in agents]
-        robot = Trajectory(robot.t, robot.xy[:, ::-1])
-        w, h = h, w
-    sx, sy = base.shift
-    statics = [Rect(r.x0 + sx, r.y0 + sy, r.x1 + sx, r.y1 + sy, r.kind) for r in statics]
-    timed = [TimedRect((r.box[0] + sx, r.box[1] + sy, r.box[2] + sx, r.box[3] + sy), r.kind,
-                       r.toggles, r.present_at_start) for r in timed]
-    shift = np.array([sx, sy])
-    agents = [Agent(a.kind, a.size, Trajectory(a.trajectory.t, a.trajectory.xy + shift))
-              for a in agents]
-    robot = Trajectory(robot.t, robot.xy + shift)
+    statics, timed, agents, robot, w, h = _place(lay.statics, timed, agents, robot,
+                                                 (base.width, base.height), base.transpose,
+                                                 base.shift)
     world = World(w, h, tuple(statics), tuple(agents), tuple(timed), name=cfg.name,
                   meta={"seed": seed})
     return world, robot, np.array(is_night, bool)

@@ -277,9 +277,21 @@ def build_world(cfg: SimConfig, seed: int) -> tuple[World, Trajectory]:
         timed.append(TimedRect(box, "door", tog, True))
     seq = _walk(lay.nodes, lay.edges, cfg.robot_speed * dur + 20.0, rng, start=0, cover=True)
     robot = Trajectory.from_path(lay.nodes[seq], cfg.robot_speed)
-    statics = lay.statics
-    w, h = cfg.width, cfg.height
-    if cfg.transpose:
+    statics, timed, agents, robot, w, h = _place(lay.statics, timed, agents, robot,
+                                                 (cfg.width, cfg.height), cfg.transpose,
+                                                 cfg.shift)
+    world = World(w, h, tuple(statics), tuple(agents), tuple(timed), name=cfg.name,
+                  meta={"seed": seed})
+    return world, robot
+
+
+def _place(statics: list[Rect], timed: list[TimedRect], agents: list[Agent], robot: Trajectory,
+           size: tuple[float, float], transpose: bool, shift: tuple[float, float]
+           ) -> tuple[list[Rect], list[TimedRect], list[Agent], Trajectory, float, float]:
+    """A laid-out world transposed (x <-> y) and shifted as a config asks: the shapes, the
+    agents and the robot, and the world's width and height (m)."""
+    w, h = size
+    if transpose:
         statics = [Rect(*_transpose_box(r.box), r.kind) for r in statics]
         timed = [TimedRect(_transpose_box(r.box), r.kind, r.toggles, r.present_at_start)
                  for r in timed]
@@ -287,18 +299,16 @@ def build_world(cfg: SimConfig, seed: int) -> tuple[World, Trajectory]:
                   for a in agents]
         robot = Trajectory(robot.t, robot.xy[:, ::-1])
         w, h = h, w
-    sx, sy = cfg.shift
+    sx, sy = shift
     if sx or sy:  # keep faces off the cell edges of usual resolutions (see SimConfig)
         statics = [Rect(r.x0 + sx, r.y0 + sy, r.x1 + sx, r.y1 + sy, r.kind) for r in statics]
         timed = [TimedRect((r.box[0] + sx, r.box[1] + sy, r.box[2] + sx, r.box[3] + sy), r.kind,
                            r.toggles, r.present_at_start) for r in timed]
-        shift = np.array([sx, sy])
-        agents = [Agent(a.kind, a.size, Trajectory(a.trajectory.t, a.trajectory.xy + shift))
+        offset = np.array([sx, sy])
+        agents = [Agent(a.kind, a.size, Trajectory(a.trajectory.t, a.trajectory.xy + offset))
                   for a in agents]
-        robot = Trajectory(robot.t, robot.xy + np.array([sx, sy]))
-    world = World(w, h, tuple(statics), tuple(agents), tuple(timed), name=cfg.name,
-                  meta={"seed": seed})
-    return world, robot
+        robot = Trajectory(robot.t, robot.xy + offset)
+    return statics, timed, agents, robot, w, h
 
 
 # ---------------------------------------------------------------------------- results
