@@ -35,24 +35,24 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     output.mkdir(parents=True, exist_ok=True)
     preset = get_preset("demo")
     n = scans or preset.n_scans
-    echo(f"[1/7] simulating the demo warehouse: {n:,} scans (seed {seed})")
+    echo(f"[1/8] simulating the demo warehouse: {n:,} scans (seed {seed})")
     logp, truthp = simulate_to("demo", output / "sim", seed=seed, scans=n, resolution=0.05)
     marks = sorted({max(1, n // 10), max(2, n * 4 // 10)})
-    echo(f"[2/7] building the map from {logp.name} (snapshots at {marks})")
+    echo(f"[2/8] building the map from {logp.name} (snapshots at {marks})")
     config = MapConfig.robust(resolution=0.05, max_range=15.0)
     maps_dir = output / "maps"
     m = build_map([logp], maps_dir / "demo.npz", config, reader_options={},
                   snapshots=marks, echo=echo)
     norec = build_map([logp], maps_dir / "demo_no_recency.npz", config.replace(recency=False),
                       reader_options={}, echo=echo)
-    echo("[3/7] evaluating against the ground truth")
+    echo("[3/8] evaluating against the ground truth")
     result = evaluate(m, truthp)
     result_norec = evaluate(norec, truthp)
     with atomic_write(output / "evaluation.json", "w") as fh:
         json.dump({"recency": result.to_dict(), "no_recency": result_norec.to_dict()}, fh,
                   indent=2)
     echo(result.format_table())
-    echo("[4/7] exporting ROS maps, nav2 costmap masks and a ROS 2 bag")
+    echo("[4/8] exporting ROS maps, nav2 costmap masks and a ROS 2 bag")
     ros = output / "ros"
     exported = []
     for layer in ("static_map", "occupancy", "baseline_map"):
@@ -62,7 +62,7 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
     exported += export_layers(m, [], "costmap", ros / "keepout_mask", kind="keepout")
     exported += export_layers(m, ["static_map", "occupancy", "dynamics_cost", "classes"],
                               "bag", ros / "layers_bag")
-    echo("[5/7] drawing the figures")
+    echo("[5/8] drawing the figures")
     from .map import IMacMap
 
     snaps = [IMacMap.load(maps_dir / f"demo_scan{k}.npz") for k in marks] + [m]
@@ -73,9 +73,11 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
 
     viewer = write_viewer(m, output / "viewer.html", title="imac demo map")
     echo(f"      viewer page -> {viewer} (open it in a browser: imac view works offline)")
-    echo("[6/8] time of day: a day of wall-clock schedules with 24 bins")
-    # a whole day for the full demo; a short demo (tests) takes a proportionally short one
-    hourly = _time_of_day(output, seed, echo, days=1.0 if scans is None else
+    echo("[6/8] time of day: wall-clock schedules with 24 bins")
+    # a day and a half for the full demo (a cell's hours before its first change fall back to
+    # the whole-day chain: the second pass over them fills those bins); a short demo (tests)
+    # takes a proportionally short one
+    hourly = _time_of_day(output, seed, echo, days=1.5 if scans is None else
                           min(1.0, max(n / preset.n_scans, 0.05)))
     echo("[7/8] localising the end of the run against the map of its first part")
     loc = _localisation(maps_dir / f"demo_scan{marks[-1]}.npz", logp, output, seed,
@@ -95,7 +97,7 @@ def run_demo(output: Path, *, scans: int | None = None, seed: int = 7,
 
 def _time_of_day(output: Path, seed: int, echo: Callable[[str], None], days: float = 1.0
                  ) -> dict[str, object]:
-    """A day of :mod:`imac.sim.daily` (door open 07-19 h, pallets at night) built with 24
+    """``days`` of :mod:`imac.sim.daily` (door open 07-19 h, pallets at night) built with 24
     time bins: the hour-by-hour strip and a door's per-hour curve."""
     import numpy as np
 
@@ -124,7 +126,7 @@ def _time_of_day(output: Path, seed: int, echo: Callable[[str], None], days: flo
     whole = float(np.nanmean(m.layer("stationary_occupied")[r0:r1 + 1, c0:c1 + 1]))
     echo(f"      {sim.n_scans:,} scans; door P(occupied) 03:00 {per_hour[3]:.2f}, 12:00 "
          f"{per_hour[12]:.2f} (whole day {whole:.2f})")
-    return {"figs": figs, "scans": sim.n_scans, "per_hour": per_hour, "whole": whole,
+    return {"figs": figs, "scans": sim.n_scans, "days": days, "per_hour": per_hour, "whole": whole,
             "box": box, "cells_with_bins": s["cells_with_bins"] if s else 0,
             "bytes_per_cell": m.summary()["bytes_per_cell"]}
 
@@ -269,8 +271,8 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
         lines += [
             "## Time of day (24 bins)",
             "",
-            f"A simulated day ({hourly['scans']:,} scans, one every 4 s, Unix times from "
-            "12:00 UTC across midnight): the dock doors are open 07-19 h and shut at night, "
+            f"A simulated {hourly['days']:g} days ({hourly['scans']:,} scans, one every 4 s, "
+            "Unix times from 12:00 UTC across midnight): the dock doors are open 07-19 h and shut at night, "
             "half of the pallet slots hold a pallet from 22 h to 06 h, people work 08-18 h "
             "and one patrols at night. Built with `MapConfig.robust(time_bins=24)` "
             "(`imac build --time-bins 24`); "
