@@ -126,8 +126,8 @@ def _time_of_day(output: Path, seed: int, echo: Callable[[str], None], days: flo
     whole = float(np.nanmean(m.layer("stationary_occupied")[r0:r1 + 1, c0:c1 + 1]))
     echo(f"      {sim.n_scans:,} scans; door P(occupied) 03:00 {per_hour[3]:.2f}, 12:00 "
          f"{per_hour[12]:.2f} (whole day {whole:.2f})")
-    return {"figs": figs, "scans": sim.n_scans, "days": days, "per_hour": per_hour, "whole": whole,
-            "box": box, "cells_with_bins": s["cells_with_bins"] if s else 0,
+    return {"figs": figs, "scans": sim.n_scans, "days": days, "per_hour": per_hour,
+            "whole": whole, "box": box, "cells_with_bins": s["cells_with_bins"] if s else 0,
             "bytes_per_cell": m.summary()["bytes_per_cell"]}
 
 
@@ -272,10 +272,10 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
             "## Time of day (24 bins)",
             "",
             f"A simulated {hourly['days']:g} days ({hourly['scans']:,} scans, one every 4 s, "
-            "Unix times from 12:00 UTC across midnight): the dock doors are open 07-19 h and shut at night, "
-            "half of the pallet slots hold a pallet from 22 h to 06 h, people work 08-18 h "
-            "and one patrols at night. Built with `MapConfig.robust(time_bins=24)` "
-            "(`imac build --time-bins 24`); "
+            "Unix times from 12:00 UTC across midnight): the dock doors are open 07-19 h "
+            "and shut at night, half of the pallet slots hold a pallet from 22 h to 06 h, "
+            "people work 08-18 h and one patrols at night. Built with "
+            "`MapConfig.robust(time_bins=24)` (`imac build --time-bins 24`); "
             f"{hourly['cells_with_bins']:,} cells keep per-hour chains, "
             f"{hourly['bytes_per_cell']:.1f} bytes per cell.",
             "",
