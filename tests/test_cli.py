@@ -142,3 +142,41 @@ def test_help_has_examples(capsys: pytest.CaptureFixture[str]) -> None:
     for cmd in ("build", "info", "export", "figures", "simulate", "evaluate", "demo"):
         assert main([cmd, "--help"]) == 0
         assert "Example" in capsys.readouterr().out, cmd
+
+
+@pytest.mark.parametrize("argv", [
+    ["view", "{map}", "--html", "{map}"],
+    ["export", "{map}", "--format", "npz", "-o", "{map}"],
+    ["evaluate", "{map}", "{truth}", "--json", "{truth}"],
+    ["evaluate", "{map}", "{truth}", "--json", "{map}"],
+    ["build", "{log}", "-o", "{dir}/other.npz", "--rerun-save", "{log}"],
+    ["figures", "{map}", "-o", "{dir}", "--snapshot", "{dir}/fig4_rates.png"],
+])
+def test_no_command_overwrites_its_input(argv: list[str], built: Path, sim_dir: Path,
+                                         tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    for src in (built, sim_dir / "tiny_truth.npz", sim_dir / "tiny.log.gz"):
+        shutil.copy(src, tmp_path / src.name)
+    (tmp_path / "fig4_rates.png").write_bytes(b"not a png, but an input here")
+    subs = {"{map}": str(tmp_path / "tiny.npz"), "{truth}": str(tmp_path / "tiny_truth.npz"),
+            "{log}": str(tmp_path / "tiny.log.gz"), "{dir}": str(tmp_path)}
+    args = [a for a in argv]
+    for k, v in subs.items():
+        args = [a.replace(k, v) for a in args]
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "input" in err and len(err.strip().splitlines()) == 1
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def test_rerun_save_makes_no_folders(sim_dir: Path, tmp_path: Path,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "missing" / "x.rrd"
+    assert main(["build", str(sim_dir / "tiny.log.gz"), "-o", str(tmp_path / "m.npz"),
+                 "--rerun-save", str(target), "-q"]) == 2
+    assert "missing" in capsys.readouterr().err
+    assert not (tmp_path / "missing").exists() and not (tmp_path / "m.npz").exists()

@@ -21,7 +21,7 @@ import typer
 
 from .build import Interrupted
 from .config import MapConfig
-from .errors import ConfigError, ImacError
+from .errors import ConfigError, ImacError, OutputError
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -450,6 +450,12 @@ def _build_command(
         def stderr(s: str) -> None:
             typer.echo(s, err=True)
 
+        if rerun_save is not None:
+            _refuse_collisions([("--rerun-save recording", rerun_save), ("output", output)],
+                               logs)
+            if not rerun_save.absolute().parent.is_dir():
+                raise CliError(f"{rerun_save}: cannot write the recording: "
+                               f"{rerun_save.absolute().parent} is not a folder")
         live = _live_stream(rerun, rerun_save)
         bar = _Progress(_progress_enabled(), sum(int(i["size"]) for i in input_identity(logs)))
         try:
@@ -576,6 +582,17 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.z
             typer.echo(f"  {k:<22} {v}")
 
 
+def _refuse_collisions(outputs: list[tuple[str, Path]], inputs: Sequence[Path]) -> None:
+    """Refuse, as a usage error (exit 2), an output that is an input or cannot be written,
+    before anything is read: :func:`imac.paths.check_outputs`, as ``imac build`` checks."""
+    from .paths import check_outputs
+
+    try:
+        check_outputs(outputs, inputs=inputs)
+    except OutputError as exc:
+        raise CliError(str(exc)) from None
+
+
 def _load(path: Path) -> IMacMap:
     from .map import IMacMap
 
@@ -617,10 +634,12 @@ def export(
       imac export fleet.zarr --format npz -o fleet.npz   # and back: --format zarr
     """
     with _known_errors():
+        if fmt in ("npz", "zarr"):
+            target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
+            _refuse_collisions([("output", target)], [map_path])
         m = _load(map_path)
         if fmt in ("npz", "zarr"):
             # the whole map, losslessly, in the other file format
-            target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
             target.parent.mkdir(parents=True, exist_ok=True)
             m.save(target)
             typer.echo(str(target))
@@ -654,6 +673,11 @@ def figures(
 ) -> None:
     """Draw the paper's figures (Fig. 4-8) and the class map as PNGs.
 
+    A --snapshot is refused when it has another resolution or configuration, more scans
+    than the map, or a cell observed outside the map or more often than in it; a map of a
+    later stretch of the same log passes these checks (use the MAP_scanN.npz files that
+    build --snapshots writes).
+
     Example:
 
       imac figures wh.npz -o figs --snapshot wh_scan20000.npz --without-recency wh_norec.npz
@@ -662,6 +686,11 @@ def figures(
         from .plotting import write_figures
         from .snapshots import same_scans_mismatch, snapshot_mismatch
 
+        from .plotting import FIGURE_STEMS
+
+        _refuse_collisions([("figure", output / f"{stem}.png") for stem in FIGURE_STEMS],
+                           [map_path, *snapshot, *([without_recency] if without_recency
+                                                   else [])])
         m = _load(map_path)
         snaps = [_load(p) for p in snapshot] + [m] if snapshot else None
         for path, snap in zip(snapshot, snaps or []):
@@ -727,6 +756,9 @@ def evaluate(
     with _known_errors():
         from .evaluate import evaluate as run
 
+        if json_out is not None:
+            _refuse_collisions([("--json output", json_out)], [map_path, truth_path])
+
         result = run(_load(map_path), truth_path)
         typer.echo(result.format_table())
         if json_out is not None:
@@ -760,6 +792,8 @@ def view(map_path: Path = typer.Argument(..., help="map file (.npz)"),
     with _known_errors():
         from .viewer import serve_viewer, viewer_html, write_viewer
 
+        if html_out is not None:
+            _refuse_collisions([("--html output", html_out)], [map_path])
         m = _load(map_path)
         if html_out is not None:
             path = write_viewer(m, html_out, title=map_path.name)

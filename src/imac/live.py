@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .classes import CLASS_COLORS, CLASS_NAMES
-from .errors import ImacError
+from .errors import ImacError, OutputError
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -92,7 +92,9 @@ class RerunStream:
             sinks.append(rr.GrpcSink(connect) if connect else rr.GrpcSink())
         if save is not None:
             self.path: Path | None = Path(save)
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if not self.path.parent.is_dir():  # like every other output: no folders made
+                raise OutputError(f"{self.path}: cannot write the recording: "
+                                  f"{self.path.parent} is not a folder")
             sinks.append(rr.FileSink(str(self.path)))
         else:
             self.path = None

@@ -470,6 +470,11 @@ def _save_atomic(fig: Figure, path: Path, dpi: float) -> None:
         fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.15)
 
 
+#: the file stems :func:`write_figures` may write (``STEM.png`` in its folder)
+FIGURE_STEMS = ("fig4_rates", "fig5_histogram", "fig6_occupancy", "fig7_recency",
+                "fig8_activity", "classes")
+
+
 def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,
                   snapshots: Sequence[IMacMap] | None = None,
                   snapshot_labels: Sequence[str] | None = None,
