@@ -107,7 +107,7 @@ def test_renders_every_layer_by_name_and_nothing_leaves(browser_page, door_map):
     colours = np.unique(px.reshape(-1, 3), axis=0)
     assert len(colours) >= 4  # background, unknown, free, occupied at least
     page.locator("#layers input[value='static_map']").check()
-    page.wait_for_function("document.body.dataset.layer === 'static_map'")
+    page.wait_for_selector("body[data-layer='static_map']")
     # static map: free white, occupied black, in the proportions of the map's own layer
     sm = door_map.layer("static_map")
     px = _canvas_pixels(page)
@@ -124,7 +124,7 @@ def test_switching_layers_changes_pixels(browser_page):
     seen = []
     for name in ("classes", "lambda_entry", "dynamics_cost", "observations"):
         page.evaluate(f"imacViewer.setLayer('{name}')")
-        page.wait_for_function(f"document.body.dataset.layer === '{name}'")
+        page.wait_for_selector(f"body[data-layer='{name}']")
         seen.append(_canvas_pixels(page))
     for a, b in zip(seen, seen[1:]):
         assert (np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > 0).mean() > 0.01
@@ -142,12 +142,15 @@ def test_class_legend_counts_equal_the_map(browser_page, door_map):
 
 
 def _cells_to_sample(m) -> list[tuple[int, int]]:
-    """A wall cell, a floor cell, door cells (changing) and an unobserved one."""
+    """A wall cell, a floor cell, door cells (changing), a never-observed cell and one
+    observed but below the evidence gate."""
     rng = np.random.default_rng(0)
     cls = m.layer("classes")
+    obs = np.asarray(m.layer("observations"))
     picks = []
-    for code in (1, 2, 3, 4, 5, 6, 0):
-        rr, cc = np.nonzero(cls == code)
+    for mask in [cls == code for code in (1, 2, 3, 4, 5, 6)] + [
+            obs == 0, (obs > 0) & (obs < m.config.min_observations)]:
+        rr, cc = np.nonzero(mask)
         if rr.size:
             k = rng.integers(rr.size)
             picks.append((int(rr[k]), int(cc[k])))
@@ -165,9 +168,7 @@ def test_inspector_equals_cell_chain(browser_page, door_map):
         x, y = page.evaluate(f"imacViewer.cellToClient({row}, {col})")
         page.mouse.move(x, y)
         page.mouse.click(x, y)  # pin it
-        page.wait_for_function(
-            f"document.querySelector('#inspector').dataset.row === '{row}' && "
-            f"document.querySelector('#inspector').dataset.col === '{col}'")
+        page.wait_for_selector(f"#inspector[data-row='{row}'][data-col='{col}']")
         vals = dict(page.eval_on_selector_all(
             "#inspector tr", "els => els.map(e => [e.dataset.key, "
             "e.querySelector('td').dataset.value])"))
@@ -178,6 +179,15 @@ def test_inspector_equals_cell_chain(browser_page, door_map):
         assert float(vals["x"]) == pytest.approx(wx, abs=1e-9)
         assert float(vals["y"]) == pytest.approx(wy, abs=1e-9)
         assert int(vals["observations"]) == c.observations
+        evidence = page.get_attribute("#inspector", "data-evidence")
+        if c.observations == 0:  # no chain: the prior's rates are no evidence
+            assert evidence == "never_observed"
+            assert "never observed" in page.inner_text("#inspector")
+            assert "lambda_entry" not in vals and page.locator("#predict").count() == 0
+            page.mouse.click(x, y)
+            continue
+        gate = m.config.min_observations
+        assert evidence == ("below_gate" if c.observations < gate else "gated")
         assert float(vals["observations_free"]) == c.observations_free
         assert float(vals["observations_occupied"]) == c.observations_occupied
         assert float(vals["lambda_entry"]) == c.lambda_entry
@@ -216,3 +226,40 @@ def test_zoom_reaches_single_cells_and_pans(browser_page, door_map):
     page.mouse.move(cx + 120, cy, steps=4)
     page.mouse.up()
     assert page.evaluate("imacViewer.view()")["ox"] == pytest.approx(ox + 120, abs=1)
+
+
+def _asymmetric_cells(a: np.ndarray, n: int = 8) -> list[tuple[int, int]]:
+    """Cells whose value differs from the cell mirrored north-south and from the one
+    mirrored east-west: a page drawn upside down (or mirrored) shows another colour there."""
+    rows, cols = a.shape
+    r, c = np.nonzero((a != a[::-1, :]) & (a != a[:, ::-1]))
+    rng = np.random.default_rng(1)
+    k = rng.choice(r.size, size=min(n, r.size), replace=False)
+    return [(int(r[i]), int(c[i])) for i in k]
+
+
+@pytest.mark.parametrize("name", ["classes", "static_map", "lambda_exit"])
+def test_cells_are_drawn_right_way_up(browser_page, door_map, name):
+    """The colour at a cell's client position is the palette colour of m.layer(L)[row, col]
+    (row 0 = south, at the bottom of the screen)."""
+    from PIL import Image
+
+    from imac.viewer.page import _encode
+
+    page = browser_page[0]
+    idx, desc = _encode(name, np.asarray(door_map.layer(name)),
+                        door_map.config.min_observations,
+                        np.asarray(door_map.state.observations))
+    page.evaluate(f"imacViewer.setLayer('{name}')")
+    page.wait_for_selector(f"body[data-layer='{name}']")
+    cells = _asymmetric_cells(idx)
+    assert len(cells) >= 4
+    page.mouse.move(0, 0)  # no hover outline near the sampled cells
+    for row, col in cells:
+        page.evaluate(f"imacViewer.zoomToCell({row}, {col}, 16)")
+        page.wait_for_timeout(60)
+        x, y = page.evaluate(f"imacViewer.cellToClient({row}, {col})")
+        png = page.screenshot(clip={"x": x - 1, "y": y - 1, "width": 3, "height": 3})
+        got = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))[1, 1]
+        want = desc["palette"][int(idx[row, col])]
+        assert tuple(int(v) for v in got) == tuple(want), (name, row, col)

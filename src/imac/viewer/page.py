@@ -118,8 +118,12 @@ def _continuous(t: np.ndarray, known: np.ndarray) -> np.ndarray:
     return idx
 
 
-def _encode(name: str, a: np.ndarray, gate: int) -> tuple[np.ndarray, dict[str, Any]]:
-    """``(uint8 indices, layer description)``: palette, legend, what unknown means."""
+def _encode(name: str, a: np.ndarray, gate: int, observations: np.ndarray | None = None
+            ) -> tuple[np.ndarray, dict[str, Any]]:
+    """``(uint8 indices, layer description)``: palette, legend, what unknown means.
+
+    ``observations`` (per cell) greys out the rates (``lambda_*``) of cells below the
+    evidence ``gate``, as activity and occupancy are: their rates are mostly the prior."""
     kind = _kind(name, a)
     below_gate = f"fewer than {gate} observations"
     unknown_text = "never observed"
@@ -164,6 +168,9 @@ def _encode(name: str, a: np.ndarray, gate: int) -> tuple[np.ndarray, dict[str, 
         colour_unknown = _UNKNOWN_ON_GREY  # magma runs from black to near white: blue apart
     elif kind == "rate":
         known = np.isfinite(f)
+        if observations is not None:
+            known &= observations >= gate
+            unknown_text = f"{below_gate} (the rate is mostly the prior)"
         lo, hi = 1e-4, 1.0
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (np.log10(np.maximum(f, lo)) - np.log10(lo)) / (np.log10(hi) - np.log10(lo))
@@ -227,7 +234,7 @@ def viewer_html(m: IMacMap, *, title: str | None = None,
         a = np.asarray(m.layer(name))
         if a.shape != (h, w):
             continue  # not a grid layer
-        idx, desc = _encode(name, a, gate)
+        idx, desc = _encode(name, a, gate, np.asarray(m.state.observations))
         desc["palette"] = base64.b64encode(
             bytes(v for c in desc["palette"] for v in c)).decode("ascii")
         spec = _spec(name)

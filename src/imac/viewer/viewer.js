@@ -272,20 +272,30 @@
     if (!cells) { box.textContent = "loading cell data…"; return null; }
     const ch = chain(c.ix, c.iy);
     const layerVal = decoded.get(current)[c.iy * W + c.ix];
-    let html = "<table>";
+    const never = ch.observations === 0, below = ch.observations < meta.min_observations;
+    box.dataset.evidence = never ? "never_observed" : below ? "below_gate" : "gated";
+    let html = never
+      ? `<div id="evidence" class="warn">never observed: no chain (the rates are the prior, not evidence)</div>`
+      : below ? `<div id="evidence" class="warn">below the evidence gate: ${ch.observations} of ` +
+        `${meta.min_observations} observations; rates and class are not trusted yet</div>` : "";
+    html += "<table>";
+    const keys = never ? new Set(["x", "y", "row", "col", "i", "j", "observations"]) : null;
     for (const [key, label] of LABELS) {
+      if (keys && !keys.has(key)) continue;
       html += `<tr data-key="${key}"><th>${label}</th><td data-value="${ch[key]}">${fmt(ch[key])}</td></tr>`;
     }
     html += `<tr data-key="layer_index"><th>${current} colour</th><td data-value="${layerVal}">` +
       `<span class="sw" style="display:inline-block;background:${rgbOf(current, layerVal)}"></span></td></tr>`;
     html += "</table>";
-    html += `<div>P(occupied) over the next ${meta.predict_scans} scans, from the last state</div>`;
-    html += `<canvas id="predict" width="270" height="90"></canvas>`;
-    html += `<div id="predict-range" style="font-size:11px;color:#555"></div>`;
+    if (!never) {
+      html += `<div>P(occupied) over the next ${meta.predict_scans} scans, from the last state</div>`;
+      html += `<canvas id="predict" width="270" height="90"></canvas>`;
+      html += `<div id="predict-range" style="font-size:11px;color:#555"></div>`;
+    }
     box.innerHTML = html;
     box.dataset.row = ch.row; box.dataset.col = ch.col;
-    box.dataset.predict = JSON.stringify(ch.predict);
-    plot(ch.predict, ch.stationary_occupied);
+    box.dataset.predict = JSON.stringify(never ? [] : ch.predict);
+    if (!never) plot(ch.predict, ch.stationary_occupied);
     return ch;
   }
   function plot(series, pi) {
