@@ -57,11 +57,15 @@ def test_layers_decode_to_the_maps_layers(page, room_map):
     assert np.array_equal(idx == 1, sm == 100)
     assert np.array_equal(idx == 0, sm == 0)
     assert np.array_equal(idx == 255, sm == -1)
-    # a rate: unknown exactly where the layer is NaN, brighter index for a larger rate
+    # a rate: unknown exactly where the layer is NaN or the cell is below the evidence
+    # gate (its rate is mostly the prior), brighter index for a larger rate
     idx = np.frombuffer(_blob(page, by["lambda_exit"]["blob"]), np.uint8).reshape(h, w)[::-1]
     lx = room_map.layer("lambda_exit")
-    assert np.array_equal(idx == 255, np.isnan(lx))
-    known = ~np.isnan(lx)
+    below = room_map.state.observations < max(room_map.config.min_observations, 1)
+    assert below.any() and (~below).any()
+    assert np.array_equal(idx == 255, np.isnan(lx) | below)
+    assert "fewer than" in by["lambda_exit"]["legend"]["unknown"]
+    known = ~(np.isnan(lx) | below)
     order = np.argsort(lx[known])
     assert np.all(np.diff(idx[known][order].astype(int)) >= 0)
     # the inspector's counters are the map's own, bit for bit

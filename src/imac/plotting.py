@@ -414,7 +414,9 @@ def fig8_activity(m: IMacMap, horizons: Sequence[int] = (8, 16, 32), *,
     k = len(horizons)
     fig = _map_figure(view, k, 1, 1.8, 1.5) if _is_wide(view) else _map_figure(view, 1, k, 1.6)
     axes = _panel_row(fig, view, k)
-    cmap = _cmap("RdBu_r", bad=_ACTIVITY_BAD)  # pale blue would read as data here
+    from .export.layers import ACTIVITY_CMAP
+
+    cmap = _cmap(ACTIVITY_CMAP, bad=_ACTIVITY_BAD)  # pale blue would read as data here
     norm = Normalize(0.0, 1.0)
     im = None
     for ax, n in zip(axes, horizons, strict=True):

@@ -112,6 +112,15 @@ def layer_kind(name: str) -> str:
     return layer_spec(name).kind
 
 
+#: the colour map of the timescale activity layers ``activity_N``: the viewer's and Fig. 8's
+ACTIVITY_CMAP = "RdBu_r"
+
+
+def layer_cmap(name: str) -> str | None:
+    """The colour map a layer is drawn with when it is not its kind's default (None)."""
+    return ACTIVITY_CMAP if name.startswith("activity_") else None
+
+
 def _hex(c: str) -> tuple[int, int, int]:
     c = c.lstrip("#")
     return int(c[0:2], 16), int(c[2:4], 16), int(c[4:6], 16)
@@ -236,6 +245,7 @@ def write_png_map_layer(m: IMacMap, layer: str, path: str | os.PathLike[str], *,
                         scale: int = 1, **kwargs: Any) -> Path:
     """Write a quick-look PNG of one layer of an :class:`~imac.IMacMap` (kind from its name)."""
     kwargs.setdefault("kind", layer_kind(layer))
+    kwargs.setdefault("cmap", layer_cmap(layer))
     a = m.layer(layer)
     if layer == "last_state":  # -1 / 0 / 1 -> trinary -1 / 0 / 100
         a = np.where(a > 0, 100, a).astype(np.int8)

@@ -40,7 +40,7 @@ def write_png_legend(m: IMacMap, layer: str, png: str | os.PathLike[str]) -> Pat
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
-    from .layers import layer_kind, render_layer
+    from .layers import layer_cmap, layer_kind, render_layer
 
     kind = "trinary" if layer == "last_state" else layer_kind(layer)
     a = m.layer(layer)
@@ -51,7 +51,8 @@ def write_png_legend(m: IMacMap, layer: str, png: str | os.PathLike[str]) -> Pat
         else "never observed")
 
     def swatch(value: float | int, dtype: type = float) -> str:
-        rgb = render_layer(np.array([[value]], dtype=dtype), kind=kind)[0, 0]
+        rgb = render_layer(np.array([[value]], dtype=dtype), kind=kind,
+                           cmap=layer_cmap(layer))[0, 0]
         return "#{:02x}{:02x}{:02x}".format(*tuple(int(v) for v in rgb))
 
     fig = Figure(figsize=(4.2, 1.5), dpi=100)
@@ -82,7 +83,7 @@ def write_png_legend(m: IMacMap, layer: str, png: str | os.PathLike[str]) -> Pat
         else:
             norm, unit, grid = Normalize(0, 1), "P(occupied)" if "occup" in layer \
                 else "0..1", np.linspace(0, 1, 256)
-        colours = render_layer(grid[None], kind=kind)[0] / 255.0
+        colours = render_layer(grid[None], kind=kind, cmap=layer_cmap(layer))[0] / 255.0
         cmap = ListedColormap(colours)
         from matplotlib.cm import ScalarMappable
 

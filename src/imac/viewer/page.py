@@ -187,7 +187,9 @@ def _encode(name: str, a: np.ndarray, gate: int, observations: np.ndarray | None
     elif kind == "activity":
         known = np.isfinite(f)
         lo, hi, t = 0.0, 1.0, f
-        cmap, log, unit = "RdBu_r", False, "1 keeps state, 0.5 converged, 0 alternates"
+        from ..export.layers import ACTIVITY_CMAP
+
+        cmap, log, unit = ACTIVITY_CMAP, False, "1 keeps state, 0.5 converged, 0 alternates"
         unknown_text = below_gate
         colour_unknown = _UNKNOWN_ON_COLOUR
     else:  # probability
