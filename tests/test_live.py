@@ -92,9 +92,12 @@ def test_build_rerun_save_reads_back(tmp_path):
     _, pts = _rows(got["/map/scan"], "Points2D:positions")[-1]
     hits = sum(1 for r in scans[-1].ranges if math.isfinite(r) and r < 8.0)
     assert len(pts) == hits
-    # the path since the previous log: the poses of scans 401..450
+    # the whole path so far: every pose from the first scan, in the last image's pixels
     _, strips = _rows(got["/map/path"], "LineStrips2D:strips")[-1]
-    assert len(strips[0]) == N_SCANS - (N_SCANS // EVERY) * EVERY
+    assert len(strips[0]) == N_SCANS
+    x0, y0, _ = scans[0].pose
+    assert strips[0][0] == pytest.approx([(x0 - m.origin[0]) / m.resolution,
+                                          h - (y0 - m.origin[1]) / m.resolution], abs=1e-3)
 
 
 def test_rerun_refuses_without_a_display(tmp_path, monkeypatch, capsys):
@@ -106,3 +109,17 @@ def test_rerun_refuses_without_a_display(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "--rerun-save" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "m.npz").exists()
+
+
+def test_long_paths_are_thinned_keeping_both_ends(monkeypatch):
+    from imac import live
+
+    monkeypatch.setattr(live, "PATH_POINTS", 100)
+    s = object.__new__(live.RerunStream)
+    s._path, s._path_len = [], 0
+    xy = np.stack([np.arange(1000.0), np.zeros(1000)], axis=1)
+    for k in range(0, 1000, 37):
+        s._extend_path(xy[k:k + 37])
+    got = np.concatenate(s._path)
+    assert len(got) <= 100 and got[0, 0] == 0 and got[-1, 0] == 999
+    assert np.all(np.diff(got[:, 0]) > 0)  # in order, each pose at most once

@@ -6,8 +6,8 @@ Every ``K`` scans a :class:`RerunStream` logs, on the ``scan`` timeline (the sca
   ``map/classes`` (a segmentation image with the Table I class names and colours as its
   annotation context, so hovering a pixel names its class), ``map/activity_<N>`` (RGB on
   the Fig. 8 scale, grey below the evidence gate);
-- ``map/robot`` (the sensor's pose: a point and a heading arrow), ``map/path`` (the poses
-  since the previous log) and ``map/scan`` (the hits of the latest scan), in the images'
+- ``map/robot`` (the sensor's pose: a point and a heading arrow), ``map/path`` (the whole
+  path so far, thinned to at most :data:`PATH_POINTS` points) and ``map/scan`` (the hits of the latest scan), in the images'
   pixel coordinates (the map window grows, so each log says where its image lies:
   ``map/extent`` as text, ``stats/*`` as scalars).
 
@@ -30,7 +30,7 @@ from .errors import ImacError, OutputError
 if TYPE_CHECKING:
     from .map import IMacMap
 
-__all__ = ["DEFAULT_EVERY", "RerunStream", "rerun_available"]
+__all__ = ["DEFAULT_EVERY", "PATH_POINTS", "RerunStream", "rerun_available"]
 
 DEFAULT_EVERY = 1000
 """Scans between two logs of the layers (``--rerun-every``)."""
@@ -54,6 +54,10 @@ def _import_rerun() -> Any:
         raise ImacError("--rerun needs the rerun-sdk package: pip install 'imac[live]' "
                         "(or pip install rerun-sdk)") from None
     return rr
+
+
+#: at most this many points of ``map/path`` per log (longer paths are thinned)
+PATH_POINTS = 20_000
 
 
 class RerunStream:
@@ -104,6 +108,8 @@ class RerunStream:
         rr.send_recording_name(recording_name, recording=self.rec)
         self._log_static()
         self.logs = 0
+        self._path: list[np.ndarray] = []  # world x, y of the path so far (decimated)
+        self._path_len = 0
 
     def _log_static(self) -> None:
         rr = self._rr
@@ -148,7 +154,9 @@ class RerunStream:
                    recording=rec)
             rr.log("map/robot/heading", rr.Arrows2D(origins=p[-1:], vectors=head,
                                                     colors=[(255, 0, 200)]), recording=rec)
-            rr.log("map/path", rr.LineStrips2D([p], colors=[(255, 140, 0)]), recording=rec)
+            self._extend_path(poses[:, :2])
+            rr.log("map/path", rr.LineStrips2D([pixels(np.concatenate(self._path))],
+                                               colors=[(255, 140, 0)]), recording=rec)
             k = batch.n_scans - 1
             a, b = int(batch.offsets[k]), int(batch.offsets[k + 1])
             ang = batch.angles[a:b] + th
@@ -168,6 +176,19 @@ class RerunStream:
             f"{w} x {h} cells at {res} m, origin ({ox:.3f}, {oy:.3f}) m, "
             f"{m.n_scans} scans"), recording=rec)
         self.logs += 1
+
+    def _extend_path(self, xy: np.ndarray) -> None:
+        """Add poses to the path so far; beyond :data:`PATH_POINTS` points, every other one
+        is dropped (the first and the latest kept), so a long build logs a bounded line."""
+        self._path.append(np.array(xy, np.float64))
+        self._path_len += len(xy)
+        if self._path_len > PATH_POINTS:
+            allp = np.concatenate(self._path)
+            keep = np.zeros(len(allp), bool)
+            keep[::2] = True
+            keep[-1] = True
+            self._path = [allp[keep]]
+            self._path_len = int(keep.sum())
 
     def close(self) -> None:
         """Flush and close the recording (the file is complete after this)."""
