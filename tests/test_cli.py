@@ -180,3 +180,18 @@ def test_rerun_save_makes_no_folders(sim_dir: Path, tmp_path: Path,
                  "--rerun-save", str(target), "-q"]) == 2
     assert "missing" in capsys.readouterr().err
     assert not (tmp_path / "missing").exists() and not (tmp_path / "m.npz").exists()
+
+
+def test_info_into_a_closed_pipe_is_quiet(built: Path) -> None:
+    """`imac info MAP | head -1`: the reader leaves before imac writes; no error line."""
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before imac writes its first line
+    proc = subprocess.run([sys.executable, "-m", "imac.cli", "info", str(built)], stdout=w,
+                          stderr=subprocess.PIPE, text=True, timeout=120)
+    os.close(w)
+    assert proc.stderr == ""
+    assert proc.returncode in (1, 141)  # click's quiet exit on EPIPE, or a SIGPIPE-like one

@@ -161,3 +161,19 @@ def test_cli_view_serves_until_ctrl_c(tmp_path, room_map):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_busy_port_is_named(tmp_path, room_map, capsys):
+    import socket
+
+    from imac.cli import main
+
+    room_map.save(tmp_path / "m.npz")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        assert main(["view", str(tmp_path / "m.npz"), "--port", str(port),
+                     "--no-browser"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert f"127.0.0.1:{port}" in err and len(err.splitlines()) == 1

@@ -81,6 +81,8 @@ def _known_errors() -> Any:
         if _debug():
             raise
         _fail(str(exc))
+    except BrokenPipeError:  # `imac info | head`: the reader left; main() exits quietly
+        raise
     except FileNotFoundError as exc:
         _fail(f"{exc.filename}: no such file or directory")
     except PermissionError as exc:
@@ -847,6 +849,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         typer.echo("imac: interrupted", err=True)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout left (`imac info MAP | head`): stop quietly, as a tool killed
+        # by SIGPIPE does; stdout goes to /dev/null so the final flush cannot fail again
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)

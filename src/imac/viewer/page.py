@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..classes import CLASS_COLORS, CLASS_NAMES
+from ..errors import ImacError
 from ..mapfile import atomic_write
 
 if TYPE_CHECKING:
@@ -316,7 +317,11 @@ def serve_viewer(page: str, *, port: int = 0, open_browser: bool = True,
         def log_message(self, *args: Any) -> None:
             pass
 
-    server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
+    try:
+        server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
+    except OSError as exc:  # busy, or a privileged port: name it
+        raise ImacError(f"cannot serve on 127.0.0.1:{port}: {exc.strerror or exc} (pick "
+                        "another --port, or 0 for a free one)") from None
     url = f"http://127.0.0.1:{server.server_address[1]}/"
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()

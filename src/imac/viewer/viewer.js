@@ -107,12 +107,13 @@
   // ------------------------------------------------------------- view control
   function fit() {
     const cw = canvas.clientWidth, ch = canvas.clientHeight;
-    scale = Math.min(cw / W, ch / H) * 0.98;
+    // an empty map (no cells) has no scale to fit: one pixel per cell, centred
+    scale = W > 0 && H > 0 ? Math.min(cw / W, ch / H) * 0.98 : 1;
     ox = (cw - W * scale) / 2; oy = (ch - H * scale) / 2;
     redraw();
   }
   function zoomAt(factor, sx, sy) {
-    const minScale = Math.min(canvas.clientWidth / W, canvas.clientHeight / H) / 8;
+    const minScale = W > 0 && H > 0 ? Math.min(canvas.clientWidth / W, canvas.clientHeight / H) / 8 : 1;
     const ns = Math.min(MAX_CELL_PX, Math.max(minScale, scale * factor));
     ox = sx - (sx - ox) * ns / scale; oy = sy - (sy - oy) * ns / scale; scale = ns;
     redraw();
