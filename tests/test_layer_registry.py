@@ -185,3 +185,31 @@ def test_dynamics_cost_is_the_change_rate_on_a_log_scale() -> None:
     st.observations[r0, c0 - 2] = 10  # at the gate
     assert m.layer("dynamics_cost")[r0, c0 - 2] >= 0
     assert np.isfinite(m.layer("occupancy")[r0, c0 - 2])
+
+
+def test_ros_export_obeys_each_layers_ros_mode(tmp_path: Path) -> None:
+    """A layer with no ROS mode is no occupancy: raw with its values kept, or refused."""
+    from imac.errors import ConfigError
+
+    m = IMacMap(MapConfig(resolution=0.1, min_observations=1))
+    m.integrate_many(beam_scans([1.0, 2.0, 1.5], res=0.1))
+    cls = m.layer("classes")
+    assert len(np.unique(cls)) >= 2
+    y = export_layers(m, ["classes"], "ros", tmp_path / "classes")[0]
+    assert "mode: raw" in Path(y).read_text()
+    grid, _, _ = read_ros_map(y)
+    assert np.array_equal(grid, cls.astype(np.int8))  # the class codes, not thresholds
+    for spec in LAYERS:
+        name = spec.name.replace("<N>", "3")
+        if spec.ros_mode is not None:
+            y = export_layers(m, [name], "ros", tmp_path / name)[0]
+            assert f"mode: {spec.ros_mode}" in Path(y).read_text(), name
+        elif spec.kind in ("rate", "count"):
+            with pytest.raises(ConfigError, match="npy"):
+                export_layers(m, [name], "ros", tmp_path / name)
+            assert not list(tmp_path.glob(f"{name}.*")), name
+        else:
+            with pytest.raises(ConfigError, match="raw"):
+                export_layers(m, [name], "ros", tmp_path / f"{name}_t", mode="trinary")
+            y = export_layers(m, [name], "ros", tmp_path / name)[0]
+            assert "mode: raw" in Path(y).read_text(), name

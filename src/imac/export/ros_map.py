@@ -29,7 +29,7 @@ import numpy.typing as npt
 import yaml
 from PIL import Image
 
-from ..errors import MapFileError
+from ..errors import ConfigError, MapFileError
 from ..layers import FREE_THRESH, OCCUPIED_THRESH, layer_spec
 from ..mapfile import atomic_write
 
@@ -180,12 +180,29 @@ def write_ros_map_layer(m: IMacMap, layer: str, prefix: str | os.PathLike[str], 
                         mode: MapMode | None = None, **kwargs: float) -> Path:
     """Write one layer of an :class:`~imac.IMacMap` as a map_server map (metres from the map).
 
-    ``mode`` defaults to the layer's ``ros_mode`` in :data:`imac.layers.LAYERS` (``raw`` for
-    ``dynamics_cost``), else ``trinary`` (probability layers are thresholded with map_saver's
-    0.65 / 0.196). Returns the YAML path.
+    The exporter obeys the layer's ``ros_mode`` in :data:`imac.layers.LAYERS`: ``mode``
+    defaults to it (``raw`` for ``dynamics_cost``, ``trinary`` for occupancies, thresholded
+    with map_saver's 0.65 / 0.196). A layer without one is no occupancy: it is written in
+    ``raw`` mode, its values kept (class codes 0..6, probabilities as percent, flags 0/100,
+    ``last_state`` -1/0/1), and any other mode is refused; rates and counts are refused
+    (percent would erase them: use the npy export). Returns the YAML path.
+
+    Raises:
+        ConfigError: the layer has no ROS mode and ``mode`` is not raw, or it is a rate or
+            a count.
     """
-    if mode is None:
-        mode = layer_spec(layer).ros_mode or "trinary"
+    spec = layer_spec(layer)
+    if spec.ros_mode is None:
+        if spec.kind in ("rate", "count"):
+            raise ConfigError(f"layer {layer} ({spec.unit}) is not an occupancy: a ROS map "
+                              "would round it to percent; export it with --format npy")
+        if mode not in (None, "raw"):
+            raise ConfigError(f"layer {layer} ({spec.unit}) is not an occupancy: --mode "
+                              f"{mode} would threshold it; it exports in raw mode (values "
+                              "kept)")
+        mode = "raw"
+    elif mode is None:
+        mode = spec.ros_mode
     return write_ros_map(m.layer(layer), prefix, resolution=m.resolution, origin=m.origin,
                          mode=mode, **kwargs)  # type: ignore[arg-type]
 
