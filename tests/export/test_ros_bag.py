@@ -69,3 +69,28 @@ def test_bag_row_order_and_overwrite(tmp_path):
     write_occupancy_bag(bag, {"/map": g[::-1]}, resolution=0.5, origin=(0, 0), overwrite=True)
     assert _read(bag)["/map"][1].data.tolist() == [3, 4, -1, 0, 1, 2]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b"]
+
+
+def test_bag_metadata_is_the_version_humble_reads(small_map, tmp_path):
+    """metadata.yaml as ROS 2 Humble (rosbag2 0.15) writes it: version 5, each topic's
+    offered_qos_profiles a YAML string (Humble's yaml-cpp cannot convert a list), no key
+    of a later version."""
+    import yaml
+
+    bag = write_map_bag(small_map, tmp_path / "maps", ("static_map", "occupancy"))
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["version"] == 5 and info["storage_identifier"] == "mcap"
+    v5 = {"version", "storage_identifier", "duration", "starting_time", "message_count",
+          "topics_with_message_count", "compression_format", "compression_mode",
+          "relative_file_paths", "files"}
+    assert set(info) <= v5
+    for t in info["topics_with_message_count"]:
+        meta = t["topic_metadata"]
+        assert set(meta) == {"name", "type", "serialization_format", "offered_qos_profiles"}
+        assert isinstance(meta["offered_qos_profiles"], str)
+        (qos,) = yaml.safe_load(meta["offered_qos_profiles"])
+        # KEEP_LAST 1, RELIABLE, TRANSIENT_LOCAL: rmw's enum values, as Humble writes them
+        assert (qos["history"], qos["depth"], qos["reliability"], qos["durability"]) == \
+            (1, 1, 1, 1)
+        assert qos["deadline"] == {"sec": 0, "nsec": 0}
+    assert len(_read(bag)) == 2  # and rosbags reads it back, QoS included

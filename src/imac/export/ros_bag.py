@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LATCHED_QOS",
+    "METADATA_VERSION",
     "OCCUPANCY_GRID",
     "is_map_bag",
     "occupancy_grid_message",
@@ -39,6 +40,29 @@ __all__ = [
 ]
 
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+
+
+#: the rosbag2 metadata version written: Humble's (rosbag2 0.15) and read by every later one
+METADATA_VERSION = 5
+
+
+def _as_humble_metadata(path: Path) -> None:
+    """Rewrite a version-8 ``metadata.yaml`` as version 5 (what ROS 2 Humble writes and
+    reads): the same fields without the ones later versions added (``custom_data`` 6,
+    ``ros_distro`` 7, ``type_description_hash`` 8); ``offered_qos_profiles`` stays a YAML
+    string (version 9 made it a list, which Humble's yaml-cpp cannot convert)."""
+    import yaml
+
+    doc = yaml.safe_load(path.read_text())
+    info = doc["rosbag2_bagfile_information"]
+    info["version"] = METADATA_VERSION
+    info.pop("custom_data", None)
+    info.pop("ros_distro", None)
+    for t in info.get("topics_with_message_count", []):
+        t["topic_metadata"].pop("type_description_hash", None)
+        if not isinstance(t["topic_metadata"].get("offered_qos_profiles"), str):
+            raise AssertionError("offered_qos_profiles must be a string in version 5")
+    path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=False))
 
 
 def _latched_qos() -> Any:
@@ -119,12 +143,14 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
     register_temp(tmpdir)
     try:
         staged = tmpdir / target.name
-        with Writer(staged, version=Writer.VERSION_LATEST,
-                    storage_plugin=StoragePlugin.MCAP) as writer:
+        # version 8: the last whose offered_qos_profiles is a YAML string; then rewritten
+        # as version 5, the metadata ROS 2 Humble reads (see _as_humble_metadata)
+        with Writer(staged, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
             for topic, msg in messages:
                 conn = writer.add_connection(topic, OCCUPANCY_GRID, typestore=ts,
                                              offered_qos_profiles=[LATCHED_QOS])
                 writer.write(conn, stamp, ts.serialize_cdr(msg, OCCUPANCY_GRID))
+        _as_humble_metadata(staged / "metadata.yaml")
         _fsync_tree(staged)
         if target.exists():  # overwrite: move the old bag aside (deleted with tmpdir)
             os.replace(target, tmpdir / (target.name + ".old"))
