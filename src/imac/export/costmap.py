@@ -58,14 +58,21 @@ def speed_mask(dynamics_cost: npt.ArrayLike) -> np.ndarray:
 
 
 def filter_info(kind: Literal["speed", "keepout"], mask_yaml: str, *,
-                mask_topic: str | None = None, info_topic: str = "/costmap_filter_info",
+                mask_topic: str | None = None, info_topic: str | None = None,
                 min_speed_percent: float = 20.0, frame_id: str = "map") -> dict[str, Any]:
-    """The nav2 parameters (dict) that load a mask: map server, info server, costmap plugin."""
+    """The nav2 parameters (dict) that load a mask: map server, info server, costmap plugin.
+
+    Node names and topics carry the kind (``KIND_filter_mask_server``,
+    ``KIND_costmap_filter_info_server``, ``/KIND_filter_mask``,
+    ``/KIND_costmap_filter_info``), so a keepout and a speed snippet paste into one params
+    file side by side: only their ``filters`` lists are joined.
+    """
     if kind not in FILTER_TYPE:
         raise ValueError(f"unknown mask kind {kind!r} (speed or keepout)")
     if not 0.0 <= min_speed_percent <= 100.0:
         raise ValueError("min_speed_percent must lie in 0..100")
     topic = mask_topic or f"/{kind}_filter_mask"
+    info_topic = info_topic or f"/{kind}_costmap_filter_info"
     if kind == "speed":
         base, multiplier = 100.0, -(100.0 - float(min_speed_percent)) / 100.0
         plugin = {"plugin": "nav2_costmap_2d::SpeedFilter", "enabled": True,
@@ -75,9 +82,9 @@ def filter_info(kind: Literal["speed", "keepout"], mask_yaml: str, *,
         plugin = {"plugin": "nav2_costmap_2d::KeepoutFilter", "enabled": True,
                   "filter_info_topic": info_topic}
     return {
-        "filter_mask_server": {"ros__parameters": {
+        f"{kind}_filter_mask_server": {"ros__parameters": {
             "frame_id": frame_id, "topic_name": topic, "yaml_filename": mask_yaml}},
-        "costmap_filter_info_server": {"ros__parameters": {
+        f"{kind}_costmap_filter_info_server": {"ros__parameters": {
             "type": FILTER_TYPE[kind], "filter_info_topic": info_topic, "mask_topic": topic,
             "base": base, "multiplier": multiplier}},
         "global_costmap": {"global_costmap": {"ros__parameters": {
@@ -115,13 +122,16 @@ def write_costmap_mask(m: IMacMap, prefix: str | os.PathLike[str], *,
                        frame_id=frame_id)  # validate before writing anything
     mask_yaml = write_ros_map(mask, prefix, resolution=m.resolution, origin=m.origin,
                               mode="raw")
-    info["filter_mask_server"]["ros__parameters"]["yaml_filename"] = mask_yaml.name
+    info[f"{kind}_filter_mask_server"]["ros__parameters"]["yaml_filename"] = mask_yaml.name
     prefix = Path(prefix)
     info_path = prefix.with_name(prefix.name + "_filter_info.yaml")
     header = (
         f"# nav2 costmap filter ({kind}) for the mask {mask_yaml.name} (mode: raw, 0..100).\n"
         "# Paste these blocks into your nav2 params file; give yaml_filename as a path the\n"
         "# filter_mask_server can open (it is resolved against its working directory).\n"
+        f"# Launch nav2_map_server's map_server as {kind}_filter_mask_server and its\n"
+        f"# costmap_filter_info_server as {kind}_costmap_filter_info_server; with the other\n"
+        "# kind's snippet too, join the two global_costmap filters lists into one.\n"
         "# costmap_filter_info_server type: 0 keepout, 1 speed limit in % (2 absolute m/s).\n"
     )
     if kind == "speed":
