@@ -195,3 +195,22 @@ def test_info_into_a_closed_pipe_is_quiet(built: Path) -> None:
     os.close(w)
     assert proc.stderr == ""
     assert proc.returncode in (1, 141)  # click's quiet exit on EPIPE, or a SIGPIPE-like one
+
+
+def test_costmap_export_lists_its_files_and_refuses_another_layer(
+        built: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    prefix = tmp_path / "keep"
+    capsys.readouterr()
+    assert main(["export", str(built), "--format", "costmap", "--kind", "keepout", "-o",
+                 str(prefix)]) == 0
+    printed = {Path(line) for line in capsys.readouterr().out.split()}
+    assert printed == set(tmp_path.iterdir())  # the .pgm, the .yaml and the filter info
+    assert {p.suffix for p in printed} == {".pgm", ".yaml"} and len(printed) == 3
+    assert main(["export", str(built), "--format", "costmap", "--layer", "dynamics_cost",
+                 "-o", str(tmp_path / "same")]) == 0
+    for bad in (["--layer", "occupancy"], ["--threshold", "101"], ["--threshold", "-1"]):
+        capsys.readouterr()
+        assert main(["export", str(built), "--format", "costmap", "-o",
+                     str(tmp_path / "bad"), *bad]) == 2, bad
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not list(tmp_path.glob("bad*"))

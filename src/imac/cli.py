@@ -605,8 +605,10 @@ def _load(path: Path) -> IMacMap:
 @app.command("export")
 def export(
     map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
-    layer: str = typer.Option("static_map", "--layer", help="layer name, e.g. static_map, "
-                              "occupancy, baseline_map, lambda_entry, activity_32, classes"),
+    layer: Optional[str] = typer.Option(None, "--layer",  # noqa: UP045
+                                        help="layer name (default static_map), e.g. "
+                                        "occupancy, baseline_map, lambda_entry, activity_32, "
+                                        "classes; costmap masks are made from dynamics_cost"),
     fmt: str = typer.Option("ros", "--format", help="ros (YAML+PGM), npy (+YAML), png, bag "
                             "(ROS 2 MCAP, OccupancyGrid), costmap (nav2 filter mask), or the "
                             "whole map as npz / zarr (lossless)"),
@@ -646,7 +648,10 @@ def export(
             m.save(target)
             typer.echo(str(target))
             return
-        names = [n.strip() for n in layer.split(",") if n.strip()]
+        if fmt == "costmap" and layer not in (None, "dynamics_cost"):
+            raise CliError(f"--format costmap makes its mask from dynamics_cost, not {layer} "
+                           "(drop --layer)")
+        names = [n.strip() for n in (layer or "static_map").split(",") if n.strip()]
         if fmt != "bag" and len(names) != 1:
             raise CliError("only --format bag takes several layers")
         if fmt != "costmap":

@@ -115,7 +115,8 @@ def _export(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
 
         if kind not in ("speed", "keepout"):
             raise ConfigError(f"--kind must be speed or keepout, got {kind!r}")
-        return [Path(p) for p in write_costmap_mask(m, str(output),
-                                                    kind=kind,  # type: ignore[arg-type]
-                                                    threshold=threshold)]
+        mask_yaml, info_yaml = write_costmap_mask(m, str(output),
+                                                  kind=kind,  # type: ignore[arg-type]
+                                                  threshold=threshold)
+        return [Path(mask_yaml).with_suffix(".pgm"), Path(mask_yaml), Path(info_yaml)]
     raise ConfigError(f"unknown --format {fmt!r} (ros, npy, png, bag, costmap)")
