@@ -214,3 +214,21 @@ def test_costmap_export_lists_its_files_and_refuses_another_layer(
                      str(tmp_path / "bad"), *bad]) == 2, bad
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not list(tmp_path.glob("bad*"))
+
+
+def test_info_on_a_folder_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "is a folder" in err and len(err.splitlines()) == 1
+
+
+def test_pose_in_degrees_warns(sim_dir: Path, tmp_path: Path,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    from imac.cli import _parse_pose
+
+    capsys.readouterr()
+    assert _parse_pose("0,0,90") == (0.0, 0.0, 90.0)
+    err = capsys.readouterr().err
+    assert "radians" in err and "1.5708" in err
+    assert _parse_pose("0,0,-3.1") == (0.0, 0.0, -3.1)
+    assert capsys.readouterr().err == ""

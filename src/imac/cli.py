@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 import os
 import sys
 import time
@@ -116,6 +117,9 @@ def _parse_pose(text: str | None, flag: str = "--pose") -> tuple[float, float, f
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
         raise CliError(f"{flag} must be X,Y,THETA (m, m, rad), got {text!r}") from None
+    if abs(th) > 2 * math.pi:
+        typer.echo(f"imac: warning: {flag} theta {th:g} is more than 2 pi: it is in radians "
+                   f"(did you mean {math.radians(th):.4f}?)", err=True)
     return (x, y, th)
 
 

@@ -225,6 +225,8 @@ def load_map(path: str | os.PathLike[str]) -> tuple[CellState, MapConfig, int]:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
     """
     p = Path(path)
+    if p.is_dir():
+        raise MapFileError(f"{p}: is a folder, not a map file (.npz) or map store (.zarr)")
     if not p.is_file():
         raise MapFileError(f"{p}: no such map file")
     try:
