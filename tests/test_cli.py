@@ -232,3 +232,31 @@ def test_pose_in_degrees_warns(sim_dir: Path, tmp_path: Path,
     assert "radians" in err and "1.5708" in err
     assert _parse_pose("0,0,-3.1") == (0.0, 0.0, -3.1)
     assert capsys.readouterr().err == ""
+
+
+def test_info_classes_and_help_summaries(built: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    capsys.readouterr()
+    assert main(["info", str(built)]) == 0
+    out = capsys.readouterr().out
+    block = out.split("classes      (cells with enough observations)")[1].split("config")[0]
+    assert "static free" in block and "unknown" not in block
+    assert main(["--help"]) == 0
+    line = next(s for s in capsys.readouterr().out.splitlines()
+                if s.strip().startswith("figures"))
+    assert line.rstrip().endswith("PNGs.")  # the whole summary, not cut at "Fig."
+
+
+def test_yaml_origins_are_rounded_to_the_lattice(tmp_path: Path) -> None:
+    import yaml
+
+    from imac.export import write_npy_layer, write_ros_map
+
+    origin = (-87 * 0.05, -164 * 0.05)  # -4.3500000000000005, -8.200000000000001
+    assert repr(origin[0]) != "-4.35"
+    y = write_ros_map(np.zeros((2, 2), np.int8), tmp_path / "m", resolution=0.05,
+                      origin=origin)
+    assert "origin: [-4.35, -8.2, 0.0]" in Path(y).read_text()
+    write_npy_layer(np.zeros((2, 2)), tmp_path / "n", resolution=0.05, origin=origin,
+                    layer_name="x", units="count")
+    assert yaml.safe_load((tmp_path / "n.yaml").read_text())["origin"] == [-4.35, -8.2, 0.0]

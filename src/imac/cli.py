@@ -566,6 +566,8 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.z
       imac info fr079.npz
     """
     with _known_errors():
+        from .classes import CLASS_NAMES
+
         summary = _load(map_path).summary()
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
@@ -582,7 +584,8 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.z
                    f"observations); max {summary['max_observations']:,} per cell")
         typer.echo("classes      (cells with enough observations)")
         for name, n in summary["classes"].items():
-            typer.echo(f"  {name:<30} {n:>10,}")
+            if name != CLASS_NAMES[0]:  # "unknown": the cells below the gate, counted above
+                typer.echo(f"  {name:<30} {n:>10,}")
         typer.echo("config")
         for k, v in summary["config"].items():
             typer.echo(f"  {k:<22} {v}")
@@ -682,7 +685,7 @@ def figures(
     dpi: int = typer.Option(150, "--dpi", min=10, max=1200,
                             help="resolution of the PNGs (10..1200)"),
 ) -> None:
-    """Draw the paper's figures (Fig. 4-8) and the class map as PNGs.
+    """Draw the paper's figures 4 to 8 and the class map as PNGs.
 
     A --snapshot is refused when it has another resolution or configuration, more scans
     than the map, or a cell observed outside the map or more often than in it; a map of a

@@ -79,7 +79,8 @@ def test_raw_round_trip_any_grid(tmp_path_factory, grid, x0, y0, res):
     y = write_ros_map(grid, d / "g", resolution=res, origin=(x0, y0), mode="raw")
     back, r, origin = read_ros_map(y)
     np.testing.assert_array_equal(back, grid)
-    assert r == res and origin == (x0, y0)
+    # exact, but for a lattice corner i * res, which is written rounded to the nanometre
+    assert r == res and origin == pytest.approx((x0, y0), rel=0, abs=1e-9)
 
 
 def test_scale_mode_png_with_alpha(tmp_path):

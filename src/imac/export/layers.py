@@ -65,6 +65,8 @@ def write_npy_layer(array: npt.ArrayLike, prefix: str | os.PathLike[str], *, res
     prefix = Path(prefix)
     npy = prefix.with_name(prefix.name + ".npy")
     side = prefix.with_name(prefix.name + ".yaml")
+    from .ros_map import yaml_metres
+
     with atomic_write(npy) as fh:
         np.save(fh, a, allow_pickle=False)
     meta: dict[str, Any] = {
@@ -75,7 +77,8 @@ def write_npy_layer(array: npt.ArrayLike, prefix: str | os.PathLike[str], *, res
         "shape": [int(a.shape[0]), int(a.shape[1])],
         "dtype": a.dtype.name,
         "resolution": float(resolution),
-        "origin": [float(origin[0]), float(origin[1]), 0.0],
+        "origin": [yaml_metres(origin[0], float(resolution)),
+                   yaml_metres(origin[1], float(resolution)), 0.0],
         "row_order": ROW_ORDER,
         "indexing": "[row, col]; cell [r, c] covers x in origin_x + [c, c+1) * resolution, "
                     "y in origin_y + [r, r+1) * resolution",

@@ -137,6 +137,16 @@ def _check_origin(origin: Sequence[float]) -> tuple[float, float]:
     return float(origin[0]), float(origin[1])
 
 
+def yaml_metres(v: float, resolution: float) -> float:
+    """A position (m) as written to a YAML: a lattice corner (exactly ``i * resolution`` in
+    floating point, as :attr:`imac.IMacMap.origin` is) is rounded to the nanometre, so it
+    reads ``-4.35``, not ``-4.3500000000000005``; any other value is kept exactly."""
+    v = float(v)
+    if resolution > 0 and round(v / resolution) * resolution == v:
+        return float(round(v, 9)) + 0.0  # + 0.0: no "-0.0"
+    return v
+
+
 def write_ros_map(grid: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolution: float,
                   origin: Sequence[float], mode: MapMode = "trinary",
                   occupied_thresh: float = OCCUPIED_THRESH, free_thresh: float = FREE_THRESH,
@@ -150,7 +160,7 @@ def write_ros_map(grid: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolu
         raise ValueError(f"resolution must be a positive number of metres, got {resolution!r}")
     if not 0.0 <= free_thresh < occupied_thresh <= 1.0:
         raise ValueError("need 0 <= free_thresh < occupied_thresh <= 1")
-    x0, y0 = _check_origin(origin)
+    x0, y0 = (yaml_metres(v, float(resolution)) for v in _check_origin(origin))
     pixels = grid_to_image(grid, mode, occupied_thresh=occupied_thresh, free_thresh=free_thresh)
     fmt = image_format or ("png" if mode == "scale" else "pgm")
     if mode == "scale" and fmt != "png":
