@@ -101,3 +101,14 @@ def test_one_core_build_reads_inline_and_gives_the_same_map(
     out = tmp_path / "one_core.npz"
     assert main(["build", str(log), "-o", str(out), "-q", "--max-range", "15"]) == 0
     assert out.read_bytes() == reference.read_bytes()
+
+
+def test_a_kept_checkpoint_is_reported(log: Path, tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    ck = tmp_path / "ck.npz"
+    capsys.readouterr()
+    assert main(["build", str(log), "-o", str(tmp_path / "a.npz"), "--checkpoint", str(ck),
+                 "--checkpoint-every", "2000"]) == 0
+    assert ck.exists()
+    err = capsys.readouterr().err
+    assert f"checkpoint {ck} kept" in err

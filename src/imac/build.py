@@ -309,6 +309,11 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
             echo(f"snapshot -> {snap_paths[s]}")
     if pending:
         echo(f"snapshots never reached (only {m.n_scans} scans): {pending}")
+    if checkpoint is not None and Path(checkpoint).exists():
+        # kept on purpose: it is the build's last periodic state, and --resume from it
+        # reproduces this map byte for byte (what the resume guarantees are tested with)
+        echo(f"checkpoint {checkpoint} kept (the state at its last periodic save; "
+             "the map is complete: delete it when no longer needed)")
     return out
 
 
