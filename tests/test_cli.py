@@ -151,6 +151,8 @@ def test_help_has_examples(capsys: pytest.CaptureFixture[str]) -> None:
     ["evaluate", "{map}", "{truth}", "--json", "{map}"],
     ["build", "{log}", "-o", "{dir}/other.npz", "--rerun-save", "{log}"],
     ["figures", "{map}", "-o", "{dir}", "--snapshot", "{dir}/fig4_rates.png"],
+    ["localize", "{map}", "{log}", "-o", "{log}", "--initial-pose", "0,0,0"],
+    ["localize", "{map}", "{log}", "-o", "{map}", "--initial-pose", "0,0,0"],
 ])
 def test_no_command_overwrites_its_input(argv: list[str], built: Path, sim_dir: Path,
                                          tmp_path: Path,

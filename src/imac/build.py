@@ -219,7 +219,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                     for piece in _split_at(part, n0, marks):
                         if hashing:
                             digest.update(piece)
-                        m.integrate_arrays(*piece.arrays())
+                        m.integrate_arrays(*piece.arrays(), times=piece.times)
                         if observer is not None:
                             since.append(piece.poses)
                             if observe_every > 0 and m.n_scans % observe_every == 0:

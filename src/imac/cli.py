@@ -36,6 +36,7 @@ app = typer.Typer(
     "  imac demo -o demo_output\n\n"
     "  imac build fr079_corrected.log.gz -o fr079.npz --preset paper\n\n"
     "  imac export fr079.npz --layer static_map --format ros -o fr079_static\n\n"
+    "  imac localize fr079.npz later.log -o trajectory.tum\n\n"
     "  imac figures fr079.npz -o figures/",
     no_args_is_help=True,
     add_completion=False,
@@ -582,6 +583,19 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.z
         typer.echo(f"observed     {summary['observed_cells']:,} cells "
                    f"({summary['gated_cells']:,} with >= {summary['min_observations']} "
                    f"observations); max {summary['max_observations']:,} per cell")
+        typer.echo(f"memory       {summary['bytes_per_cell']:.1f} bytes per cell")
+        tb = summary.get("time_bins")
+        if tb:
+            width = tb["period_s"] / tb["bins"]
+            typer.echo(f"time bins    {tb['bins']} of {width:g} s over a period of "
+                       f"{tb['period_s']:g} s, local time UTC{tb['utc_offset_s'] / 3600:+g} h; "
+                       f"{tb['cells_with_bins']:,} cells with bins "
+                       f"({tb['cells_whose_bins_differ']:,} whose bins differ)")
+            scans = tb["scans_per_bin"]
+            for b0 in range(0, len(scans), 6):
+                row = "  ".join(f"{b:>3}: {n:>8,}" for b, n in
+                                enumerate(scans[b0:b0 + 6], start=b0))
+                typer.echo(f"  scans      {row}")
         typer.echo("classes      (cells with enough observations)")
         for name, n in summary["classes"].items():
             if name != CLASS_NAMES[0]:  # "unknown": the cells below the gate, counted above
@@ -608,6 +622,60 @@ def _load(path: Path) -> IMacMap:
     return IMacMap.load(path)
 
 
+# ------------------------------------------------------------------------------- localize
+def _localize_command(
+    map_path: Path = typer.Argument(..., help="map file (.npz) to localise against"),
+    log: Path = typer.Argument(..., help="CARMEN log or ROS bag; its poses are read as "
+                               "odometry (only their increments are used)"),
+    output: Path = typer.Option(..., "-o", "--output", help="trajectory to write (TUM: "
+                                "t x y z qx qy qz qw, one line per scan)"),
+    initial_pose: Optional[str] = typer.Option(None, "--initial-pose",  # noqa: UP045
+                                               help="X,Y,THETA: the laser pose of the first "
+                                               "scan in the map (m, m, rad); default: global "
+                                               "localisation over the map's free space"),
+    model: str = typer.Option("imac", "--model", help="imac (beam weights from the cell "
+                              "chains) or baseline (the log-odds grid, uniform weights)"),
+    particles: int = typer.Option(400, "--particles", help="particles while tracking"),
+    fmt: Optional[str] = typer.Option(None, "--format",  # noqa: UP045
+                                      help="carmen or rosbag (default: from the name)"),
+    seed: int = typer.Option(0, "--seed", help="seed of the filter's random generator"),
+) -> None:
+    """Track the laser's pose in a map: Monte Carlo localisation, TUM trajectory out.
+
+    Examples:
+
+      imac localize map.npz later_run.log -o traj.tum --initial-pose 1.5,2.0,0.0
+
+      imac localize map.npz later_run.log -o traj.tum            # global start
+
+      imac localize map.npz later_run.log -o base.tum --model baseline
+    """
+    with _known_errors():
+        pose = _parse_pose(initial_pose, "--initial-pose")
+        if model not in ("imac", "baseline"):
+            raise CliError(f"--model must be imac or baseline, got {model!r}")
+        if particles < 1:
+            raise CliError(f"--particles must be at least 1, got {particles}")
+        from .localization import LocalizationConfig, localize_file
+
+        _refuse_collisions([("trajectory output", output)], [map_path, log])
+        cfg = LocalizationConfig(particles=particles, seed=seed)
+        bar = _Progress(_progress_enabled())
+        try:
+            s = localize_file(map_path, log, output, initial_pose=pose, model=model, config=cfg,
+                              fmt=fmt, progress=bar.update)
+        finally:
+            bar.close()
+        typer.echo(f"{s['scans']:,} scans localised ({s['model']} model, "
+                   f"{'global start' if s['global'] else 'initial pose given'}) in "
+                   f"{s['seconds']:.1f} s: {s['realtime']:.1f}x real time; unsure on "
+                   f"{100 * s['unsure']:.1f} % of scans, lost {s['lost']} time(s), "
+                   f"{s['jumps']} odometry jump(s); wrote {s['output']}", err=True)
+
+
+app.command("localize")(_localize_command)
+
+
 # --------------------------------------------------------------------------------- export
 @app.command("export")
 def export(
@@ -627,6 +695,10 @@ def export(
     threshold: int = typer.Option(50, "--threshold", help="costmap keepout: dynamics cost "
                                   "(0..100) at or above which a cell is kept out"),
     scale: int = typer.Option(1, "--scale", help="png: pixels per cell"),
+    at_time: Optional[str] = typer.Option(None, "--time",  # noqa: UP045
+                                          help="the layer at this time (a map built with "
+                                          "--time-bins): ISO 8601 with a zone, e.g. "
+                                          "2026-03-02T14:00:00Z, or Unix seconds"),
 ) -> None:
     """Export a layer for ROS/nav2, numpy, a quick-look PNG or a ROS 2 bag.
 
@@ -643,12 +715,14 @@ def export(
       imac export map.npz --layer static_map,occupancy --format bag -o maps/layers_bag
 
       imac export fleet.zarr --format npz -o fleet.npz   # and back: --format zarr
+
+      imac export map.npz --layer static_map --time 2026-03-02T14:00:00Z --format ros -o day
     """
     with _known_errors():
         if fmt in ("npz", "zarr"):
             target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
             _refuse_collisions([("output", target)], [map_path])
-        m = _load(map_path)
+        m: Any = _load(map_path)
         if fmt in ("npz", "zarr"):
             # the whole map, losslessly, in the other file format
             target.parent.mkdir(parents=True, exist_ok=True)
@@ -658,6 +732,11 @@ def export(
         if fmt == "costmap" and layer not in (None, "dynamics_cost"):
             raise CliError(f"--format costmap makes its mask from dynamics_cost, not {layer} "
                            "(drop --layer)")
+        if at_time is not None:
+            if m.time_bins is None:
+                raise CliError(f"{map_path}: --time needs a map built with --time-bins "
+                               "(this one has none)")
+            m = m.at(parse_time(at_time))
         names = [n.strip() for n in (layer or "static_map").split(",") if n.strip()]
         if fmt != "bag" and len(names) != 1:
             raise CliError("only --format bag takes several layers")
@@ -672,6 +751,40 @@ def export(
             typer.echo(str(p))
 
 
+def parse_time(text: str) -> float:
+    """Unix seconds of ``text``: a number (s) or ISO 8601 with a zone (``Z`` or ``+01:00``)."""
+    import datetime as dt
+
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    try:
+        t = dt.datetime.fromisoformat(text.replace("Z", "+00:00").replace("z", "+00:00"))
+    except ValueError:
+        raise CliError(f"--time {text!r}: not Unix seconds nor ISO 8601 "
+                       "(e.g. 2026-03-02T14:00:00Z)") from None
+    if t.tzinfo is None:
+        raise CliError(f"--time {text!r} has no time zone; add Z (UTC) or an offset "
+                       "such as +01:00")
+    return t.timestamp()
+
+
+def _parse_box(text: str | None) -> tuple[float, float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) == 2:
+        return (v[0], v[1], v[0], v[1])
+    if len(v) != 4 or v[0] > v[2] or v[1] > v[3]:
+        raise CliError(f"--cell {text!r}: expected X,Y or X0,Y0,X1,Y1 (m) with X0 <= X1, "
+                       "Y0 <= Y1")
+    return (v[0], v[1], v[2], v[3])
+
+
 # -------------------------------------------------------------------------------- figures
 @app.command("figures")
 def figures(
@@ -684,6 +797,12 @@ def figures(
                                                    "--no-recency, for Fig. 7"),
     dpi: int = typer.Option(150, "--dpi", min=10, max=1200,
                             help="resolution of the PNGs (10..1200)"),
+    hourly: Optional[str] = typer.Option(None, "--hourly",  # noqa: UP045
+                                         help="a map with time bins: draw this layer bin by "
+                                         "bin (e.g. stationary_occupied: 24 small multiples)"),
+    cell: Optional[str] = typer.Option(None, "--cell",  # noqa: UP045
+                                       help="with --hourly: the per-bin curve of the cell at "
+                                       "X,Y or the mean over the region X0,Y0,X1,Y1 (m)"),
 ) -> None:
     """Draw the paper's figures 4 to 8 and the class map as PNGs.
 
@@ -692,9 +811,11 @@ def figures(
     later stretch of the same log passes these checks (use the MAP_scanN.npz files that
     build --snapshots writes).
 
-    Example:
+    Examples:
 
       imac figures wh.npz -o figs --snapshot wh_scan20000.npz --without-recency wh_norec.npz
+
+      imac figures days.npz -o figs --hourly stationary_occupied --cell 12.5,23.9
     """
     with _known_errors():
         from .plotting import write_figures
@@ -706,6 +827,14 @@ def figures(
                            [map_path, *snapshot, *([without_recency] if without_recency
                                                    else [])])
         m = _load(map_path)
+        if hourly is not None:
+            from .plotting import write_hourly_figures
+
+            if m.time_bins is None:
+                raise CliError(f"{map_path}: --hourly needs a map built with --time-bins")
+            for p in write_hourly_figures(m, hourly, output, box=_parse_box(cell), dpi=dpi):
+                typer.echo(str(p))
+            return
         snaps = [_load(p) for p in snapshot] + [m] if snapshot else None
         for path, snap in zip(snapshot, snaps or []):
             why = snapshot_mismatch(m, snap)
@@ -727,7 +856,8 @@ def figures(
 @app.command("simulate")
 def simulate(
     preset: str = typer.Argument(..., help="tiny, demo, warehouse, warehouse_b, "
-                                 "warehouse_busy"),
+                                 "warehouse_busy, or daily / daily_b (3 days on wall-clock "
+                                 "schedules, Unix times; truth per hour of day)"),
     output: Path = typer.Option(..., "-o", "--output", help="folder to write into"),
     seed: int = typer.Option(0, "--seed", help="random seed"),
     scans: Optional[int] = typer.Option(None, "--scans",  # noqa: UP045

@@ -62,7 +62,9 @@ __all__ = [
     "fig6_occupancy",
     "fig7_recency",
     "fig8_activity",
+    "trajectory_figure",
     "write_figures",
+    "write_trajectory_figure",
 ]
 
 UNKNOWN_COLOR = "#b9d7ee"
@@ -518,3 +520,147 @@ def write_figures(m: IMacMap, out_dir: str | os.PathLike[str], *,
         finally:
             fig.clear()
     return written
+
+
+# --------------------------------------------------------------------------- time of day
+def _bin_times(m: IMacMap) -> tuple[np.ndarray, np.ndarray]:
+    """A Unix time inside each time bin (its middle, on the day of the map's first scan) and
+    the bins' start hours (h) in the period."""
+    bins = m.time_bins
+    assert bins is not None
+    width = bins.period / bins.bins
+    first = bins.first_time if np.isfinite(bins.first_time) else 0.0
+    start = np.floor((first + bins.utc_offset) / bins.period) * bins.period - bins.utc_offset
+    return start + (np.arange(bins.bins) + 0.5) * width, np.arange(bins.bins) * width / 3600.0
+
+
+def hourly_layer(m: IMacMap, name: str = "stationary_occupied", *, crop: bool = True,
+                 cols: int = 6) -> Figure:
+    """A layer bin by bin (24 small multiples for hourly bins), one colour scale."""
+    times, hours = _bin_times(m)
+    grids = [np.asarray(m.layer(name, time=t), np.float64) for t in times]
+    view = _view([m], crop)
+    rows = int(np.ceil(len(grids) / cols))
+    w, h = _panel_size(view)
+    fig = Figure(figsize=(0.45 * w * cols + 1.2, 0.45 * h * rows + 0.8), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True).ravel()
+    finite = [g[np.isfinite(g)] for g in grids]
+    lo = min((float(f.min()) for f in finite if f.size), default=0.0)
+    hi = max((float(f.max()) for f in finite if f.size), default=1.0)
+    if name in ("stationary_occupied", "static_occupancy", "occupancy"):
+        lo, hi = 0.0, 1.0
+    norm = Normalize(lo, hi if hi > lo else lo + 1.0)
+    im = None
+    for ax, g, hr in zip(axes, grids, hours, strict=False):
+        im = _imshow(ax, g, m, _cmap("viridis"), norm)
+        ax.set_title(f"{hr:05.2f} h".replace(".00 h", ":00"), fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if view is not None:
+            ax.set_xlim(view[0], view[1])
+            ax.set_ylim(view[2], view[3])
+    for ax in axes[len(grids):]:
+        ax.set_axis_off()
+    if im is not None:
+        fig.colorbar(im, ax=list(axes), shrink=0.6, label=name)
+    fig.suptitle(f"{name} by time of day (local, {len(grids)} bins)")
+    return fig
+
+
+def hourly_curve(m: IMacMap, box: tuple[float, float, float, float],
+                 name: str = "stationary_occupied") -> Figure:
+    """The per-bin value of a layer at one cell, or its mean over a region
+    ``(x0, y0, x1, y1)`` (m), beside the whole-day value."""
+    times, hours = _bin_times(m)
+    x0, y0, x1, y1 = box
+    r0, c0 = m.row_col(x0, y0)
+    r1, c1 = m.row_col(x1, y1)
+    hgt, wid = m.shape
+    if not (0 <= r0 <= r1 < hgt and 0 <= c0 <= c1 < wid):
+        raise ValueError(f"region {box} m lies outside the map extent {m.extent}")
+    sl = (slice(r0, r1 + 1), slice(c0, c1 + 1))
+
+    def mean(g: np.ndarray) -> float:
+        v = np.asarray(g, np.float64)[sl]
+        v = v[np.isfinite(v)]
+        return float(v.mean()) if v.size else float("nan")
+
+    vals = [mean(m.layer(name, time=t)) for t in times]
+    whole = mean(m.layer(name))
+    fig = Figure(figsize=(7.0, 3.2), layout="constrained")
+    ax = fig.subplots()
+    width = hours[1] - hours[0] if len(hours) > 1 else 1.0
+    ax.step(np.append(hours, hours[-1] + width), np.append(vals, vals[-1]), where="post",
+            label="per time bin")
+    ax.axhline(whole, color="0.4", ls="--", label="whole day")
+    what = (f"cell ({x0:.2f}, {y0:.2f}) m" if box[:2] == box[2:]
+            else f"region ({x0:.2f}, {y0:.2f})-({x1:.2f}, {y1:.2f}) m")
+    ax.set_title(f"{name} at {what}")
+    ax.set_xlabel("local time [h]")
+    ax.set_ylabel(name)
+    ax.set_xlim(0, hours[-1] + width)
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def write_hourly_figures(m: IMacMap, name: str, out_dir: str | os.PathLike[str], *,
+                         box: tuple[float, float, float, float] | None = None,
+                         dpi: float = 150) -> list[Path]:
+    """Write ``hourly_<name>.png`` (the layer bin by bin) and, with ``box``,
+    ``hourly_<name>_curve.png`` (its per-bin curve there); return the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    m.layer(name, time=_bin_times(m)[0][0])  # an unknown name fails before drawing
+    jobs = [(f"hourly_{name}", lambda: hourly_layer(m, name))]
+    if box is not None:
+        jobs.append((f"hourly_{name}_curve", lambda: hourly_curve(m, box, name)))
+    written = []
+    for stem, make in jobs:
+        fig = make()
+        try:
+            path = out / f"{stem}.png"
+            _save_atomic(fig, path, dpi)
+            written.append(path)
+        finally:
+            fig.clear()
+    return written
+# ----------------------------------------------------------------------------- localisation
+def trajectory_figure(m: IMacMap, trajectories: dict[str, np.ndarray], *, title: str = "",
+                      crop: bool = True) -> Figure:
+    """Trajectories ``{label: (K, 2+) x, y in m}`` drawn over ``m``'s static map.
+
+    The first trajectory is drawn as the reference (thick, grey-green), the others thin on
+    top; the static map is black (occupied) / white (free) / light blue (never observed).
+    """
+    view = _view([m], crop)
+    if view is not None and trajectories:  # keep every trajectory in view, 1 m around it
+        xy = np.vstack([np.asarray(t, np.float64)[:, :2] for t in trajectories.values()])
+        lo, hi = np.nanmin(xy, axis=0) - 1.0, np.nanmax(xy, axis=0) + 1.0
+        view = _union([view, (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))])
+    fig = _map_figure(view, 1, 1, extra_w=1.0)
+    (ax,) = _panel_row(fig, view, 1)
+    sm = m.layer("static_map")
+    grid = np.where(sm < 0, np.nan, (sm == 100).astype(np.float64))
+    cmap = ListedColormap(["#ffffff", "#000000"]).with_extremes(bad=UNKNOWN_COLOR)
+    _imshow(ax, grid, m, cmap, BoundaryNorm([-0.5, 0.5, 1.5], 2))
+    colours = ["#4daf4a", "#e41a1c", "#377eb8", "#ff7f00", "#984ea3"]
+    for k, (label, tr) in enumerate(trajectories.items()):
+        t = np.asarray(tr, np.float64)
+        ax.plot(t[:, 0], t[:, 1], color=colours[k % len(colours)], lw=3.0 if k == 0 else 0.9,
+                alpha=0.6 if k == 0 else 0.95, label=label, zorder=3 + k)
+    _map_axes(ax, title or "trajectory over the static map", view)
+    ax.legend(loc="upper right", fontsize="small", framealpha=0.85)
+    return fig
+
+
+def write_trajectory_figure(m: IMacMap, trajectories: dict[str, np.ndarray],
+                            path: str | os.PathLike[str], *, title: str = "",
+                            dpi: float = 150) -> Path:
+    """:func:`trajectory_figure` written atomically as PNG to ``path``."""
+    fig = trajectory_figure(m, trajectories, title=title)
+    try:
+        _save_atomic(fig, Path(path), dpi)
+    finally:
+        fig.clear()
+    return Path(path)
