@@ -193,7 +193,7 @@ def test_info_into_a_closed_pipe_is_quiet(built: Path) -> None:
     r, w = os.pipe()
     os.close(r)  # the reader is gone before imac writes its first line
     proc = subprocess.run([sys.executable, "-m", "imac.cli", "info", str(built)], stdout=w,
-                          stderr=subprocess.PIPE, text=True, timeout=120)
+                          stderr=subprocess.PIPE, text=True, timeout=120, check=False)
     os.close(w)
     assert proc.stderr == ""
     assert proc.returncode in (1, 141)  # click's quiet exit on EPIPE, or a SIGPIPE-like one

@@ -231,7 +231,6 @@ def test_zoom_reaches_single_cells_and_pans(browser_page, door_map):
 def _asymmetric_cells(a: np.ndarray, n: int = 8) -> list[tuple[int, int]]:
     """Cells whose value differs from the cell mirrored north-south and from the one
     mirrored east-west: a page drawn upside down (or mirrored) shows another colour there."""
-    rows, cols = a.shape
     r, c = np.nonzero((a != a[::-1, :]) & (a != a[:, ::-1]))
     rng = np.random.default_rng(1)
     k = rng.choice(r.size, size=min(n, r.size), replace=False)

@@ -818,10 +818,8 @@ def figures(
       imac figures days.npz -o figs --hourly stationary_occupied --cell 12.5,23.9
     """
     with _known_errors():
-        from .plotting import write_figures
+        from .plotting import FIGURE_STEMS, write_figures
         from .snapshots import same_scans_mismatch, snapshot_mismatch
-
-        from .plotting import FIGURE_STEMS
 
         _refuse_collisions([("figure", output / f"{stem}.png") for stem in FIGURE_STEMS],
                            [map_path, *snapshot, *([without_recency] if without_recency

@@ -7,9 +7,9 @@ Every ``K`` scans a :class:`RerunStream` logs, on the ``scan`` timeline (the sca
   annotation context, so hovering a pixel names its class), ``map/activity_<N>`` (RGB on
   the Fig. 8 scale, grey below the evidence gate);
 - ``map/robot`` (the sensor's pose: a point and a heading arrow), ``map/path`` (the whole
-  path so far, thinned to at most :data:`PATH_POINTS` points) and ``map/scan`` (the hits of the latest scan), in the images'
-  pixel coordinates (the map window grows, so each log says where its image lies:
-  ``map/extent`` as text, ``stats/*`` as scalars).
+  path so far, thinned to at most :data:`PATH_POINTS` points) and ``map/scan`` (the hits
+  of the latest scan), in the images' pixel coordinates (the map window grows, so each
+  log says where its image lies: ``map/extent`` as text, ``stats/*`` as scalars).
 
 The images are north up, one pixel per cell, of the observed part of the window (cropped).
 ``rerun-sdk`` is an optional dependency (``pip install 'imac[live]'``).
