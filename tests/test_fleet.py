@@ -173,6 +173,19 @@ def test_update_refuses_earlier_scans_and_other_configs(logs, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+def test_update_refuses_an_earlier_log_behind_a_later_one(logs, tmp_path):
+    # every new log is checked, not only the first: [b, a] would put a's scans after b's
+    _whole, a, b = logs
+    cfg = CONFIGS["basic"]
+    store = tmp_path / "m.zarr"
+    build_tiled([a], store, cfg, reader_options={}, tile=40, executor=SerialExecutor())
+    before = ZarrStore(store).n_scans
+    with pytest.raises(ImacError, match="not later than the previous log's last scan"):
+        build_tiled([b, a], store, cfg, reader_options={}, update=True,
+                    executor=SerialExecutor())
+    assert ZarrStore(store).n_scans == before
+
+
 def test_interrupted_build_leaves_no_store(logs, tmp_path):
     whole, _, _ = logs
 
@@ -189,7 +202,8 @@ def test_interrupted_build_leaves_no_store(logs, tmp_path):
 
 
 def test_store_round_trip_and_windows(logs, tmp_path):
-    """npz -> zarr -> npz is lossless (same bytes); windows read equal the full layer's."""
+    """npz -> zarr -> npz is lossless (same bytes, the event record included); windows read
+    equal the full layer's."""
     whole, _, _ = logs
     cfg = CONFIGS["robust"]
     npz = tmp_path / "one.npz"
@@ -212,6 +226,27 @@ def test_store_round_trip_and_windows(logs, tmp_path):
     assert lazy.shape == m.shape and lazy.origin_cell == m.origin_cell
     assert_same_cells(m, lazy)
     assert main(["info", str(tmp_path / "m.zarr"), "--json"]) == 0
+
+
+
+def test_store_keeps_the_event_record_and_a_tiled_store_has_none(logs, tmp_path):
+    """A store written from a map keeps its event record (the same objects after loading); a
+    tiled build records no events: its map answers classes and has no objects."""
+    whole, _, _ = logs
+    npz = tmp_path / "rec.npz"
+    m = _one_machine([whole], npz, CONFIGS["basic"])
+    assert m.has_events and len(m.events())
+    m.save(tmp_path / "rec.zarr")
+    back = IMacMap.load(tmp_path / "rec.zarr")
+    assert back.has_events
+    np.testing.assert_array_equal(back.events(), m.events())
+    assert [o.id for o in back.objects()] == [o.id for o in m.objects()]
+    np.testing.assert_array_equal(back.layer("classes"), m.layer("classes"))
+    store = tmp_path / "s.zarr"
+    build_tiled([whole], store, CONFIGS["basic"], reader_options={}, tile=64)
+    lazy = IMacMap.load(store)
+    assert lazy.layer("classes").shape == lazy.shape
+    assert lazy.objects() == [] and not lazy.has_events
 
 
 def test_damaged_store_is_a_one_line_error(tmp_path, capsys):
@@ -287,6 +322,11 @@ def test_cli_refuses_bad_combinations(logs, tmp_path, capsys):
     assert main(["build", str(whole), "--update", str(tmp_path / "none.zarr")]) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err and "Zarr store" in err and "none.zarr" in err
+    # an address Dask cannot parse is a known error, not an internal one
+    assert main(["build", str(whole), "-o", str(tmp_path / "g.zarr"), "--engine", "dask",
+                 "--scheduler", "garbage"]) == 1
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "garbage" in err
 
 
 # --------------------------------------------------------------------- the tile property

@@ -726,7 +726,10 @@ def export(
         if fmt in ("npz", "zarr"):
             # the whole map, losslessly, in the other file format
             target.parent.mkdir(parents=True, exist_ok=True)
-            m.save(target)
+            try:
+                m.save(target)
+            except ValueError as exc:  # what a store cannot hold (time bins)
+                raise CliError(str(exc)) from None
             typer.echo(str(target))
             return
         if fmt == "costmap" and layer not in (None, "dynamics_cost"):
