@@ -65,6 +65,8 @@ def write_npy_layer(array: npt.ArrayLike, prefix: str | os.PathLike[str], *, res
     prefix = Path(prefix)
     npy = prefix.with_name(prefix.name + ".npy")
     side = prefix.with_name(prefix.name + ".yaml")
+    from .ros_map import yaml_metres
+
     with atomic_write(npy) as fh:
         np.save(fh, a, allow_pickle=False)
     meta: dict[str, Any] = {
@@ -75,7 +77,8 @@ def write_npy_layer(array: npt.ArrayLike, prefix: str | os.PathLike[str], *, res
         "shape": [int(a.shape[0]), int(a.shape[1])],
         "dtype": a.dtype.name,
         "resolution": float(resolution),
-        "origin": [float(origin[0]), float(origin[1]), 0.0],
+        "origin": [yaml_metres(origin[0], float(resolution)),
+                   yaml_metres(origin[1], float(resolution)), 0.0],
         "row_order": ROW_ORDER,
         "indexing": "[row, col]; cell [r, c] covers x in origin_x + [c, c+1) * resolution, "
                     "y in origin_y + [r, r+1) * resolution",
@@ -110,6 +113,15 @@ def layer_kind(name: str) -> str:
     """The render kind of a layer name (``rate``, ``probability``, ``classes``, ...), from
     :data:`imac.layers.LAYERS`."""
     return layer_spec(name).kind
+
+
+#: the colour map of the timescale activity layers ``activity_N``: the viewer's and Fig. 8's
+ACTIVITY_CMAP = "RdBu_r"
+
+
+def layer_cmap(name: str) -> str | None:
+    """The colour map a layer is drawn with when it is not its kind's default (None)."""
+    return ACTIVITY_CMAP if name.startswith("activity_") else None
 
 
 def _hex(c: str) -> tuple[int, int, int]:
@@ -236,6 +248,7 @@ def write_png_map_layer(m: IMacMap, layer: str, path: str | os.PathLike[str], *,
                         scale: int = 1, **kwargs: Any) -> Path:
     """Write a quick-look PNG of one layer of an :class:`~imac.IMacMap` (kind from its name)."""
     kwargs.setdefault("kind", layer_kind(layer))
+    kwargs.setdefault("cmap", layer_cmap(layer))
     a = m.layer(layer)
     if layer == "last_state":  # -1 / 0 / 1 -> trinary -1 / 0 / 100
         a = np.where(a > 0, 100, a).astype(np.int8)

@@ -29,7 +29,7 @@ import numpy.typing as npt
 import yaml
 from PIL import Image
 
-from ..errors import MapFileError
+from ..errors import ConfigError, MapFileError
 from ..layers import FREE_THRESH, OCCUPIED_THRESH, layer_spec
 from ..mapfile import atomic_write
 
@@ -137,6 +137,16 @@ def _check_origin(origin: Sequence[float]) -> tuple[float, float]:
     return float(origin[0]), float(origin[1])
 
 
+def yaml_metres(v: float, resolution: float) -> float:
+    """A position (m) as written to a YAML: a lattice corner (exactly ``i * resolution`` in
+    floating point, as :attr:`imac.IMacMap.origin` is) is rounded to the nanometre, so it
+    reads ``-4.35``, not ``-4.3500000000000005``; any other value is kept exactly."""
+    v = float(v)
+    if resolution > 0 and round(v / resolution) * resolution == v:
+        return float(round(v, 9)) + 0.0  # + 0.0: no "-0.0"
+    return v
+
+
 def write_ros_map(grid: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolution: float,
                   origin: Sequence[float], mode: MapMode = "trinary",
                   occupied_thresh: float = OCCUPIED_THRESH, free_thresh: float = FREE_THRESH,
@@ -150,7 +160,7 @@ def write_ros_map(grid: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolu
         raise ValueError(f"resolution must be a positive number of metres, got {resolution!r}")
     if not 0.0 <= free_thresh < occupied_thresh <= 1.0:
         raise ValueError("need 0 <= free_thresh < occupied_thresh <= 1")
-    x0, y0 = _check_origin(origin)
+    x0, y0 = (yaml_metres(v, float(resolution)) for v in _check_origin(origin))
     pixels = grid_to_image(grid, mode, occupied_thresh=occupied_thresh, free_thresh=free_thresh)
     fmt = image_format or ("png" if mode == "scale" else "pgm")
     if mode == "scale" and fmt != "png":
@@ -180,12 +190,29 @@ def write_ros_map_layer(m: IMacMap, layer: str, prefix: str | os.PathLike[str], 
                         mode: MapMode | None = None, **kwargs: float) -> Path:
     """Write one layer of an :class:`~imac.IMacMap` as a map_server map (metres from the map).
 
-    ``mode`` defaults to the layer's ``ros_mode`` in :data:`imac.layers.LAYERS` (``raw`` for
-    ``dynamics_cost``), else ``trinary`` (probability layers are thresholded with map_saver's
-    0.65 / 0.196). Returns the YAML path.
+    The exporter obeys the layer's ``ros_mode`` in :data:`imac.layers.LAYERS`: ``mode``
+    defaults to it (``raw`` for ``dynamics_cost``, ``trinary`` for occupancies, thresholded
+    with map_saver's 0.65 / 0.196). A layer without one is no occupancy: it is written in
+    ``raw`` mode, its values kept (class codes 0..6, probabilities as percent, flags 0/100,
+    ``last_state`` -1/0/1), and any other mode is refused; rates and counts are refused
+    (percent would erase them: use the npy export). Returns the YAML path.
+
+    Raises:
+        ConfigError: the layer has no ROS mode and ``mode`` is not raw, or it is a rate or
+            a count.
     """
-    if mode is None:
-        mode = layer_spec(layer).ros_mode or "trinary"
+    spec = layer_spec(layer)
+    if spec.ros_mode is None:
+        if spec.kind in ("rate", "count"):
+            raise ConfigError(f"layer {layer} ({spec.unit}) is not an occupancy: a ROS map "
+                              "would round it to percent; export it with --format npy")
+        if mode not in (None, "raw"):
+            raise ConfigError(f"layer {layer} ({spec.unit}) is not an occupancy: --mode "
+                              f"{mode} would threshold it; it exports in raw mode (values "
+                              "kept)")
+        mode = "raw"
+    elif mode is None:
+        mode = spec.ros_mode
     return write_ros_map(m.layer(layer), prefix, resolution=m.resolution, origin=m.origin,
                          mode=mode, **kwargs)  # type: ignore[arg-type]
 
