@@ -40,7 +40,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
               checkpoint_every: int = 0, resume: Path | None = None,
               write_config: bool = True,
               observer: Callable[[IMacMap, Any, Any], None] | None = None,
-              observe_every: int = 0, tile: int | None = None) -> IMacMap:
+              observe_every: int = 0, tile: int | None = None,
+              read_files: Sequence[Path] = ()) -> IMacMap:
     """Build a map from logs/bags and save it (and snapshots); the library side of ``build``.
 
     Outputs are all or none: the map, its effective configuration ``MAP.config.json``
@@ -57,6 +58,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     the scans integrated so far; a resume that differs in any of them is refused.
     ``progress`` is called with the scan count after every batch; ``echo`` receives the
     summary lines and ``warn`` (default: ``echo``) the readers' warnings.
+    ``read_files`` are further files the command read (``--config FILE``): no output may be
+    one of them.
     ``observer(map, poses, batch)`` is called every ``observe_every`` scans (and after the
     last one) with the live map, the ``(K, 3)`` poses integrated since its previous call and
     the packed batch that ends with the latest scan (``imac build --rerun``,
@@ -76,7 +79,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     from .io import iter_batches, open_many, prefetch
     from .map import IMacMap
     from .mapfile import forget_temp, register_temp, temp_prefix
-    from .paths import check_outputs
+    from .paths import check_outputs, resolved_target
 
     echo = echo or (lambda s: None)
     warn = warn or echo
@@ -98,7 +101,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     if resume is not None:
         outs.append(("resume", Path(resume)))
     # the resume file is read, and may be the checkpoint it continues; nothing else
-    check_outputs([o for o in outs if o[0] != "resume"], inputs=paths)
+    check_outputs([o for o in outs if o[0] != "resume"],
+                  inputs=[*paths, *(Path(f) for f in read_files)])
     if resume is not None:
         for role, p in outs:
             if role not in ("resume", "checkpoint") and _same(p, resume):
@@ -135,17 +139,20 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     pending = [s for s in sorted(snap_paths) if s > skip]
     staged: list[tuple[Path, Path]] = []  # (temporary file, target), renamed at the end
     output.parent.mkdir(parents=True, exist_ok=True)
+    resolved_target(output).parent.mkdir(parents=True, exist_ok=True)
 
     if checkpoint is not None:
         Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
 
     def stage(target: Path) -> Path:
-        tmp = target.parent / f"{temp_prefix(target)}staged.tmp"
+        # beside the file a symlinked target leads to: the final rename stays on one device
+        real = resolved_target(target)
+        tmp = real.parent / f"{temp_prefix(real)}staged.tmp"
         register_temp(tmp)
         staged.append((tmp, target))
         return tmp
 
-    from .zarrstore import commit_store, is_store, save_store
+    from .zarrstore import is_store, save_store
 
     def save_staged(mm: IMacMap, target: Path) -> None:
         try:
@@ -276,14 +283,14 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
             with atomic_write(stage(cfg_path), "w") as fh:
                 json.dump(out.config.to_dict(), fh, indent=2, sort_keys=True)
                 fh.write("\n")
-        for tmp, target in staged:  # all renamed, or (on failure) all removed below
-            if tmp.is_dir():
-                commit_store(tmp, target)
-            else:
-                os.replace(tmp, target.resolve() if target.is_symlink() else target)
-            forget_temp(tmp)
+        # all renamed, or (on failure) all removed below: the map last
+        staged.sort(key=lambda st: st[1] == output)
+        _commit_all(staged, roles={p: r for r, p in outs})
     except BaseException:
         for tmp, _ in staged:
+            if not os.path.lexists(tmp):
+                forget_temp(tmp)
+                continue
             if tmp.is_dir():
                 shutil.rmtree(tmp, ignore_errors=True)
             with contextlib.suppress(OSError):
@@ -397,3 +404,72 @@ def _source_stats(source: Any) -> dict[str, Any]:
     ignored = int(sum(st.skipped.values())) - sum(bad.values())
     return {"scans": int(st.scans), "skipped": sum(bad.values()), "reasons": bad,
             "ignored": ignored, "nohit_range": float(getattr(st, "nohit_range", math.inf))}
+
+
+def _commit_all(staged: list[tuple[Path, Path]], roles: dict[Path, str]) -> None:
+    """Rename staged files over their targets, all or none.
+
+    Every target is checked again first (it may have changed since the check before the first
+    scan: a folder made where a file goes). Each old version is renamed aside (a hidden
+    temporary name beside it) before the new one takes its place; the old versions are
+    removed only after every rename succeeded, and a failed rename puts back what was done.
+    Errors name the target, never a temporary file.
+    """
+    from .mapfile import forget_temp, fsync_dir, register_temp, temp_prefix
+    from .paths import resolved_target
+    from .zarrstore import is_store
+
+    plan = []
+    for tmp, target in staged:
+        role = roles.get(target, "output")
+        real = resolved_target(target)
+        store = tmp.is_dir()
+        if real.is_dir() and not (store and is_store(real)):
+            raise OutputError(f"{target}: cannot write the {role}: it is a folder now")
+        if os.path.lexists(real) and not real.is_dir() and store:
+            raise OutputError(f"{target}: cannot write the {role}: a file is there now")
+        if not real.parent.is_dir() or not os.access(real.parent, os.W_OK | os.X_OK):
+            raise OutputError(f"{target}: cannot write the {role}: {real.parent} is not a "
+                              "writable folder")
+        plan.append((tmp, target, real, role))
+    done: list[tuple[Path, Path | None]] = []  # (target renamed into place, its old version)
+    try:
+        for tmp, target, real, role in plan:
+            old = None
+            try:
+                if os.path.lexists(real):
+                    old = real.parent / f"{temp_prefix(real)}old.tmp"
+                    register_temp(old)
+                    os.replace(real, old)
+                os.replace(tmp, real)
+            except OSError as exc:
+                if old is not None and os.path.lexists(old) and not os.path.lexists(real):
+                    with contextlib.suppress(OSError):
+                        os.replace(old, real)
+                        forget_temp(old)
+                raise OutputError(f"{target}: cannot write the {role}: "
+                                  f"{exc.strerror or exc}") from None
+            forget_temp(tmp)
+            done.append((real, old))
+    except BaseException:
+        for real, old in reversed(done):  # put back the old versions (or no file)
+            with contextlib.suppress(OSError):
+                if real.is_dir() and not real.is_symlink():
+                    shutil.rmtree(real)
+                else:
+                    os.unlink(real)
+                if old is not None:
+                    os.replace(old, real)
+                    forget_temp(old)
+        raise
+    for _, old in done:
+        if old is not None:
+            with contextlib.suppress(OSError):
+                if old.is_dir() and not old.is_symlink():
+                    shutil.rmtree(old)
+                else:
+                    os.unlink(old)
+            forget_temp(old)
+    for folder in {real.parent for real, _ in done}:
+        with contextlib.suppress(OSError):
+            fsync_dir(folder)

@@ -21,7 +21,7 @@ import typer
 
 from .build import Interrupted
 from .config import MapConfig
-from .errors import ConfigError, ImacError
+from .errors import ConfigError, ImacError, OutputError
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -441,6 +441,13 @@ def _build_command(
         if tiled and (snapshots or checkpoint or resume or rerun or rerun_save):
             raise CliError("--snapshots / --checkpoint / --resume / --rerun are for the local "
                            "engine")
+        if config_file is not None:  # an input: never the config file written beside the map
+            from .paths import same_path
+
+            for written in (output, output.with_suffix(".config.json")):
+                if same_path(config_file, written):
+                    raise OutputError(f"{written}: the output is the --config file "
+                                      f"{config_file}; refusing to overwrite an input")
         if tiled:
             _build_tiled(logs, output, config, opts, fmt, engine, workers, scheduler, tile,
                          update is not None, quiet)
@@ -458,7 +465,8 @@ def _build_command(
                       snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
                       echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
                       checkpoint_every=checkpoint_every, resume=resume,
-                      observer=live, observe_every=rerun_every, tile=tile)
+                      observer=live, observe_every=rerun_every, tile=tile,
+                      read_files=[config_file] if config_file is not None else [])
         finally:
             bar.close()
             if live is not None:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .errors import OutputError
 
-__all__ = ["TEMP_NAME_EXTRA", "check_outputs", "same_path"]
+__all__ = ["TEMP_NAME_EXTRA", "check_outputs", "resolved_target", "same_path"]
 
 #: characters a temporary name adds to a target's name (``.NAME.`` + 16 hex + ``.`` +
 #: mkstemp's 8 + ``.tmp``, rounded up): a name longer than the limit minus this is refused
@@ -21,6 +21,26 @@ TEMP_NAME_EXTRA = 32
 
 def _real(p: Path) -> str:
     return os.path.realpath(os.path.abspath(p))
+
+
+def resolved_target(p: str | os.PathLike[str]) -> Path:
+    """The file a write to ``p`` replaces: ``p`` itself, or what a symlink at ``p`` points to
+    (followed through every link; it need not exist). Temporary files are staged beside it,
+    on its filesystem, so that the final rename never crosses devices.
+
+    Raises:
+        OutputError: ``p`` is a symlink loop.
+    """
+    try:
+        return Path(os.path.realpath(os.path.abspath(p), strict=True))
+    except FileNotFoundError:
+        return Path(os.path.realpath(os.path.abspath(p)))
+    except OSError as exc:
+        raise OutputError(f"{p}: cannot write through this symlink: "
+                          f"{exc.strerror or exc}") from None
+    except RuntimeError:  # Python < 3.13 may raise it for a loop
+        raise OutputError(f"{p}: cannot write through this symlink: a symlink loop"
+                          ) from None
 
 
 def same_path(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
@@ -75,9 +95,10 @@ def check_outputs(outputs: Iterable[tuple[str, str | os.PathLike[str]]],
 
 
 def _check_writable(role: str, p: Path) -> None:
-    if p.is_dir():
+    real = resolved_target(p)  # a symlink is written through: check where it leads
+    if p.is_dir() or real.is_dir():
         raise OutputError(f"{p}: the {role} path is a folder")
-    folder = Path(os.path.dirname(os.path.abspath(p)))
+    folder = real.parent
     probe = folder
     while not probe.exists():  # the nearest existing ancestor must let us create the rest
         if probe.parent == probe:
@@ -91,7 +112,7 @@ def _check_writable(role: str, p: Path) -> None:
         limit = os.pathconf(probe, "PC_NAME_MAX")
     except (OSError, ValueError):
         limit = 255
-    name = os.path.basename(os.path.realpath(p)) if p.is_symlink() else p.name
+    name = real.name
     if len(name.encode()) + TEMP_NAME_EXTRA > limit:
         raise OutputError(f"{p}: the {role} name is too long ({len(name.encode())} bytes; at "
                           f"most {limit - TEMP_NAME_EXTRA} here, a temporary name beside it "

@@ -58,6 +58,33 @@ def test_bag_export_never_replaces_the_input_or_the_working_folder(
     assert small_map.read_bytes() == data
 
 
+@pytest.mark.parametrize("kind", ["recording", "renamed", "extra_file", "no_marker"])
+def test_bag_export_refuses_a_bag_imac_did_not_provably_write(small_map: Path,
+                                                              kind: str) -> None:
+    """A ROS 2 recording (metadata.yaml + .mcap) is not imac's: it is never replaced."""
+    rec = small_map.parent / "rec"
+    if kind == "recording":
+        rec.mkdir()
+        (rec / "metadata.yaml").write_text(
+            "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n")
+        (rec / "rec_0.mcap").write_bytes(os.urandom(100_000))
+    else:
+        own = small_map.parent / ("rec" if kind != "renamed" else "own")
+        code, _, err = run_cli(["export", small_map, "--format", "bag", "-o", own])
+        assert code == 0, err
+        if kind == "renamed":  # imac's bag under another name: its .mcap name no longer fits
+            own.rename(rec)
+        elif kind == "extra_file":
+            (rec / "notes.txt").write_text("mine")
+        else:
+            meta = rec / "metadata.yaml"
+            meta.write_text(meta.read_text().replace("imac_writer", "someone"))
+    before = {p.name: p.read_bytes() for p in rec.iterdir()}
+    code, _, err = run_cli(["export", small_map, "--format", "bag", "-o", rec])
+    assert_one_error(code, err, str(rec))
+    assert {p.name: p.read_bytes() for p in rec.iterdir()} == before
+
+
 def test_bag_export_replaces_its_own_bag(small_map: Path) -> None:
     bag = small_map.parent / "b"
     for _ in range(2):

@@ -4,8 +4,10 @@ Each topic carries one message and is offered with a TRANSIENT_LOCAL, RELIABLE, 
 QoS (what ``map_server`` uses for ``/map``), so ``ros2 bag play`` re-latches it for late
 subscribers. The bag is written into a temporary folder beside the target and renamed into
 place, so a crash never leaves a half-written bag under the target name. An existing target
-is replaced only when it is a bag folder of the kind this module writes (``metadata.yaml`` and
-``.mcap`` files, nothing else); any other file or folder is refused, never moved or deleted.
+is replaced only when imac provably wrote it: exactly ``metadata.yaml`` and ``NAME.mcap``
+(the names this module writes into ``NAME/``), and ``metadata.yaml`` carries the marker
+``custom_data: {imac_writer: imac}``. Any other file or folder, a ROS 2 recording among them,
+is refused, never moved or deleted.
 """
 
 from __future__ import annotations
@@ -39,6 +41,12 @@ __all__ = [
 ]
 
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+
+#: the ``custom_data`` entry of ``metadata.yaml`` that marks a bag folder imac wrote
+MARKER_KEY, MARKER_VALUE = "imac_writer", "imac"
+
+#: ``metadata.yaml`` larger than this is not one imac wrote (it holds a few topics)
+_MAX_METADATA = 1 << 20
 
 
 def _latched_qos() -> Any:
@@ -108,7 +116,8 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
             raise OutputError(f"{path}: already exists (pass overwrite=True to replace it)")
         if not is_map_bag(target):
             raise OutputError(f"{path}: exists and is not a bag folder that imac wrote "
-                              "(metadata.yaml and .mcap files only); refusing to replace it")
+                              f"(metadata.yaml with imac's marker and {target.name}.mcap, "
+                              "nothing else); refusing to replace it")
     stamp = time.time_ns() if stamp_ns is None else int(stamp_ns)
     ts = _typestore()
     messages = [(topic, occupancy_grid_message(g, resolution=resolution, origin=origin,
@@ -121,6 +130,7 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
         staged = tmpdir / target.name
         with Writer(staged, version=Writer.VERSION_LATEST,
                     storage_plugin=StoragePlugin.MCAP) as writer:
+            writer.set_custom_data(MARKER_KEY, MARKER_VALUE)
             for topic, msg in messages:
                 conn = writer.add_connection(topic, OCCUPANCY_GRID, typestore=ts,
                                              offered_qos_profiles=[LATCHED_QOS])
@@ -137,19 +147,33 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
 
 
 def is_map_bag(path: str | os.PathLike[str]) -> bool:
-    """True when ``path`` is a real folder holding ``metadata.yaml`` and ``.mcap`` files only
-    (what :func:`write_occupancy_bag` writes): the only kind of target it replaces."""
-    p = Path(path)
+    """True when ``path`` is a bag folder imac provably wrote: a real folder holding exactly
+    ``metadata.yaml`` and ``NAME.mcap`` (regular files; ``NAME`` the folder's name), whose
+    ``metadata.yaml`` carries ``custom_data: {imac_writer: imac}`` and lists that one file.
+    The only kind of existing target :func:`write_occupancy_bag` replaces."""
+    import yaml
+
+    p = Path(os.path.abspath(path))
     if p.is_symlink() or not p.is_dir():
         return False
+    mcap = f"{p.name}.mcap"
     try:
         entries = list(os.scandir(p))
-    except OSError:
+        if {e.name for e in entries} != {"metadata.yaml", mcap} or not all(
+                e.is_file(follow_symlinks=False) for e in entries):
+            return False
+        meta = p / "metadata.yaml"
+        if meta.stat().st_size > _MAX_METADATA:
+            return False
+        doc = yaml.safe_load(meta.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return False
-    names = {e.name for e in entries}
-    return "metadata.yaml" in names and all(
-        e.is_file(follow_symlinks=False) and (e.name == "metadata.yaml" or e.name.endswith(
-            ".mcap")) for e in entries)
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        return False
+    custom = info.get("custom_data")
+    return (isinstance(custom, dict) and custom.get(MARKER_KEY) == MARKER_VALUE
+            and info.get("relative_file_paths") == [mcap])
 
 
 def write_map_bag(m: IMacMap, path: str | os.PathLike[str],
