@@ -25,10 +25,16 @@ time_pruned         int64 ``[P]``                 (time bins) flat cells whose b
 time_scans          int64 ``[K]``                 (time bins) scans integrated per bin
 time_span           float64 ``[2]``               (time bins) Unix times (s) of the first and
                                                   last scan (NaN when none)
+events              int32 ``[E, 3]``              (optional) per-event records; accepted, not
+                                                  read by this module
 ==================  ===========================  ==========================================
 
 Version 2 added the ``time_*`` keys (present when ``config.time_bins > 0``); files of
-version 1 (no time bins) still load, as maps without bins.
+version 1 (no time bins) still load, as maps without bins. A checkpoint
+(:mod:`imac.checkpoint`) adds ``checkpoint_scans``, ``checkpoint_inputs`` and, with time
+bins, the open interval ``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``,
+``time_cells0``, ``time_cnt0``. A file holding any other member, or a grid without a cell
+(``0 x 0``), is refused.
 """
 
 from __future__ import annotations
@@ -205,7 +211,7 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
     carry a fixed timestamp). ``extra`` adds arrays under other keys (checkpoints use it);
-    :func:`load_map` ignores keys it does not know.
+    :func:`load_map` refuses keys other than the documented ones (module docstring).
     """
     w = state.window
     payload: dict[str, Any] = dict(state.arrays())
@@ -282,6 +288,13 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False) -> Any:
     shape = data["alpha_entry"].shape
     if len(shape) != 2:
         raise MapFileError(f"{p}: alpha_entry must be 2-D, got shape {shape}")
+    if 0 in shape:
+        raise MapFileError(f"{p}: an empty map ({shape[0]} x {shape[1]} cells); a map holds at "
+                           "least one cell")
+    if "events" in data:
+        ev = data["events"]
+        if ev.dtype != np.int32 or ev.ndim != 2 or ev.shape[1] != 3:
+            raise MapFileError(f"{p}: events must be int32 [E, 3], got {ev.dtype} {ev.shape}")
     for name, allowed in _DTYPES.items():
         arr = data[name]
         if arr.dtype.name not in allowed:
@@ -375,6 +388,9 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
                "format_version", "config", *_TIME_KEYS)
+#: optional keys beyond the map's: what checkpoints add, and ``events`` (int32 ``[E, 3]``)
+_OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
+                  "time_obs0", "time_last0", "time_cells0", "time_cnt0", "events")
 _MAX_CONFIG_BYTES = 1 << 20
 _MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
 _MAX_ORIGIN = 2**40
@@ -397,14 +413,21 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
     Guards against files that are data, not maps: members that would need pickle (object
     arrays), headers declaring arrays larger than the member holds (numpy allocates the
     declared size before reading), and totals beyond half this machine's memory (zip
-    bombs). Members of unknown keys are not read.
+    bombs). A whole map (``keys`` None) with a member of no documented key is refused;
+    the members of optional keys other than ``events`` are not read.
     """
     with zipfile.ZipFile(p) as zf:
         infos = {i.filename: i for i in zf.infolist()}
+        if keys is None:  # a whole map: every member must be one of the documented keys
+            unknown = sorted(set(infos) - {f"{k}.npy" for k in (*_KNOWN_KEYS, *_OPTIONAL_KEYS)})
+            if unknown:
+                more = f" and {len(unknown) - 3} more" if len(unknown) > 3 else ""
+                raise MapFileError(f"{p}: unknown member{'s' if len(unknown) > 1 else ''} "
+                                   f"{', '.join(unknown[:3])}{more}; not an imac map file")
         plan: list[tuple[str, zipfile.ZipInfo]] = []
         total = 0
         cells = 0
-        for key in _KNOWN_KEYS if keys is None else keys:
+        for key in (*_KNOWN_KEYS, "events") if keys is None else keys:
             info = infos.get(key + ".npy")
             if info is None:
                 continue

@@ -110,11 +110,6 @@ def test_inconsistent_map_files(name: str, payload: dict[str, np.ndarray],
     refused(write(tmp_path / f"{name}.npz", data), word)
 
 
-def test_unknown_members_are_ignored(payload: dict[str, np.ndarray], tmp_path: Path) -> None:
-    data = dict(payload, extra_thing=np.arange(5), notes=np.array("hi"))
-    assert IMacMap.load(write(tmp_path / "extra.npz", data)).n_scans == 20
-
-
 class _Boom:
     def __reduce__(self) -> tuple[object, tuple[str]]:
         return (Path.touch, (str(MARKER),))
@@ -209,3 +204,35 @@ def test_non_npy_members_and_broken_zips(payload: dict[str, np.ndarray],
     npy = tmp_path / "bare.npz"
     np.save(open(npy, "wb"), payload["alpha_entry"])  # noqa: SIM115
     refused(npy)
+
+
+# ------------------------------------------------------------- issue 14, second attack
+def test_an_empty_grid_is_refused(payload: dict[str, np.ndarray], tmp_path: Path) -> None:
+    """0 x 0 counters: refused on load, so info, exports and png never see an empty map."""
+    data = dict(payload)
+    for name in ("alpha_entry", "beta_entry", "alpha_exit", "beta_exit", "last_state",
+                 "observations", "log_odds"):
+        data[name] = payload[name][:0, :0].copy()
+    data["n_scans"] = np.int64(0)
+    path = write(tmp_path / "empty.npz", data)
+    refused(path, "empty")
+    for fmt, out in (("png", "e.png"), ("ros", "e_ros")):
+        code, _, err = run_cli(["export", path, "--format", fmt, "-o", tmp_path / out])
+        assert_one_error(code, err, str(path))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.npz"]
+
+
+@pytest.mark.parametrize("key", ["notes", "time_extra", "checkpoint_other"])
+def test_unknown_members_are_refused(payload: dict[str, np.ndarray], tmp_path: Path,
+                                     key: str) -> None:
+    data = {**payload, key: np.arange(3)}
+    refused(write(tmp_path / "extra.npz", data), key)
+
+
+def test_the_documented_optional_keys_are_accepted(payload: dict[str, np.ndarray],
+                                                   tmp_path: Path) -> None:
+    ok = {**payload, "events": np.zeros((4, 3), np.int32),
+          "checkpoint_scans": np.int64(20), "checkpoint_inputs": np.array("{}")}
+    assert IMacMap.load(write(tmp_path / "ok.npz", ok)).n_scans == 20
+    bad = {**payload, "events": np.zeros((4, 2), np.float64)}
+    refused(write(tmp_path / "bad.npz", bad), "events")
