@@ -97,7 +97,7 @@ def test_one_core_build_reads_inline_and_gives_the_same_map(
         raise AssertionError("prefetch thread started on one core")
 
     monkeypatch.setattr(imac.build, "_usable_cpus", lambda: 1)
-    monkeypatch.setattr(imac.io, "prefetch", no_thread)
+    monkeypatch.setattr(imac.io, "read_ahead", no_thread)
     out = tmp_path / "one_core.npz"
     assert main(["build", str(log), "-o", str(out), "-q", "--max-range", "15"]) == 0
     assert out.read_bytes() == reference.read_bytes()

@@ -76,7 +76,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
     import warnings
 
     from .checkpoint import input_identity, load_checkpoint, save_checkpoint
-    from .io import iter_batches, open_many, prefetch
+    from .io import iter_batches, open_many, read_ahead
     from .map import IMacMap
     from .mapfile import forget_temp, register_temp, temp_prefix
     from .paths import check_outputs, resolved_target
@@ -195,7 +195,7 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
                 # with a second core, parsing runs a batch ahead in a thread while the kernel
                 # (GIL released) integrates; on one core that thread only adds switches
                 batches = iter_batches(source)
-                for batch in (prefetch(batches) if _usable_cpus() > 1 else batches):
+                for batch in (read_ahead(batches) if _usable_cpus() > 1 else batches):
                     if seen + batch.n_scans <= skip:  # resuming: already in the checkpoint
                         seen += batch.n_scans
                         if hashing:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 import os
 import sys
 import time
@@ -55,6 +56,10 @@ def _fail(message: str, code: int = 1) -> None:
 
 _DEBUG = {"on": False}
 
+#: exit status when the reader of stdout left (``| head``): what a shell reports for a
+#: process ended by SIGPIPE (128 + 13), as ``cat`` is
+_EXIT_PIPE = 141
+
 
 def _debug() -> bool:
     return _DEBUG["on"] or bool(os.environ.get("IMAC_DEBUG"))
@@ -82,6 +87,9 @@ def _known_errors() -> Any:
         if _debug():
             raise
         _fail(str(exc))
+    except BrokenPipeError:  # the reader of our stdout left (`| head`): stop quietly
+        _silence_stdout()
+        raise typer.Exit(_EXIT_PIPE) from None
     except FileNotFoundError as exc:
         _fail(f"{exc.filename}: no such file or directory")
     except PermissionError as exc:
@@ -115,7 +123,23 @@ def _parse_pose(text: str | None, flag: str = "--pose") -> tuple[float, float, f
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
         raise CliError(f"{flag} must be X,Y,THETA (m, m, rad), got {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, th)):
+        raise CliError(f"{flag} must be finite X,Y,THETA (m, m, rad), got {text!r}")
     return (x, y, th)
+
+
+def _check_number(value: float | None, flag: str, *, low: float | None = None,
+                  above: bool = False, unit: str = "") -> None:
+    """A bad option value is a usage error (exit 2): ``value`` must be finite and at least
+    ``low`` (above it with ``above``); None (not given) passes."""
+    if value is None:
+        return
+    ok = math.isfinite(value) and (low is None or (value > low if above else value >= low))
+    if not ok:
+        bound = "" if low is None else f" {'>' if above else '>='} {low:g}"
+        kind = "an integer" if isinstance(value, int) else "a finite number"
+        raise CliError(f"{flag} must be {kind}{bound}{f' {unit}' if unit else ''}, "
+                       f"got {value!r}")
 
 
 def _parse_counts(text: str | None) -> list[int]:
@@ -406,6 +430,11 @@ def _build_command(
       imac build fr079_corrected.log.gz -o fr079.npz --rerun --rerun-save fr079.rrd
     """
     with _known_errors():
+        _check_number(nohit_range, "--nohit-range", low=0, above=True, unit="m")
+        _check_number(tf_tolerance, "--tf-tolerance", low=0, unit="s")
+        _check_number(workers, "--workers", low=1)
+        _check_number(tile, "--tile", low=1, unit="cells")
+        _check_number(checkpoint_every, "--checkpoint-every", low=0, unit="scans")
         overrides = {k[len("cfg_"):]: v for k, v in cfg.items()}
         config = _effective_config(preset, config_file, overrides)
         opts = _reader_options(pose, scan_topic, fixed_frame, odom_topic, nohit_range, strict,
@@ -839,7 +868,17 @@ def simulate(
       imac simulate demo -o sim && imac build sim/demo.log.gz -o sim/demo.npz
     """
     with _known_errors():
+        from .sim import PRESETS as SIM_PRESETS
+        from .sim.daily import DAILY_PRESETS
         from .sim.files import simulate_to
+
+        if preset not in SIM_PRESETS and preset not in DAILY_PRESETS:
+            known = ", ".join([*SIM_PRESETS, *DAILY_PRESETS])
+            raise CliError(f"unknown preset {preset!r} (known: {known})")
+        _check_number(seed, "--seed", low=0)
+        _check_number(scans, "--scans", low=1)
+        _check_number(resolution, "--resolution", low=0, above=True, unit="m")
+        _check_number(pose_noise, "--pose-noise", low=0, unit="m")
 
         logp, truthp = simulate_to(preset, output, seed=seed, scans=scans,
                                    resolution=resolution, pose_noise=pose_noise)
@@ -925,6 +964,9 @@ def demo(output: Path = typer.Option(Path("demo_output"), "-o", "--output",
     with _known_errors():
         from .demo import run_demo
 
+        _check_number(scans, "--scans", low=1)
+        _check_number(seed, "--seed", low=0)
+
         report = run_demo(output, scans=scans, seed=seed,
                           echo=lambda s: typer.echo(s, err=True))
         typer.echo(str(report))
@@ -934,7 +976,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``imac`` console script; returns the exit code.
 
     Usage errors exit 2 (click's convention); known errors inside a command exit 1 with one
-    line; Ctrl-C exits 130.
+    line; Ctrl-C exits 130; a closed stdout pipe (``| head``) exits 141 without a message.
     """
     import signal
     import threading
@@ -943,10 +985,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         old = signal.signal(signal.SIGTERM, _sigterm)  # SIGTERM unwinds like Ctrl-C
     try:
-        app(args=list(argv) if argv is not None else None, prog_name="imac")
+        try:
+            app(args=list(argv) if argv is not None else None, prog_name="imac")
+        finally:
+            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 1)
+    except BrokenPipeError:
+        # `imac info m.npz | head -1`: the reader left; stop quietly as cat does, with the
+        # status a shell reports for a process ended by SIGPIPE (128 + 13)
+        _silence_stdout()
+        return _EXIT_PIPE
     except KeyboardInterrupt:
         typer.echo("imac: interrupted", err=True)
         return 130
@@ -954,6 +1004,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if old is not None:
             signal.signal(signal.SIGTERM, old)
     return 0
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that no later flush (at exit) hits the closed pipe."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (tests redirect it)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+    finally:
+        os.close(devnull)
 
 
 def _sigterm(*_: Any) -> None:

@@ -162,17 +162,30 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
         forget_temp(tmp)
         fsync_dir(folder)
     except OSError as exc:
+        errno, why = exc.errno, exc.strerror or str(exc)
+        if errno is None and _disk_full(folder):  # numpy's "N requested and M written"
+            errno, why = 28, os.strerror(28)  # (checked before our file frees its blocks)
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         forget_temp(tmp)
         if exc.filename in (None, tmp):  # name the target, not the temporary file
-            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+            raise OSError(errno, why, str(path)) from None
         raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         forget_temp(tmp)
         raise
+
+
+def _disk_full(folder: Path) -> bool:
+    """True when the filesystem of ``folder`` has no block left for us (a short write's
+    cause, which numpy's ``tofile`` reports without an errno)."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail == 0
 
 
 #: config fields added after format version 1 was fixed, with the value that reproduces what

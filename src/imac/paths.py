@@ -61,7 +61,8 @@ def _inside(child: Path, folder: Path) -> bool:
 
 def check_outputs(outputs: Iterable[tuple[str, str | os.PathLike[str]]],
                   inputs: Iterable[str | os.PathLike[str]] = (), *,
-                  may_equal: Iterable[tuple[str, str]] = ()) -> None:
+                  may_equal: Iterable[tuple[str, str]] = (),
+                  folders: Iterable[str] = ()) -> None:
     """Refuse outputs that collide or cannot be written, before anything is read or written.
 
     Args:
@@ -71,6 +72,8 @@ def check_outputs(outputs: Iterable[tuple[str, str | os.PathLike[str]]],
             inside an input folder).
         may_equal: pairs of roles allowed to name the same file (``--checkpoint`` and
             ``--resume``).
+        folders: roles whose output is a folder (a bag): an existing folder there is for
+            the writer to judge; only its parent is checked.
 
     Raises:
         OutputError: an output is an input or another output; its folder cannot be created
@@ -90,16 +93,16 @@ def check_outputs(outputs: Iterable[tuple[str, str | os.PathLike[str]]],
             if same_path(a, b) and frozenset((ra, rb)) not in allowed:
                 raise OutputError(f"{a}: the {ra} and the {rb} are the same file; give "
                                   "them different paths")
+    folder_roles = set(folders)
     for role, p in outs:
-        _check_writable(role, p)
+        _check_writable(role, p, folder=role in folder_roles)
 
 
-def _check_writable(role: str, p: Path) -> None:
+def _check_writable(role: str, p: Path, *, folder: bool = False) -> None:
     real = resolved_target(p)  # a symlink is written through: check where it leads
-    if p.is_dir() or real.is_dir():
+    if not folder and (p.is_dir() or real.is_dir()):
         raise OutputError(f"{p}: the {role} path is a folder")
-    folder = real.parent
-    probe = folder
+    probe = real.parent
     while not probe.exists():  # the nearest existing ancestor must let us create the rest
         if probe.parent == probe:
             break

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from imac.io import prefetch
+from imac.io.prefetch import prefetch
 
 
 def test_order_and_completeness() -> None:
@@ -42,3 +42,15 @@ def test_stopping_the_consumer_stops_the_producer() -> None:
     time.sleep(0.3)
     assert len(produced) == n < 10
     assert not any(t.name == "imac-prefetch" and t.is_alive() for t in threading.enumerate())
+
+
+def test_the_module_and_the_function_are_both_reachable() -> None:
+    """``import imac.io.prefetch`` gives the module (it was shadowed by the function)."""
+    import types
+
+    import imac.io
+    import imac.io.prefetch as module
+
+    assert isinstance(module, types.ModuleType)
+    assert module.prefetch is imac.io.read_ahead
+    assert list(imac.io.read_ahead(iter(range(5)))) == list(range(5))

@@ -58,8 +58,8 @@ def export_layers(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
     output = Path(output)
     planned = planned_outputs(fmt, output, mode)
     if fmt == "bag":  # a folder: only the collision and the parent are checked here
-        folder = Path(os.path.abspath(output))
-        check_outputs([("output", folder.with_name(folder.name + ".x"))], inputs=inputs)
+        check_outputs([("output", Path(os.path.abspath(output)))], inputs=inputs,
+                      folders=("output",))
         for q in inputs:
             if same_path(q, output) or _inside(q, output):
                 raise OutputError(f"{output}: the output is the input {q}")

@@ -124,7 +124,10 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
                                                frame_id=frame_id, stamp_ns=stamp, typestore=ts))
                 for topic, g in layers.items()]
     folder = target.parent if str(target.parent) else Path(".")
-    tmpdir = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder))
+    try:
+        tmpdir = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder))
+    except OSError as exc:  # name the bag, not the temporary folder
+        raise OutputError(f"{path}: cannot write the bag: {exc.strerror or exc}") from None
     register_temp(tmpdir)
     try:
         staged = tmpdir / target.name
@@ -140,6 +143,16 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
             os.replace(target, tmpdir / (target.name + ".old"))
         os.replace(staged, target)
         fsync_dir(folder)
+    except OSError as exc:  # disk full, read-only: name the bag, not a file inside it
+        raise OutputError(f"{path}: cannot write the bag: {exc.strerror or exc}") from None
+    except Exception as exc:
+        from rosbags.rosbag2 import WriterError
+
+        if not isinstance(exc, WriterError):
+            raise
+        cause = exc.__cause__ if isinstance(exc.__cause__, OSError) else None
+        why = cause.strerror if cause is not None and cause.strerror else exc
+        raise OutputError(f"{path}: cannot write the bag: {why}") from None
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
         forget_temp(tmpdir)

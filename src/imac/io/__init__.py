@@ -18,7 +18,8 @@ Layout (imports point one way): :mod:`imac.io.base` (batches, stats, the source 
 packers), :mod:`imac.io.carmen` and :mod:`imac.io.rosbag` (the readers, on base;
 :mod:`imac.io.tf` is the bag reader's TF library), :mod:`imac.io.factory` (format detection,
 dispatch, chaining; reader options from the readers' signatures) and
-:mod:`imac.io.prefetch` (a batch ahead, in a thread).
+:mod:`imac.io.prefetch` (a batch ahead, in a thread: its function ``prefetch`` is
+re-exported here as :func:`read_ahead`, so that ``imac.io.prefetch`` names the module).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from .base import (
 )
 from .carmen import CarmenReader, detect_nohit_range
 from .factory import ChainedSource, detect_format, open_many, open_scans, reader_options
-from .prefetch import prefetch
+from .prefetch import prefetch as read_ahead  # ``imac.io.prefetch`` stays the module
 from .rosbag import RosbagReader
 
 __all__ = [
@@ -52,6 +53,6 @@ __all__ = [
     "open_many",
     "open_scans",
     "pack_scans",
-    "prefetch",
+    "read_ahead",
     "reader_options",
 ]

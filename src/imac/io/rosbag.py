@@ -123,6 +123,10 @@ class RosbagReader:
         self.path = Path(path)
         if not self.path.exists():
             raise InputError(f"{self.path}: no such file or folder")
+        if not (self.path.is_file() or self.path.is_dir()):
+            raise InputError(f"{self.path}: a ROS bag cannot be read from a pipe or device "
+                             "(its index is read before its messages); save it to a file "
+                             "first")
         if stamp not in ("header", "receive"):
             raise InputError(f"stamp must be 'header' or 'receive', got {stamp!r}")
         if not (tf_tolerance >= 0 and math.isfinite(tf_tolerance)):
