@@ -579,7 +579,7 @@ class _TileProgress:
 # Typer reads a command's options only from its signature (typer.main.get_params_from_function
 # calls inspect.signature), and offers no hook to add parameters to one command; the
 # Click-level alternative (a TyperCommand subclass appending click.Options) would bypass
-# Typer's type conversion and help panels for these 30 options. So the signature is set here,
+# Typer's type conversion and help panels for these options. So the signature is set here,
 # once, before registration: **cfg receives them as cfg_FIELD.
 _build_command.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
     [p for p in inspect.signature(_build_command).parameters.values()
