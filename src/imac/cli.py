@@ -56,6 +56,10 @@ def _fail(message: str, code: int = 1) -> None:
 
 _DEBUG = {"on": False}
 
+#: exit status when the reader of stdout left (``| head``): what a shell reports for a
+#: process ended by SIGPIPE (128 + 13), as ``cat`` is
+_EXIT_PIPE = 141
+
 
 def _debug() -> bool:
     return _DEBUG["on"] or bool(os.environ.get("IMAC_DEBUG"))
@@ -83,8 +87,9 @@ def _known_errors() -> Any:
         if _debug():
             raise
         _fail(str(exc))
-    except BrokenPipeError:  # `imac info | head`: the reader left; main() exits quietly
-        raise
+    except BrokenPipeError:  # the reader of our stdout left (`| head`): stop quietly
+        _silence_stdout()
+        raise typer.Exit(_EXIT_PIPE) from None
     except FileNotFoundError as exc:
         _fail(f"{exc.filename}: no such file or directory")
     except PermissionError as exc:
@@ -118,10 +123,26 @@ def _parse_pose(text: str | None, flag: str = "--pose") -> tuple[float, float, f
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
         raise CliError(f"{flag} must be X,Y,THETA (m, m, rad), got {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, th)):
+        raise CliError(f"{flag} must be finite X,Y,THETA (m, m, rad), got {text!r}")
     if abs(th) > 2 * math.pi:
         typer.echo(f"imac: warning: {flag} theta {th:g} is more than 2 pi: it is in radians "
                    f"(did you mean {math.radians(th):.4f}?)", err=True)
     return (x, y, th)
+
+
+def _check_number(value: float | None, flag: str, *, low: float | None = None,
+                  above: bool = False, unit: str = "") -> None:
+    """A bad option value is a usage error (exit 2): ``value`` must be finite and at least
+    ``low`` (above it with ``above``); None (not given) passes."""
+    if value is None:
+        return
+    ok = math.isfinite(value) and (low is None or (value > low if above else value >= low))
+    if not ok:
+        bound = "" if low is None else f" {'>' if above else '>='} {low:g}"
+        kind = "an integer" if isinstance(value, int) else "a finite number"
+        raise CliError(f"{flag} must be {kind}{bound}{f' {unit}' if unit else ''}, "
+                       f"got {value!r}")
 
 
 def _parse_counts(text: str | None) -> list[int]:
@@ -412,6 +433,11 @@ def _build_command(
       imac build fr079_corrected.log.gz -o fr079.npz --rerun --rerun-save fr079.rrd
     """
     with _known_errors():
+        _check_number(nohit_range, "--nohit-range", low=0, above=True, unit="m")
+        _check_number(tf_tolerance, "--tf-tolerance", low=0, unit="s")
+        _check_number(workers, "--workers", low=1)
+        _check_number(tile, "--tile", low=1, unit="cells")
+        _check_number(checkpoint_every, "--checkpoint-every", low=0, unit="scans")
         overrides = {k[len("cfg_"):]: v for k, v in cfg.items()}
         config = _effective_config(preset, config_file, overrides)
         opts = _reader_options(pose, scan_topic, fixed_frame, odom_topic, nohit_range, strict,
@@ -447,6 +473,13 @@ def _build_command(
         if tiled and (snapshots or checkpoint or resume or rerun or rerun_save):
             raise CliError("--snapshots / --checkpoint / --resume / --rerun are for the local "
                            "engine")
+        if config_file is not None:  # an input: never the config file written beside the map
+            from .paths import same_path
+
+            for written in (output, output.with_suffix(".config.json")):
+                if same_path(config_file, written):
+                    raise OutputError(f"{written}: the output is the --config file "
+                                      f"{config_file}; refusing to overwrite an input")
         if tiled:
             _build_tiled(logs, output, config, opts, fmt, engine, workers, scheduler, tile,
                          update is not None, quiet)
@@ -470,7 +503,8 @@ def _build_command(
                       snapshots=_parse_counts(snapshots), crop=crop, progress=bar.update,
                       echo=None if quiet else stderr, warn=stderr, checkpoint=checkpoint,
                       checkpoint_every=checkpoint_every, resume=resume,
-                      observer=live, observe_every=rerun_every, tile=tile)
+                      observer=live, observe_every=rerun_every, tile=tile,
+                      read_files=[config_file] if config_file is not None else [])
         finally:
             bar.close()
             if live is not None:
@@ -550,6 +584,12 @@ class _TileProgress:
             self._p.stop()
 
 
+# One --FIELD option per MapConfig field, generated so that a new field needs no CLI edit.
+# Typer reads a command's options only from its signature (typer.main.get_params_from_function
+# calls inspect.signature), and offers no hook to add parameters to one command; the
+# Click-level alternative (a TyperCommand subclass appending click.Options) would bypass
+# Typer's type conversion and help panels for these options. So the signature is set here,
+# once, before registration: **cfg receives them as cfg_FIELD.
 _build_command.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
     [p for p in inspect.signature(_build_command).parameters.values()
      if p.kind is not inspect.Parameter.VAR_KEYWORD] + _config_options())
@@ -876,7 +916,17 @@ def simulate(
       imac simulate demo -o sim && imac build sim/demo.log.gz -o sim/demo.npz
     """
     with _known_errors():
+        from .sim import PRESETS as SIM_PRESETS
+        from .sim.daily import DAILY_PRESETS
         from .sim.files import simulate_to
+
+        if preset not in SIM_PRESETS and preset not in DAILY_PRESETS:
+            known = ", ".join([*SIM_PRESETS, *DAILY_PRESETS])
+            raise CliError(f"unknown preset {preset!r} (known: {known})")
+        _check_number(seed, "--seed", low=0)
+        _check_number(scans, "--scans", low=1)
+        _check_number(resolution, "--resolution", low=0, above=True, unit="m")
+        _check_number(pose_noise, "--pose-noise", low=0, unit="m")
 
         logp, truthp = simulate_to(preset, output, seed=seed, scans=scans,
                                    resolution=resolution, pose_noise=pose_noise)
@@ -967,6 +1017,9 @@ def demo(output: Path = typer.Option(Path("demo_output"), "-o", "--output",
     with _known_errors():
         from .demo import run_demo
 
+        _check_number(scans, "--scans", low=1)
+        _check_number(seed, "--seed", low=0)
+
         report = run_demo(output, scans=scans, seed=seed,
                           echo=lambda s: typer.echo(s, err=True))
         typer.echo(str(report))
@@ -976,7 +1029,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``imac`` console script; returns the exit code.
 
     Usage errors exit 2 (click's convention); known errors inside a command exit 1 with one
-    line; Ctrl-C exits 130.
+    line; Ctrl-C exits 130; a closed stdout pipe (``| head``) exits 141 without a message.
     """
     import signal
     import threading
@@ -985,26 +1038,38 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         old = signal.signal(signal.SIGTERM, _sigterm)  # SIGTERM unwinds like Ctrl-C
     try:
-        app(args=list(argv) if argv is not None else None, prog_name="imac")
+        try:
+            app(args=list(argv) if argv is not None else None, prog_name="imac")
+        finally:
+            sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 1)
+    except BrokenPipeError:
+        # `imac info m.npz | head -1`: the reader left; stop quietly as cat does, with the
+        # status a shell reports for a process ended by SIGPIPE (128 + 13)
+        _silence_stdout()
+        return _EXIT_PIPE
     except KeyboardInterrupt:
         typer.echo("imac: interrupted", err=True)
         return 130
-    except BrokenPipeError:
-        # the reader of stdout left (`imac info MAP | head`): stop quietly, as a tool killed
-        # by SIGPIPE does; stdout goes to /dev/null so the final flush cannot fail again
-        try:
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, sys.stdout.fileno())
-        except (OSError, ValueError):
-            pass
-        return 141
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)
     return 0
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that no later flush (at exit) hits the closed pipe."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a real file (tests redirect it)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+    finally:
+        os.close(devnull)
 
 
 def _sigterm(*_: Any) -> None:

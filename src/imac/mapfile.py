@@ -32,7 +32,11 @@ events              int32 ``[E, 3]``              (event record) ``(lattice i, l
 Version 2 added two optional key sets: the ``time_*`` keys (present when
 ``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
 ``config.record_events``). Files of version 1 (neither) still load, as maps without bins
-and without an event record.
+and without an event record. A checkpoint (:mod:`imac.checkpoint`) adds
+``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
+``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``, ``time_cells0``,
+``time_cnt0``. A file holding any other member, or a grid without a cell (``0 x 0``), is
+refused.
 """
 
 from __future__ import annotations
@@ -161,17 +165,30 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Any:
         forget_temp(tmp)
         fsync_dir(folder)
     except OSError as exc:
+        errno, why = exc.errno, exc.strerror or str(exc)
+        if errno is None and _disk_full(folder):  # numpy's "N requested and M written"
+            errno, why = 28, os.strerror(28)  # (checked before our file frees its blocks)
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         forget_temp(tmp)
         if exc.filename in (None, tmp):  # name the target, not the temporary file
-            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+            raise OSError(errno, why, str(path)) from None
         raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         forget_temp(tmp)
         raise
+
+
+def _disk_full(folder: Path) -> bool:
+    """True when the filesystem of ``folder`` has no block left for us (a short write's
+    cause, which numpy's ``tofile`` reports without an errno)."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return False
+    return st.f_bavail == 0
 
 
 #: config fields added after format version 1 was fixed, with the value that reproduces what
@@ -211,7 +228,7 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
     carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional);
     ``extra`` adds arrays under other keys (checkpoints use it);
-    :func:`load_map` ignores keys it does not know.
+    :func:`load_map` refuses keys other than the documented ones (module docstring).
     """
     w = state.window
     payload: dict[str, Any] = dict(state.arrays())
@@ -294,6 +311,13 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
     shape = data["alpha_entry"].shape
     if len(shape) != 2:
         raise MapFileError(f"{p}: alpha_entry must be 2-D, got shape {shape}")
+    if 0 in shape:
+        raise MapFileError(f"{p}: an empty map ({shape[0]} x {shape[1]} cells); a map holds at "
+                           "least one cell")
+    if "events" in data:
+        ev = data["events"]
+        if ev.dtype != np.int32 or ev.ndim != 2 or ev.shape[1] != 3:
+            raise MapFileError(f"{p}: events must be int32 [E, 3], got {ev.dtype} {ev.shape}")
     for name, allowed in _DTYPES.items():
         arr = data[name]
         if arr.dtype.name not in allowed:
@@ -408,6 +432,9 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
                "format_version", "config", *_TIME_KEYS, "events")
+#: optional keys beyond the map's: what checkpoints add
+_OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
+                  "time_obs0", "time_last0", "time_cells0", "time_cnt0")
 _MAX_CONFIG_BYTES = 1 << 20
 _MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
 _MAX_ORIGIN = 2**40
@@ -430,14 +457,21 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
     Guards against files that are data, not maps: members that would need pickle (object
     arrays), headers declaring arrays larger than the member holds (numpy allocates the
     declared size before reading), and totals beyond half this machine's memory (zip
-    bombs). Members of unknown keys are not read.
+    bombs). A whole map (``keys`` None) with a member of no documented key is refused;
+    the members of optional keys other than ``events`` are not read.
     """
     with zipfile.ZipFile(p) as zf:
         infos = {i.filename: i for i in zf.infolist()}
+        if keys is None:  # a whole map: every member must be one of the documented keys
+            unknown = sorted(set(infos) - {f"{k}.npy" for k in (*_KNOWN_KEYS, *_OPTIONAL_KEYS)})
+            if unknown:
+                more = f" and {len(unknown) - 3} more" if len(unknown) > 3 else ""
+                raise MapFileError(f"{p}: unknown member{'s' if len(unknown) > 1 else ''} "
+                                   f"{', '.join(unknown[:3])}{more}; not an imac map file")
         plan: list[tuple[str, zipfile.ZipInfo]] = []
         total = 0
         cells = 0
-        for key in _KNOWN_KEYS if keys is None else keys:
+        for key in (*_KNOWN_KEYS, "events") if keys is None else keys:
             info = infos.get(key + ".npy")
             if info is None:
                 continue

@@ -4,8 +4,10 @@ Each topic carries one message and is offered with a TRANSIENT_LOCAL, RELIABLE, 
 QoS (what ``map_server`` uses for ``/map``), so ``ros2 bag play`` re-latches it for late
 subscribers. The bag is written into a temporary folder beside the target and renamed into
 place, so a crash never leaves a half-written bag under the target name. An existing target
-is replaced only when it is a bag folder of the kind this module writes (``metadata.yaml`` and
-``.mcap`` files, nothing else); any other file or folder is refused, never moved or deleted.
+is replaced only when imac provably wrote it: exactly ``metadata.yaml`` and ``NAME.mcap``
+(the names this module writes into ``NAME/``), and ``metadata.yaml`` carries the marker
+``custom_data: {imac_writer: imac}``. Any other file or folder, a ROS 2 recording among them,
+is refused, never moved or deleted.
 """
 
 from __future__ import annotations
@@ -41,6 +43,12 @@ __all__ = [
 
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 
+#: the ``custom_data`` entry of ``metadata.yaml`` that marks a bag folder imac wrote
+MARKER_KEY, MARKER_VALUE = "imac_writer", "imac"
+
+#: ``metadata.yaml`` larger than this is not one imac wrote (it holds a few topics)
+_MAX_METADATA = 1 << 20
+
 
 #: the rosbag2 metadata version written: Humble's (rosbag2 0.15) and read by every later one
 METADATA_VERSION = 5
@@ -56,12 +64,16 @@ def _as_humble_metadata(path: Path) -> None:
     doc = yaml.safe_load(path.read_text())
     info = doc["rosbag2_bagfile_information"]
     info["version"] = METADATA_VERSION
-    info.pop("custom_data", None)
+    # custom_data (version 6) keeps only imac's marker, which tells a later export that imac
+    # wrote this folder; rosbag2 reads metadata fields by name, so Humble ignores the key
+    custom = info.pop("custom_data", None) or {}
     info.pop("ros_distro", None)
     for t in info.get("topics_with_message_count", []):
         t["topic_metadata"].pop("type_description_hash", None)
         if not isinstance(t["topic_metadata"].get("offered_qos_profiles"), str):
             raise AssertionError("offered_qos_profiles must be a string in version 5")
+    if MARKER_KEY in custom:
+        info["custom_data"] = {MARKER_KEY: custom[MARKER_KEY]}
     path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=False))
 
 
@@ -132,20 +144,25 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
             raise OutputError(f"{path}: already exists (pass overwrite=True to replace it)")
         if not is_map_bag(target):
             raise OutputError(f"{path}: exists and is not a bag folder that imac wrote "
-                              "(metadata.yaml and .mcap files only); refusing to replace it")
+                              f"(metadata.yaml with imac's marker and {target.name}.mcap, "
+                              "nothing else); refusing to replace it")
     stamp = time.time_ns() if stamp_ns is None else int(stamp_ns)
     ts = _typestore()
     messages = [(topic, occupancy_grid_message(g, resolution=resolution, origin=origin,
                                                frame_id=frame_id, stamp_ns=stamp, typestore=ts))
                 for topic, g in layers.items()]
     folder = target.parent if str(target.parent) else Path(".")
-    tmpdir = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder))
+    try:
+        tmpdir = Path(tempfile.mkdtemp(prefix=temp_prefix(target), suffix=".tmp", dir=folder))
+    except OSError as exc:  # name the bag, not the temporary folder
+        raise OutputError(f"{path}: cannot write the bag: {exc.strerror or exc}") from None
     register_temp(tmpdir)
     try:
         staged = tmpdir / target.name
         # version 8: the last whose offered_qos_profiles is a YAML string; then rewritten
         # as version 5, the metadata ROS 2 Humble reads (see _as_humble_metadata)
         with Writer(staged, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+            writer.set_custom_data(MARKER_KEY, MARKER_VALUE)
             for topic, msg in messages:
                 conn = writer.add_connection(topic, OCCUPANCY_GRID, typestore=ts,
                                              offered_qos_profiles=[LATCHED_QOS])
@@ -156,6 +173,16 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
             os.replace(target, tmpdir / (target.name + ".old"))
         os.replace(staged, target)
         fsync_dir(folder)
+    except OSError as exc:  # disk full, read-only: name the bag, not a file inside it
+        raise OutputError(f"{path}: cannot write the bag: {exc.strerror or exc}") from None
+    except Exception as exc:
+        from rosbags.rosbag2 import WriterError
+
+        if not isinstance(exc, WriterError):
+            raise
+        cause = exc.__cause__ if isinstance(exc.__cause__, OSError) else None
+        why = cause.strerror if cause is not None and cause.strerror else exc
+        raise OutputError(f"{path}: cannot write the bag: {why}") from None
     finally:
         shutil.rmtree(tmpdir, ignore_errors=True)
         forget_temp(tmpdir)
@@ -163,19 +190,33 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
 
 
 def is_map_bag(path: str | os.PathLike[str]) -> bool:
-    """True when ``path`` is a real folder holding ``metadata.yaml`` and ``.mcap`` files only
-    (what :func:`write_occupancy_bag` writes): the only kind of target it replaces."""
-    p = Path(path)
+    """True when ``path`` is a bag folder imac provably wrote: a real folder holding exactly
+    ``metadata.yaml`` and ``NAME.mcap`` (regular files; ``NAME`` the folder's name), whose
+    ``metadata.yaml`` carries ``custom_data: {imac_writer: imac}`` and lists that one file.
+    The only kind of existing target :func:`write_occupancy_bag` replaces."""
+    import yaml
+
+    p = Path(os.path.abspath(path))
     if p.is_symlink() or not p.is_dir():
         return False
+    mcap = f"{p.name}.mcap"
     try:
         entries = list(os.scandir(p))
-    except OSError:
+        if {e.name for e in entries} != {"metadata.yaml", mcap} or not all(
+                e.is_file(follow_symlinks=False) for e in entries):
+            return False
+        meta = p / "metadata.yaml"
+        if meta.stat().st_size > _MAX_METADATA:
+            return False
+        doc = yaml.safe_load(meta.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
         return False
-    names = {e.name for e in entries}
-    return "metadata.yaml" in names and all(
-        e.is_file(follow_symlinks=False) and (e.name == "metadata.yaml" or e.name.endswith(
-            ".mcap")) for e in entries)
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        return False
+    custom = info.get("custom_data")
+    return (isinstance(custom, dict) and custom.get(MARKER_KEY) == MARKER_VALUE
+            and info.get("relative_file_paths") == [mcap])
 
 
 def write_map_bag(m: IMacMap, path: str | os.PathLike[str],
