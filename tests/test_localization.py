@@ -75,21 +75,26 @@ def test_distance_transform_equals_brute_force(mask):
 
 
 # ------------------------------------------------------------------ sensor kernel
-def _reference_loglik(sensor, pose, angles, ranges):
-    """The beam score of the module docstring, computed directly (exp and log per beam)."""
+def _reference_loglik(sensor, pose, angles, ranges, with_fit=False):
+    """The beam score of the module docstring, computed directly (exp and log per beam),
+    and with ``with_fit`` the fit: explained weight over counted weight, where a weight-0
+    endpoint on an unknown cell or off the grid counts as one unexplained beam."""
     cfg = sensor.config
     h, w = sensor.dist.shape
     x0, y0 = sensor.origin
     res = sensor.resolution
     total = 0.0
+    good = counted = 0.0
     for a, r in zip(angles, ranges):
         ex = pose[0] + r * math.cos(pose[2] + a)
         ey = pose[1] + r * math.sin(pose[2] + a)
         u, v = (ex - x0) / res, (ey - y0) / res
         j, i = math.floor(u), math.floor(v)
-        wt = sensor.weight[i, j] if 0 <= i < h and 0 <= j < w else sensor.w_outside
+        inside = 0 <= i < h and 0 <= j < w
+        wt = sensor.weight[i, j] if inside else sensor.w_outside
         if wt <= 0:
             total += sensor.neutral
+            counted += 1.0 if (not inside or sensor.unknown[i, j]) else 0.0
             continue
         uc, vc = u - 0.5, v - 0.5
         j0, i0 = math.floor(uc), math.floor(vc)
@@ -102,6 +107,10 @@ def _reference_loglik(sensor, pose, angles, ranges):
             d = cfg.max_dist
         ll = math.log(cfg.z_hit * math.exp(-0.5 * (d / cfg.sigma_hit) ** 2) + cfg.z_rand)
         total += wt * ll + (1 - wt) * sensor.neutral
+        counted += wt
+        good += wt if d <= cfg.fit_dist else 0.0
+    if with_fit:
+        return total, (good / counted if counted > 0 else 0.0)
     return total
 
 
@@ -109,18 +118,22 @@ def test_kernel_equals_reference():
     rng = np.random.default_rng(5)
     structure = rng.random((40, 50)) < 0.05
     weight = rng.choice([0.0, 0.25, 1.0], size=structure.shape).astype(np.float32)
+    unknown = rng.random(structure.shape) < 0.5
     sensor = SensorModel(structure, weight, ~structure, (-1.0, -0.5), 0.05, None,
-                         LocalizationConfig(max_dist=0.4), w_outside=0.0)
+                         LocalizationConfig(max_dist=0.4), w_outside=0.0, unknown=unknown)
+    # unknown only where an endpoint keeps weight 0 (not near structure)
+    assert sensor.unknown.any() and not np.any(sensor.unknown & (sensor.weight > 0))
     angles = np.linspace(-2.0, 2.0, 37)
     ranges = rng.uniform(0.05, 2.5, angles.size)
     poses = np.column_stack([rng.uniform(-1, 1.5, 20), rng.uniform(-0.5, 1.5, 20),
                              rng.uniform(-3, 3, 20)])
     ll, fit = sensor.log_likelihoods(poses, angles, ranges)
     assert np.all((fit >= 0) & (fit <= 1))
-    for p, got in zip(poses, ll):
+    for p, got, got_fit in zip(poses, ll, fit):
+        want, want_fit = _reference_loglik(sensor, p, angles, ranges, with_fit=True)
         # the kernel tabulates the beam score every 0.5 mm: within a beam's table error
-        assert got == pytest.approx(_reference_loglik(sensor, p, angles, ranges),
-                                    abs=0.02 * angles.size)
+        assert got == pytest.approx(want, abs=0.02 * angles.size)
+        assert got_fit == pytest.approx(want_fit, abs=1e-6)
 
 
 def test_likelihood_peaks_at_the_true_pose(scene):
@@ -267,7 +280,7 @@ def test_cli_localize(scene, tmp_path, capsys):
     assert t.size == 200
     e = pose_errors(p, sim.true_poses[START:START + 200])
     assert e["rmse_m"] < 0.1
-    assert main(["localize", str(map_path), str(log), "-o", str(out), "--model", "x"]) == 1
+    assert main(["localize", str(map_path), str(log), "-o", str(out), "--model", "x"]) == 2
     assert main(["localize", str(map_path), str(tmp_path / "none.log"), "-o", str(out)]) == 1
     assert "none.log" in capsys.readouterr().err
 

@@ -335,12 +335,14 @@ def distance_transform(mask: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.
 @nb.njit(**_JIT)
 def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray,
                           ranges: np.ndarray, dist: np.ndarray, weight: np.ndarray,
-                          x0: float, y0: float, inv_res: float, max_dist: float,
+                          unknown: np.ndarray, x0: float, y0: float, inv_res: float,
+                          max_dist: float,
                           w_outside: float, table: np.ndarray, inv_step: float,
                           neutral: float, fit_dist: float, out: np.ndarray,
                           fit: np.ndarray) -> None:  # pragma: no cover - compiled
     """Sum over beams of the weighted log-likelihood of each particle; ``fit`` the weighted
-    share of beams within ``fit_dist`` of structure."""
+    share of beams within ``fit_dist`` of structure, where a weight-0 endpoint on an
+    ``unknown`` cell or outside the grid counts as one unexplained beam."""
     h, w = dist.shape
     nb_ = ranges.size
     for p in range(particles.shape[0]):
@@ -360,10 +362,14 @@ def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.nd
             fu = math.floor(u)
             fv = math.floor(v)
             wt = w_outside
+            unexplained = True
             if 0.0 <= fu < w and 0.0 <= fv < h:
                 wt = weight[int(fv), int(fu)]
+                unexplained = unknown[int(fv), int(fu)]
             if wt <= 0.0:
                 acc += neutral
+                if unexplained:
+                    total += 1.0
                 continue
             uc = u - 0.5
             vc = v - 0.5
@@ -421,7 +427,7 @@ class SensorModel:
                  origin: tuple[float, float], resolution: float,
                  inside: np.ndarray | None = None,
                  config: LocalizationConfig | None = None, *, w_outside: float = 0.0,
-                 model: str = "custom") -> None:
+                 model: str = "custom", unknown: np.ndarray | None = None) -> None:
         cfg = config or LocalizationConfig()
         self.config = cfg
         self.model = model
@@ -436,6 +442,12 @@ class SensorModel:
         wn = w.copy()
         wn[near] = w[nr[near], nc[near]]
         self.weight = np.ascontiguousarray(wn, np.float32)
+        # an endpoint in never-observed space (and not near structure) is unexplained: it
+        # scores neutral but counts against ``fit`` (else a wrong pose whose beams pass
+        # through walls into unmapped space would look like a good one)
+        unk = (np.zeros(self.structure.shape, np.bool_) if unknown is None
+               else np.asarray(unknown, np.bool_))
+        self.unknown = np.ascontiguousarray(unk & ~near & (wn <= 0.0))
         self.free = np.ascontiguousarray(free, np.bool_) & (
             d * self.resolution >= cfg.global_clearance)
         self.w_outside = float(w_outside)
@@ -462,6 +474,7 @@ class SensorModel:
         obs = imac_map.layer("observations")
         gate = max(float(mc.min_observations), 1.0)
         classes = imac_map.layer("classes")
+        unknown = None
         if model == "baseline":
             base = imac_map.layer("baseline_map")
             structure = base == 100
@@ -484,6 +497,8 @@ class SensorModel:
                 if sgate < gate:  # too few observations for classes: seen cells count fully
                     low = (classes == int(CellClass.UNKNOWN)) & (obs >= sgate)
                     weight[low] = 1.0
+                # never seen occupied: nothing there could explain a hit
+                unknown = imac_map.layer("beta_exit") < 2.0
                 w_out = 0.0
             else:
                 weight = np.ones(structure.shape, np.float32)
@@ -491,7 +506,8 @@ class SensorModel:
         if not structure.any():
             raise MapFileError("the map has no occupied structure to localise against")
         return cls(structure, weight, free, imac_map.origin, imac_map.resolution, inside,
-                   config, w_outside=w_out, model=model)
+                   config, w_outside=w_out, model=model,
+                   unknown=unknown)
 
     def log_likelihoods(self, particles: npt.ArrayLike, angles: np.ndarray,
                         ranges: np.ndarray, *, coarse: bool = False
@@ -510,7 +526,8 @@ class SensorModel:
         fit = np.empty(p.shape[0])
         cfg = self.config
         _scan_log_likelihoods(p, np.ascontiguousarray(np.cos(a)), np.ascontiguousarray(np.sin(a)),
-                              r, self.dist, self.weight, self.origin[0], self.origin[1],
+                              r, self.dist, self.weight, self.unknown, self.origin[0],
+                              self.origin[1],
                               1.0 / self.resolution, cfg.max_dist, self.w_outside,
                               self._table_global if coarse else self._table,
                               self._inv_step, self.neutral, cfg.fit_dist, out,
