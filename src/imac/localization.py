@@ -17,7 +17,14 @@ A beam ending at distance ``d`` from structure with weight ``w`` scores
 helps nor hurts one particle against another whose beam has weight 0 too, and scores below a
 good match (else poses whose beams leave the map would win). A particle whose own position
 is not in known, non-structure space (inside a wall, outside the map) loses
-``off_map_penalty`` nats per scan. The score is tabulated over ``d`` every 0.5 mm (no
+``off_map_penalty`` nats per scan. The *fit* of a pose (its self-assessment, behind
+``unsure`` and ``lost``) is the weighted share of beams within ``fit_dist`` of structure,
+where a weight-0 endpoint counts as one unexplained beam if its cell was never seen occupied
+(``beta_exit - 1 < 1``; unmapped space, or space only ever seen free) or lies off the grid,
+and is left out only where the map did see something there (a person, a pallet, a wall seen
+too rarely to classify). Without that, a wrong pose whose beams pass through walls into
+unmapped space scores a good fit on the few beams that land on structure, and the filter
+is confidently wrong. The score is tabulated over ``d`` every 0.5 mm (no
 ``exp`` or ``log`` per beam). No-hit, invalid and out-of-limit readings are skipped. The sum over a
 scan's beams is multiplied by ``effective_beams / n_beams`` (beams of one scan are not
 independent; without this the posterior collapses onto one particle).
@@ -573,7 +580,8 @@ class Estimate:
 
     ``pose`` the laser pose in the map frame (m, m, rad), ``std`` the particles' weighted
     standard deviations (m, m, rad), ``fit`` the weighted share of beams at the estimate within
-    ``fit_dist`` of structure, ``unsure`` spread or fit outside the limits, ``lost`` the filter
+    ``fit_dist`` of structure (a hit on space never seen occupied counts as a miss; see the
+    module docstring), ``unsure`` spread or fit outside the limits, ``lost`` the filter
     has declared itself lost (this scan), ``jumped`` the odometry jumped before this scan,
     ``n_particles``, ``time`` (s).
     """
