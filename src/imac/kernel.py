@@ -65,6 +65,7 @@ __all__ = [
     "BEAM_HIT",
     "BEAM_NOHIT",
     "Beams",
+    "EventRecord",
     "Params",
     "Scratch",
     "Window",
@@ -119,6 +120,14 @@ class Beams(NamedTuple):
     ex: np.ndarray  #: ``(B,)`` float64 endpoint x in lattice coordinates (``x / resolution``)
     ey: np.ndarray  #: ``(B,)`` float64 endpoint y in lattice coordinates
     kind: np.ndarray  #: ``(B,)`` int8 BEAM_DROP / BEAM_HIT / BEAM_NOHIT
+
+
+class EventRecord(NamedTuple):
+    """The event record :func:`integrate_prepared` fills (optional; see its ``events``)."""
+
+    cell: np.ndarray  #: int64, flat cell of each change
+    scan: np.ndarray  #: int32, scan of each change, counted in the call
+    state: np.ndarray  #: int64 ``[2]``: changes written, scans integrated
 
 
 class Params(NamedTuple):
@@ -680,7 +689,7 @@ def _replay_free(cells, counts, m, order, grp, st, par):
 
 
 @nb.njit(**_JIT)
-def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
+def integrate_prepared(st, scratch, win, beams, par, keep_pending=False, events=None):
     """Integrate prepared scans into the flat cell-state arrays, in order.
 
     Args:
@@ -704,6 +713,13 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
         keep_pending: defer free observations of free cells even in a call of few scans, and
             leave them pending in ``last_state`` on return (the online path, one scan a
             call: they are applied by a later call's events or by :func:`apply_pending`).
+        events: an :class:`EventRecord` or ``None`` (the record compiled out). Every change
+            of a cell between known states (free <-> occupied) appends the flat cell to
+            ``events.cell`` and the scan's index in the call to ``events.scan`` at
+            ``events.state[0]`` (events written; ``state[1]``: scans integrated). A scan
+            starts only if ``touched.size`` more events fit (a scan changes at most the
+            cells it lists); otherwise the call stops before it, as if the batch ended there
+            (``state[1]`` says where; the caller empties the record and continues).
 
     Returns:
         ``(observations, lo, hi)``: the number of cell observations applied, and the flat
@@ -743,6 +759,11 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
     lo_min = par.lo_min
     lo_max = par.lo_max
     total = np.int64(0)
+    if events is not None:
+        ev_cell = events.cell
+        ev_scan = events.scan
+        ev_state = events.state
+        ev_state[1] = poses.shape[0]
     # deferring pays when cells are seen in many scans of the call (not for one scan at a time)
     defer = keep_pending or poses.shape[0] >= DEFER_MIN_SCANS
     cmin = np.int64(2**62)
@@ -783,6 +804,9 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
     row_lo = scratch.stamp[1]
     row_hi = scratch.stamp[2]
     for k in range(poses.shape[0]):
+        if events is not None and ev_state[0] + touched.size > ev_cell.size:
+            ev_state[1] = k
+            break
         sxm = poses[k, 0]
         sym = poses[k, 1]
         n = np.int64(0)
@@ -931,6 +955,11 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False):
                         alpha_entry[c] = 1.0 + (alpha_entry[c] - 1.0) * eta
                         beta_entry[c] = 1.0 + (beta_entry[c] - 1.0) * eta
             if s != o:
+                if events is not None and s >= 0:
+                    ne = ev_state[0]
+                    ev_cell[ne] = c
+                    ev_scan[ne] = k
+                    ev_state[0] = ne + 1
                 last_state[c] = o
         if nr > 0:
             _replay_free(rc, rp, nr, order, grp, st, par)

@@ -18,6 +18,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,6 +29,7 @@ import numpy as np
 from . import queries
 from .classes import ClassThresholds, classify
 from .errors import UnknownLayerError
+from .objects import SURFACE_THRESHOLDS, refine_classes
 from .state import LOG_ODDS_SCALE
 
 if TYPE_CHECKING:
@@ -119,10 +121,22 @@ def _static_map(m: IMacMap, n: int) -> np.ndarray:
     return out
 
 
-def _classes(m: IMacMap, n: int) -> np.ndarray:
+def _table_one(m: IMacMap, n: int) -> np.ndarray:
     st = m.state
     return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
                     st.observations, ClassThresholds.from_config(m.config))
+
+
+def _classes(m: IMacMap, n: int) -> np.ndarray:
+    table = _table_one(m, n)
+    if not m.has_events:
+        return table
+    st = m.state
+    surface = classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                       st.observations, dataclasses.replace(
+                           SURFACE_THRESHOLDS, min_observations=m.config.min_observations,
+                           door_occupancy=m.config.door_occupancy))
+    return refine_classes(table, m.grouped_objects(), surface)
 
 
 def _occupancy(m: IMacMap, n: int) -> np.ndarray:
@@ -192,7 +206,17 @@ LAYERS: tuple[Layer, ...] = (
     Layer("classes", "uint8", "class code", "classes", None,
           "ClassThresholds (MapConfig)",
           "0 unknown, 1 static free, 2 static occupied, 3 dynamic, 4 semi-static, "
-          "5 semi-static occupied (door-like), 6 sensor noise", _classes),
+          "5 semi-static occupied (door-like), 6 sensor noise; Table I refined by the "
+          "objects where the map recorded its events", _classes),
+    Layer("table_one", "uint8", "class code", "classes", None,
+          "ClassThresholds (MapConfig)",
+          "the classes by the rates alone (Table I), before the object refinement", _table_one),
+    Layer("objects", "int32", "object id", "count", None, None,
+          "id of the object the cell belongs to (0 none; IMacMap.objects() lists them)",
+          lambda m, n: m.grouped_objects().labels.copy()),
+    Layer("object_class", "uint8", "object class code", "count", None, None,
+          "the object's class: 0 none, 1 door, 2 pallet, 3 moving, 4 noise, 5 flicker",
+          lambda m, n: m.grouped_objects().classes.copy()),
     Layer("activity_<N>", "float64", _P, "probability", None, None,
           "P(the cell changes state within N scans) (2^N with activity_power_of_two); NaN "
           "below the evidence gate (min_observations)", _activity),

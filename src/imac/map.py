@@ -8,6 +8,7 @@ demand, through :meth:`IMacMap.layer`.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import math
 import os
@@ -27,6 +28,7 @@ from .layers import layer_names
 from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .memory import PEAK_BYTES_PER_CELL, cell_budget
+from .objects import ObjectInfo, Objects, group_objects
 from .scan import Scan
 from .state import CellState
 from .timebins import TimeBins, bin_segments
@@ -38,6 +40,10 @@ LAYER_NAMES = layer_names()
 """Names accepted by :meth:`IMacMap.layer` (``activity_<N>`` for any whole ``N >= 0``); what
 each one is: :data:`imac.layers.LAYERS`. At a time, also :data:`TIME_FALLBACK`."""
 
+#: events the kernel's record holds at least, and in scans of cells (the per-scan bound of
+#: changes): a call stops early, and goes on with a fresh record, only when it fills
+_EVENT_CHUNK = 1 << 16
+_EVENT_SCANS = 2
 TIME_FALLBACK = "time_fallback"
 """The layer only a time has (a map with bins): bool, True where the whole-day chain answers
 at that time (the bin never observed the cell, or the cell's bins do not differ)."""
@@ -148,6 +154,13 @@ class IMacMap:
         self._set_state(CellState.empty(GridWindow(0, 0, 0, 0, self.config.resolution),
                                         self.config.count_dtype))
         self.n_scans = 0
+        # the event record (config.record_events): chunks of (lattice i, lattice j, scan)
+        # int32 rows, one per change of a cell between known states; kernel scratch beside it
+        self._events: list[np.ndarray] = []
+        self._ev_cell = np.zeros(0, np.int64)
+        self._ev_scan = np.zeros(0, np.int32)
+        self._objects: Objects | None = None
+        self._has_record = True
         cfg = self.config
         self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
                                cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit)
@@ -361,13 +374,37 @@ class IMacMap:
         # window moves; later calls handle pending cells as they do within a call): one scan
         # a call then runs about as fast as batches do.
         online = k < kernel.DEFER_MIN_SCANS
-        _, lo, hi = kernel.integrate_prepared(self._view, self._scratch, self._win,
-                                              kernel.Beams(poses, offsets, ex, ey, kind),
-                                              self._params(), online)
-        if lo <= hi:
-            p = self._pending
-            self._pending = (lo, hi) if p is None else (min(p[0], lo), max(p[1], hi))
+        done = 0
+        while done < k:
+            rec = None
+            if cfg.record_events:
+                # the event record (imac.objects): the kernel stops at a scan boundary when it
+                # fills, and the batch goes on with an empty one (a batch split: no cell
+                # changes)
+                need = max(_EVENT_CHUNK, _EVENT_SCANS * self._touched.size)
+                if self._ev_cell.size < need:
+                    self._ev_cell = np.empty(need, np.int64)
+                    self._ev_scan = np.empty(need, np.int32)
+                rec = kernel.EventRecord(self._ev_cell, self._ev_scan, np.zeros(2, np.int64))
+            _, lo, hi = kernel.integrate_prepared(
+                self._view, self._scratch, self._win,
+                kernel.Beams(poses[done:], offsets[done:], ex, ey, kind), self._params(),
+                online, rec)
+            if lo <= hi:
+                p = self._pending
+                self._pending = (lo, hi) if p is None else (min(p[0], lo), max(p[1], hi))
+            if rec is None:
+                break
+            ne = int(rec.state[0])
+            if ne:
+                c = self._ev_cell[:ne]
+                self._events.append(np.column_stack([
+                    (c % w.width + w.i0).astype(np.int32),
+                    (c // w.width + w.j0).astype(np.int32),
+                    self._ev_scan[:ne].astype(np.int32) + np.int32(self.n_scans + done)]))
+            done += int(rec.state[1])
         self.n_scans += k
+        self._objects = None
 
     def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                      ranges: np.ndarray, range_min: np.ndarray, range_max: np.ndarray) -> None:
@@ -469,6 +506,7 @@ class IMacMap:
             out._bins = bins.copy()
             out._bins.moved_to(self.state, win)
         out._set_state(self.state.moved_to(win))
+        out._events = [self.events()]  # events lie in observed cells, inside the box
         return out
 
     def _closed_bins(self) -> TimeBins | None:
@@ -538,7 +576,7 @@ class IMacMap:
                                f"{self.config.max_cells:,} cells")
         if "_state" not in self.__dict__ and "_store" in self.__dict__:
             return self.__dict__["_store"].read_state(box)
-        return self._state.moved_to(window_for_cells(*box, res))
+        return self.state.moved_to(window_for_cells(*box, res))  # the property applies pending
 
     def time_bin(self, time: TimeLike) -> int:
         """The time bin (0..K-1) holding ``time`` (Unix s or an aware datetime)."""
@@ -569,6 +607,50 @@ class IMacMap:
         view = _StateView(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit,
                           st.last_state, c.observations, st.log_odds)
         return spec.compute(_MapAtBin(view, self.config), n)
+
+    # ------------------------------------------------------------------- objects
+    @property
+    def has_events(self) -> bool:
+        """Whether the map recorded the changes of its cells (``config.record_events``; a map
+        loaded from a version-1 file has no record)."""
+        return self.config.record_events and self._has_record
+
+    def events(self) -> npt.NDArray[np.int32]:
+        """The event record: ``(E, 3)`` int32 rows ``(lattice column i, lattice row j, scan
+        index)``, one per change of a cell between free and occupied, in scan order (a
+        first observation is no change). Empty without a record."""
+        if len(self._events) != 1:
+            self._events = [np.concatenate(self._events) if self._events
+                            else np.zeros((0, 3), np.int32)]
+        return self._events[0]
+
+    def grouped_objects(self) -> Objects:
+        """The objects of the whole log (:func:`imac.objects.group_objects`), computed when a
+        layer or :meth:`objects` first asks after an integration, then cached."""
+        if self._objects is None or self._objects.labels.shape != self.shape:
+            ev = self.events()
+            h, w = self.shape
+            i0, j0 = self.origin_cell
+            cells = (ev[:, 1].astype(np.int64) - j0) * w + (ev[:, 0].astype(np.int64) - i0)
+            with np.errstate(invalid="ignore"):
+                floor = self.layer("stationary_occupied") < 0.5  # NaN (unobserved): False
+            self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution,
+                                          floor=floor)
+        return self._objects
+
+    def objects(self) -> list[ObjectInfo]:
+        """The objects (:class:`imac.objects.ObjectInfo`: id as in the ``objects`` layer,
+        class, cells, bounding box in cells of the window and ``bbox_m`` in metres, changes,
+        first / last change scan), grouped from the cells that changed together. Empty for
+        a map without an event record."""
+        if not self.has_events:
+            return []
+        x0, y0 = self.origin
+        r = self.resolution
+        return [dataclasses.replace(o, bbox_m=(x0 + o.bbox[1] * r, y0 + o.bbox[0] * r,
+                                               x0 + (o.bbox[3] + 1) * r,
+                                               y0 + (o.bbox[2] + 1) * r))
+                for o in self.grouped_objects().table]
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able summary: size, extent (m), counts, class histogram, config."""
@@ -632,10 +714,12 @@ class IMacMap:
              tile: int | None = None) -> None:
         """Write the map atomically: a ``.npz`` file (see :mod:`imac.mapfile`), or a Zarr map
         store of ``tile``-cell chunks (default 512) when ``path`` ends in ``.zarr`` (see
-        :mod:`imac.zarrstore`; a map with time bins is written as ``.npz`` only)."""
+        :mod:`imac.zarrstore`, with the event record; a map with time bins is written as
+        ``.npz`` only)."""
         from .zarrstore import is_store
 
         bins = self._closed_bins()
+        events = self.events() if self.has_events else None
         if is_store(path):
             if bins is not None:
                 raise ValueError(f"{os.fspath(path)}: a map with time bins is saved as .npz "
@@ -644,9 +728,10 @@ class IMacMap:
             from .zarrstore import save_store
 
             save_store(path, self.state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
-                       last_time=getattr(self, "last_time", None))
+                       last_time=getattr(self, "last_time", None), events=events)
             return
-        save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins)
+        save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins,
+                 events=events)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
@@ -664,14 +749,23 @@ class IMacMap:
             m._store = store
             m.n_scans = store.n_scans
             m.last_time = store.last_time
+            ev = store.events()
+            if ev is None:
+                m._has_record = False  # no record (a tiled build): classes, but no objects
+            else:
+                m._events = [ev]
             return m
-        state, config, n_scans, bins = load_map(path, with_bins=True)
+        state, config, n_scans, bins, ev = load_map(path, with_bins=True, with_events=True)
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
         m._set_state(state)
         m._bins = bins
         m.n_scans = n_scans
+        if ev is None:
+            m._has_record = False  # a version-1 file, or a map built without the record
+        else:
+            m._events = [ev]
         return m
 
     def __repr__(self) -> str:

@@ -1,0 +1,505 @@
+"""Objects from cells that change together (the paper's future work: cells that communicate).
+
+A single chain cannot tell a door from a pallet slot, a flickering wall face from noise, or a
+floor cell a person crossed once from a floor cell with a stray hit: their rates can be the
+same. Their *neighbours* tell them apart. This module groups the state changes (events) of
+the cells over the whole log into objects and classifies the objects by shape, footprint
+and timing. Pure functions over arrays; no I/O.
+
+The input is the event log: for every change of a cell's state (free -> occupied or
+occupied -> free), the cell (flat index into the map's ``(rows, cols)`` window) and the scan
+index. A cell is observed at most once per scan, so it changes at most once per scan.
+
+1. **Episodes** (:func:`episodes`): two events are linked when their cells are 8-neighbours
+   (or the same cell) and their scans are at most ``max_gap`` scans apart; the connected
+   components of the links are episodes: one door opening, one pallet placed, one walk of a
+   person (its footprint changes the cells along its path scan after scan).
+2. **Moving episodes**: an episode whose footprint travels, the centroid of its first
+   events and the centroid of its last events at least ``min_travel`` metres apart, is a
+   person or a vehicle. Every cell it changed is crossed (:data:`ObjectClass.MOVING`).
+3. **Objects** (:func:`group_objects`): the cells of the stationary episodes are joined into
+   objects (cells of one episode are one object; episodes sharing a cell are one object),
+   and each object is classified from its episodes:
+
+   - one cell in every episode (the cell changed with no partner): **noise**;
+   - the episodes change on average less than ``min_coherence`` of the object's cells (a
+     surface whose cells change a few at a time: a wall face under pose noise): **flicker**;
+   - a thin segment, at most ``door_thickness`` metres across its main axis and at least
+     ``door_length`` along it, that opens and shuts as one: **door**;
+   - otherwise a compact blob that changes as one: **pallet** (semi-static).
+
+   The cells crossed by moving episodes and not in a door or pallet object form, per
+   8-connected region, **moving** objects (a path).
+4. **Refinement** (:func:`refine_classes`): door cells become door-like (class 5), pallet
+   cells semi-static (4), crossed cells dynamic (3) even if crossed once; noise and flicker
+   leave Table I's class. Static-occupied cells of a pallet or door object that changed
+   fewer than ``min_changes`` times keep their class.
+
+Object class codes (the ``object_class`` layer; 0 where a cell is in no object):
+0 none, 1 door, 2 pallet (semi-static object), 3 moving (person / vehicle path), 4 noise
+(a change with no partner), 5 flicker (a surface changing a few cells at a time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+from .classes import CellClass, ClassThresholds
+
+__all__ = ["OBJECT_CLASS_NAMES", "SURFACE_THRESHOLDS", "ObjectClass", "ObjectInfo",
+           "ObjectParams", "Objects", "episodes", "group_objects", "record_events_by_scan",
+           "refine_classes"]
+
+_JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+class ObjectClass(IntEnum):
+    """Codes of the ``object_class`` layer."""
+
+    NONE = 0
+    DOOR = 1
+    PALLET = 2
+    MOVING = 3
+    NOISE = 4
+    FLICKER = 5
+
+
+OBJECT_CLASS_NAMES: dict[int, str] = {0: "none", 1: "door", 2: "pallet", 3: "moving",
+                                      4: "noise", 5: "flicker"}
+
+
+@dataclass(frozen=True)
+class ObjectParams:
+    """Parameters of the grouping (lengths in metres, gaps in scans, fractions 0..1).
+
+    ``max_gap``: events at most this many scans apart link (a person moving a cell every
+    other scan still links). ``min_travel``: an episode whose footprint moves this far is
+    moving. ``door_thickness`` / ``door_length``: the door test on an object's extent across
+    and along its principal axis. ``min_coherence``: the mean fraction of an object's cells
+    its episodes change, below which it is flicker. ``min_changes``: episodes an object
+    needs before it overrides a static-occupied cell's class.
+    """
+
+    max_gap: int = 2
+    min_travel: float = 0.4
+    door_thickness: float = 0.25
+    door_length: float = 0.6
+    min_coherence: float = 0.35
+    min_changes: int = 2
+
+
+@dataclass(frozen=True)
+class ObjectInfo:
+    """One object: ``id`` (>= 1), ``object_class`` (an :class:`ObjectClass` code), ``cells``
+    (number of cells), ``bbox`` (``row_min, col_min, row_max, col_max`` in the window,
+    inclusive), ``changes`` (episodes: times the object changed), ``first_scan`` /
+    ``last_scan`` (scan indices of its first and last event); ``bbox_m`` (``x_min, y_min,
+    x_max, y_max`` in metres, the cells' outer edges) where the map filled it in."""
+
+    id: int
+    object_class: int
+    cells: int
+    bbox: tuple[int, int, int, int]
+    changes: int
+    first_scan: int
+    last_scan: int
+    bbox_m: tuple[float, float, float, float] | None = None
+
+    @property
+    def class_name(self) -> str:
+        """The object class's name."""
+        return OBJECT_CLASS_NAMES[self.object_class]
+
+
+@dataclass(frozen=True)
+class Objects:
+    """Result of :func:`group_objects`: ``labels`` (int32 ``(rows, cols)``, object id, 0 none),
+    ``classes`` (uint8 ``(rows, cols)``, the cell's object class), ``crossed`` (bool
+    ``(rows, cols)``: changed by a moving episode) and ``table`` (one :class:`ObjectInfo` per
+    id, in id order)."""
+
+    labels: npt.NDArray[np.int32]
+    classes: npt.NDArray[np.uint8]
+    crossed: npt.NDArray[np.bool_]
+    table: list[ObjectInfo]
+
+
+# ----------------------------------------------------------------------------- union-find
+
+
+@nb.njit(**_JIT)
+def _find(parent: np.ndarray, i: int) -> int:
+    root = i
+    while parent[root] != root:
+        root = parent[root]
+    while parent[i] != root:  # path compression
+        nxt = parent[i]
+        parent[i] = root
+        i = nxt
+    return root
+
+
+@nb.njit(**_JIT)
+def _link_events(keys: np.ndarray, rows: np.ndarray, cols: np.ndarray, scans: np.ndarray,
+                 width: int, height: int, max_gap: int, parent: np.ndarray) -> None:
+    """Union every pair of events (sorted by ``key = scan * cells + cell``) whose cells are
+    8-neighbours or equal and whose scans differ by at most ``max_gap``."""
+    n = keys.size
+    ncells = np.int64(width) * np.int64(height)
+    for i in range(n):
+        parent[i] = i
+    for i in range(n):
+        r = rows[i]
+        c = cols[i]
+        for ds in range(0, max_gap + 1):
+            s = scans[i] - ds
+            if s < 0:
+                break
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= height:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if cc < 0 or cc >= width:
+                        continue
+                    if ds == 0 and (dr > 0 or (dr == 0 and dc >= 0)):
+                        continue  # same scan: each pair once (and not with itself)
+                    k = s * ncells + rr * width + cc
+                    j = np.searchsorted(keys, k)
+                    if j < n and keys[j] == k:
+                        a = _find(parent, i)
+                        b = _find(parent, j)
+                        if a != b:
+                            if a < b:
+                                parent[b] = a
+                            else:
+                                parent[a] = b
+    for i in range(n):
+        parent[i] = _find(parent, i)
+
+
+@nb.njit(**_JIT)
+def _label8(mask: np.ndarray, width: int, height: int, out: np.ndarray) -> int:
+    """8-connected components of the flat boolean ``mask``: labels 1..n into ``out`` (0
+    outside), in order of first cell; returns n."""
+    stack = np.empty(mask.size, np.int64)
+    n = 0
+    for start in range(mask.size):
+        if not mask[start] or out[start] != 0:
+            continue
+        n += 1
+        out[start] = n
+        top = 0
+        stack[0] = start
+        top = 1
+        while top > 0:
+            top -= 1
+            i = stack[top]
+            r = i // width
+            c = i - r * width
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= height:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if cc < 0 or cc >= width:
+                        continue
+                    j = rr * width + cc
+                    if mask[j] and out[j] == 0:
+                        out[j] = n
+                        stack[top] = j
+                        top += 1
+    return n
+
+
+def episodes(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
+             max_gap: int = 2) -> npt.NDArray[np.int64]:
+    """Episode label (0..E-1, in order of first event) of every event.
+
+    Args:
+        cells: flat cell indices (``row * cols + col``) of the events.
+        scans: scan indices of the events (a cell changes at most once per scan; duplicates
+            of a (scan, cell) pair are one event).
+        shape: ``(rows, cols)`` of the window.
+        max_gap: events of 8-neighbouring (or equal) cells at most this many scans apart link.
+    """
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    scans = np.asarray(scans, np.int64).reshape(-1)
+    if cells.shape != scans.shape:
+        raise ValueError("cells and scans must have the same length")
+    height, width = int(shape[0]), int(shape[1])
+    if cells.size == 0:
+        return np.zeros(0, np.int64)
+    if cells.min() < 0 or cells.max() >= height * width or scans.min() < 0:
+        raise ValueError("event cells must lie in the window and scans be >= 0")
+    keys = scans * np.int64(height * width) + cells
+    order = np.argsort(keys, kind="stable")
+    k = keys[order]
+    parent = np.empty(k.size, np.int64)
+    _link_events(k, (cells[order] // width), (cells[order] % width), scans[order], width,
+                 height, int(max_gap), parent)
+    # relabel 0..E-1 by first occurrence in key order (scan, then cell)
+    _, first, inv = np.unique(parent, return_index=True, return_inverse=True)
+    rank = np.empty(first.size, np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.size)
+    out = np.empty(cells.size, np.int64)
+    out[order] = rank[inv.reshape(-1)]
+    return out
+
+
+@nb.njit(**_JIT)
+def _union_groups(group: np.ndarray, item: np.ndarray, parent: np.ndarray) -> None:
+    """Union the items of each group (``group`` sorted; ``parent`` initialised by the caller)
+    and leave every item's root in ``parent``."""
+    first = -1
+    for i in range(group.size):
+        if i == 0 or group[i] != group[i - 1]:
+            first = item[i]
+            continue
+        a = _find(parent, first)
+        b = _find(parent, item[i])
+        if a != b:
+            if a < b:
+                parent[b] = a
+            else:
+                parent[a] = b
+    for i in range(parent.size):
+        parent[i] = _find(parent, i)
+
+
+def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
+                  resolution: float, params: ObjectParams | None = None,
+                  floor: npt.ArrayLike | None = None) -> Objects:
+    """Group the event log into objects and classify them (the module docstring's steps 1-3).
+
+    Args:
+        cells, scans: the events (flat cell index, scan index), any order.
+        shape: ``(rows, cols)`` of the window the cells index.
+        resolution: cell size (m).
+        params: the grouping's parameters (:class:`ObjectParams`).
+        floor: optional boolean ``(rows, cols)``: the cells that are free most of the time
+            (the map passes stationary P(occupied) < 0.5). Only their events can make a
+            moving episode: a person or a vehicle crosses floor, while the face of a wall
+            under pose noise, whose flicker travels along the wall as the robot drives, is
+            occupied most of the time. None: every cell.
+    """
+    p = params or ObjectParams()
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    scans = np.asarray(scans, np.int64).reshape(-1)
+    height, width = int(shape[0]), int(shape[1])
+    ncell = height * width
+    labels = np.zeros(ncell, np.int32)
+    oclass = np.zeros(ncell, np.uint8)
+    crossed = np.zeros(ncell, bool)
+    if cells.size == 0:
+        return Objects(labels.reshape(shape), oclass.reshape(shape), crossed.reshape(shape), [])
+    ep = episodes(cells, scans, shape, p.max_gap)
+    n_ep = int(ep.max()) + 1
+    rows, cols = cells // width, cells % width
+    # per episode: distinct cells, time span, and whether its footprint travelled
+    ep_cell = np.unique(ep * ncell + cells)
+    n_cells_ep = np.bincount(ep_cell // ncell, minlength=n_ep)
+    first = np.full(n_ep, np.iinfo(np.int64).max)
+    last = np.full(n_ep, -1, np.int64)
+    np.minimum.at(first, ep, scans)
+    np.maximum.at(last, ep, scans)
+    q = 0.25 * (last - first)
+    head = scans <= (first + q)[ep]
+    tail = scans >= (last - q)[ep]
+
+    def mean_of(mask: np.ndarray, v: np.ndarray) -> np.ndarray:
+        n = np.bincount(ep[mask], minlength=n_ep)
+        return np.bincount(ep[mask], weights=v[mask], minlength=n_ep) / np.maximum(n, 1)
+
+    d = np.hypot(mean_of(head, rows) - mean_of(tail, rows),
+                 mean_of(head, cols) - mean_of(tail, cols))
+    moving = (n_cells_ep >= 2) & (last > first) & (d >= p.min_travel / resolution)
+    if floor is not None:
+        # an episode moves only if most of its cells are floor
+        on_floor = np.asarray(floor, bool).reshape(-1)[ep_cell % ncell]
+        frac = np.bincount(ep_cell // ncell, weights=on_floor, minlength=n_ep) / np.maximum(
+            n_cells_ep, 1)
+        moving &= frac >= 0.5
+    ev_moving = moving[ep]
+    crossed[cells[ev_moving]] = True
+    # stationary episodes: the cells of one episode are one object; episodes sharing a cell
+    # join (union-find over the distinct cells)
+    st_pairs = ep_cell[~moving[ep_cell // ncell]]
+    st_ep, st_cells = st_pairs // ncell, st_pairs % ncell
+    ucells, cinv = np.unique(st_cells, return_inverse=True)
+    cinv = cinv.reshape(-1)
+    parent = np.arange(ucells.size, dtype=np.int64)
+    _union_groups(st_ep, cinv, parent)
+    _, obj_of_cell = np.unique(parent, return_inverse=True)
+    obj_of_cell = obj_of_cell.reshape(-1)
+    n_obj = int(obj_of_cell.max()) + 1 if obj_of_cell.size else 0
+    table: list[ObjectInfo] = []
+    next_id = 1
+    if n_obj:
+        ep_obj = np.full(n_ep, -1, np.int64)
+        ep_obj[st_ep] = obj_of_cell[cinv]
+        n_cells = np.bincount(obj_of_cell, minlength=n_obj).astype(np.float64)
+        has = ep_obj >= 0
+        eo = ep_obj[has]
+        changes = np.bincount(eo, minlength=n_obj)
+        coherence = np.bincount(eo, weights=n_cells_ep[has] / n_cells[eo],
+                                minlength=n_obj) / np.maximum(changes, 1)
+        widest = np.zeros(n_obj, np.int64)
+        np.maximum.at(widest, eo, n_cells_ep[has])
+        o_first = np.full(n_obj, np.iinfo(np.int64).max)
+        o_last = np.full(n_obj, -1, np.int64)
+        np.minimum.at(o_first, eo, first[has])
+        np.maximum.at(o_last, eo, last[has])
+        # extent along and across the principal axis from the second moments (a uniform
+        # segment of n cells has variance (n^2 - 1) / 12)
+        r = (ucells // width).astype(np.float64)
+        c = (ucells % width).astype(np.float64)
+
+        def msum(v: np.ndarray) -> np.ndarray:
+            return np.bincount(obj_of_cell, weights=v, minlength=n_obj) / n_cells
+
+        mr, mc = msum(r), msum(c)
+        vr, vc, vrc = msum(r * r) - mr * mr, msum(c * c) - mc * mc, msum(r * c) - mr * mc
+        half = np.sqrt(np.maximum(0.25 * (vr - vc) ** 2 + vrc * vrc, 0.0))
+        lam1 = np.maximum(0.5 * (vr + vc) + half, 0.0)
+        lam2 = np.maximum(0.5 * (vr + vc) - half, 0.0)
+        along = np.sqrt(12.0 * lam1 + 1.0) * resolution
+        across = np.sqrt(12.0 * lam2 + 1.0) * resolution
+        kind = np.full(n_obj, ObjectClass.PALLET, np.uint8)
+        kind[(across <= p.door_thickness) & (along >= p.door_length)] = ObjectClass.DOOR
+        kind[coherence < p.min_coherence] = ObjectClass.FLICKER
+        kind[widest < 2] = ObjectClass.NOISE
+        cell_kind = kind[obj_of_cell]
+        solid = (cell_kind == ObjectClass.DOOR) | (cell_kind == ObjectClass.PALLET)
+        oclass[ucells[solid]] = cell_kind[solid]
+        # a crossed cell outside doors and pallets belongs to the moving object, not to noise
+        # or flicker: those objects keep their other cells (and are dropped if none is left)
+        keep = solid | ~crossed[ucells]
+        kept_cells, kept_obj = ucells[keep], obj_of_cell[keep]
+        n_kept = np.bincount(kept_obj, minlength=n_obj)
+        ids = np.zeros(n_obj, np.int32)
+        alive = np.flatnonzero(n_kept > 0)
+        ids[alive] = np.arange(1, alive.size + 1, dtype=np.int32)
+        labels[kept_cells] = ids[kept_obj]
+        oclass[kept_cells] = kind[kept_obj]
+        kr, kc = kept_cells // width, kept_cells % width
+        big = np.iinfo(np.int64).max
+        bb = [np.full(n_obj, big, np.int64), np.full(n_obj, big, np.int64),
+              np.full(n_obj, -1, np.int64), np.full(n_obj, -1, np.int64)]
+        np.minimum.at(bb[0], kept_obj, kr)
+        np.minimum.at(bb[1], kept_obj, kc)
+        np.maximum.at(bb[2], kept_obj, kr)
+        np.maximum.at(bb[3], kept_obj, kc)
+        for o in alive.tolist():
+            table.append(ObjectInfo(int(ids[o]), int(kind[o]), int(n_kept[o]),
+                                    (int(bb[0][o]), int(bb[1][o]), int(bb[2][o]),
+                                     int(bb[3][o])),
+                                    int(changes[o]), int(o_first[o]), int(o_last[o])))
+        next_id = alive.size + 1
+    # moving objects: 8-connected regions of crossed cells outside doors and pallets
+    free_cross = crossed & ~np.isin(oclass, (ObjectClass.DOOR, ObjectClass.PALLET))
+    if free_cross.any():
+        reg = np.zeros(ncell, np.int64)
+        n_reg = int(_label8(free_cross, width, height, reg))
+        sel = np.flatnonzero(reg)
+        rk = reg[sel]
+        labels[sel] = (next_id - 1 + rk).astype(np.int32)
+        oclass[sel] = ObjectClass.MOVING
+        n_in = np.bincount(rk, minlength=n_reg + 1)
+        big = np.iinfo(np.int64).max
+        bb = [np.full(n_reg + 1, big, np.int64), np.full(n_reg + 1, big, np.int64),
+              np.full(n_reg + 1, -1, np.int64), np.full(n_reg + 1, -1, np.int64)]
+        np.minimum.at(bb[0], rk, sel // width)
+        np.minimum.at(bb[1], rk, sel % width)
+        np.maximum.at(bb[2], rk, sel // width)
+        np.maximum.at(bb[3], rk, sel % width)
+        ev_reg = np.where(ev_moving, reg[cells], 0)
+        mv = ev_reg > 0
+        pair = np.unique(ev_reg[mv] * n_ep + ep[mv])
+        n_changes = np.bincount(pair // n_ep, minlength=n_reg + 1)
+        f = np.full(n_reg + 1, big, np.int64)
+        g = np.full(n_reg + 1, -1, np.int64)
+        np.minimum.at(f, ev_reg[mv], scans[mv])
+        np.maximum.at(g, ev_reg[mv], scans[mv])
+        for k in range(1, n_reg + 1):
+            table.append(ObjectInfo(next_id - 1 + k, int(ObjectClass.MOVING), int(n_in[k]),
+                                    (int(bb[0][k]), int(bb[1][k]), int(bb[2][k]),
+                                     int(bb[3][k])),
+                                    int(n_changes[k]), int(f[k]) if n_changes[k] else -1,
+                                    int(g[k]) if n_changes[k] else -1))
+    return Objects(labels.reshape(shape), oclass.reshape(shape), crossed.reshape(shape), table)
+
+
+#: the thresholds a flickering surface's cells are judged by (:func:`refine_classes`): the
+#: robust preset's rates before session 5, calibrated on simulated walls whose faces flicker
+#: under pose noise (exits 0.05-0.13 per observation even with effective events); the map
+#: applies them with its own ``min_observations`` and door rule (``door_occupancy``: 0.7 in
+#: ``MapConfig()``, a mostly shut leaf in a flickering wall is door-like; off in ``robust``)
+SURFACE_THRESHOLDS = ClassThresholds(entry_static_free=0.0, entry_high=0.3, exit_low=0.2,
+                                     exit_static_occupied=0.2, min_observations=100,
+                                     min_events=2.0, door_occupancy=1.0)
+
+
+def refine_classes(classes: npt.ArrayLike, objects: Objects,
+                   surface_classes: npt.ArrayLike | None = None) -> npt.NDArray[np.uint8]:
+    """Per-cell classes refined by their object (the module docstring's step 4).
+
+    ``classes`` are Table I's (:func:`imac.classes.classify`); ``surface_classes`` the same
+    cells classified with :data:`SURFACE_THRESHOLDS` (None: ``classes``). Cells of flicker
+    objects (a surface whose cells change a few at a time with their neighbours: pose noise
+    on a wall face, a slot's or a door's edge) take their surface class: their exits are
+    mostly the surface's jitter, which the single chain takes for changes. Cells that a
+    moving episode crossed, outside flicker objects, and that Table I calls static free
+    (a person who passed once or twice: a low entry rate) are dynamic. Unknown cells (0) stay
+    unknown; door, pallet and noise objects leave the class as it is (measured: overriding
+    the classes of door and pallet objects lowered the class F1 on simulated runs).
+    """
+    out = np.array(classes, np.uint8, copy=True)
+    oc = objects.classes
+    known = out != CellClass.UNKNOWN
+    flicker = (oc == ObjectClass.FLICKER) & known
+    if surface_classes is not None:
+        out[flicker] = np.asarray(surface_classes, np.uint8)[flicker]
+    crossed = objects.crossed & ~flicker & (out == CellClass.STATIC_FREE)
+    out[crossed] = CellClass.DYNAMIC
+    return out
+
+
+def record_events_by_scan(imac_map: object, poses: np.ndarray, offsets: np.ndarray,
+                          angles: np.ndarray, ranges: np.ndarray, range_min: np.ndarray,
+                          range_max: np.ndarray) -> npt.NDArray[np.int64]:
+    """Integrate a packed batch one scan at a time and return its events (the reference).
+
+    Every scan is integrated on its own (``integrate_arrays`` with one scan) and the cells
+    whose ``last_state`` changed between known states (free <-> occupied; a first observation
+    is no event) are the scan's events. Returns an ``(E, 3)`` int64 array of
+    ``(lattice column i, lattice row j, scan index)``, the scan index counted from the map's
+    ``n_scans`` before the call. Slow (one call per scan and a comparison of the window):
+    the map records events itself; this is the plain definition its record is tested on.
+    """
+    m = imac_map
+    out: list[np.ndarray] = []
+    for k in range(poses.shape[0]):
+        before = m.state.last_state.copy()  # type: ignore[attr-defined]
+        oc0 = m.origin_cell  # type: ignore[attr-defined]
+        scan = m.n_scans  # type: ignore[attr-defined]
+        a, b = offsets[k], offsets[k + 1]
+        m.integrate_arrays(poses[k:k + 1], np.array([0, b - a], np.int64),  # type: ignore[attr-defined]
+                           angles[a:b], ranges[a:b], range_min[k:k + 1], range_max[k:k + 1])
+        after = m.state.last_state  # type: ignore[attr-defined]
+        oc = m.origin_cell  # type: ignore[attr-defined]
+        prev = np.full(after.shape, -1, np.int8)
+        dj, di = oc0[1] - oc[1], oc0[0] - oc[0]
+        prev[dj:dj + before.shape[0], di:di + before.shape[1]] = before
+        rows, cols = np.nonzero((prev >= 0) & (after >= 0) & (prev != after))
+        if rows.size:
+            out.append(np.column_stack([cols + oc[0], rows + oc[1],
+                                        np.full(rows.size, scan, np.int64)]))
+    return np.concatenate(out) if out else np.zeros((0, 3), np.int64)
