@@ -501,6 +501,10 @@ class SensorModel:
             inside = (obs >= gate) & ~structure
             if model == "imac":
                 weight = localization_weight(classes, obs, gate)
+                # structure counts by how much of the time it is occupied, whatever class
+                # the thresholds gave it (a wall face that flickers is still a wall)
+                weight[structure] = np.maximum(weight[structure],
+                                               np.clip(st[structure], 0.0, 1.0))
                 if sgate < gate:  # too few observations for classes: seen cells count fully
                     low = (classes == int(CellClass.UNKNOWN)) & (obs >= sgate)
                     weight[low] = 1.0
