@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 import os
 import sys
 import time
@@ -21,7 +22,7 @@ import typer
 
 from .build import Interrupted
 from .config import MapConfig
-from .errors import ConfigError, ImacError
+from .errors import ConfigError, ImacError, OutputError
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -82,6 +83,8 @@ def _known_errors() -> Any:
         if _debug():
             raise
         _fail(str(exc))
+    except BrokenPipeError:  # `imac info | head`: the reader left; main() exits quietly
+        raise
     except FileNotFoundError as exc:
         _fail(f"{exc.filename}: no such file or directory")
     except PermissionError as exc:
@@ -115,6 +118,9 @@ def _parse_pose(text: str | None, flag: str = "--pose") -> tuple[float, float, f
         x, y, th = (float(v) for v in text.split(","))
     except ValueError:
         raise CliError(f"{flag} must be X,Y,THETA (m, m, rad), got {text!r}") from None
+    if abs(th) > 2 * math.pi:
+        typer.echo(f"imac: warning: {flag} theta {th:g} is more than 2 pi: it is in radians "
+                   f"(did you mean {math.radians(th):.4f}?)", err=True)
     return (x, y, th)
 
 
@@ -451,6 +457,12 @@ def _build_command(
         def stderr(s: str) -> None:
             typer.echo(s, err=True)
 
+        if rerun_save is not None:
+            _refuse_collisions([("--rerun-save recording", rerun_save), ("output", output)],
+                               logs)
+            if not rerun_save.absolute().parent.is_dir():
+                raise CliError(f"{rerun_save}: cannot write the recording: "
+                               f"{rerun_save.absolute().parent} is not a folder")
         live = _live_stream(rerun, rerun_save)
         bar = _Progress(_progress_enabled(), sum(int(i["size"]) for i in input_identity(logs)))
         try:
@@ -555,6 +567,8 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.z
       imac info fr079.npz
     """
     with _known_errors():
+        from .classes import CLASS_NAMES
+
         summary = _load(map_path).summary()
         if as_json:
             typer.echo(json.dumps(summary, indent=2))
@@ -584,10 +598,22 @@ def info(map_path: Path = typer.Argument(..., help="map file (.npz) or store (.z
                 typer.echo(f"  scans      {row}")
         typer.echo("classes      (cells with enough observations)")
         for name, n in summary["classes"].items():
-            typer.echo(f"  {name:<30} {n:>10,}")
+            if name != CLASS_NAMES[0]:  # "unknown": the cells below the gate, counted above
+                typer.echo(f"  {name:<30} {n:>10,}")
         typer.echo("config")
         for k, v in summary["config"].items():
             typer.echo(f"  {k:<22} {v}")
+
+
+def _refuse_collisions(outputs: list[tuple[str, Path]], inputs: Sequence[Path]) -> None:
+    """Refuse, as a usage error (exit 2), an output that is an input or cannot be written,
+    before anything is read: :func:`imac.paths.check_outputs`, as ``imac build`` checks."""
+    from .paths import check_outputs
+
+    try:
+        check_outputs(outputs, inputs=inputs)
+    except OutputError as exc:
+        raise CliError(str(exc)) from None
 
 
 def _load(path: Path) -> IMacMap:
@@ -632,6 +658,7 @@ def _localize_command(
             raise CliError(f"--particles must be at least 1, got {particles}")
         from .localization import LocalizationConfig, localize_file
 
+        _refuse_collisions([("trajectory output", output)], [map_path, log])
         cfg = LocalizationConfig(particles=particles, seed=seed)
         bar = _Progress(_progress_enabled())
         try:
@@ -653,8 +680,10 @@ app.command("localize")(_localize_command)
 @app.command("export")
 def export(
     map_path: Path = typer.Argument(..., help="map file (.npz) or store (.zarr)"),
-    layer: str = typer.Option("static_map", "--layer", help="layer name, e.g. static_map, "
-                              "occupancy, baseline_map, lambda_entry, activity_32, classes"),
+    layer: Optional[str] = typer.Option(None, "--layer",  # noqa: UP045
+                                        help="layer name (default static_map), e.g. "
+                                        "occupancy, baseline_map, lambda_entry, activity_32, "
+                                        "classes; costmap masks are made from dynamics_cost"),
     fmt: str = typer.Option("ros", "--format", help="ros (YAML+PGM), npy (+YAML), png, bag "
                             "(ROS 2 MCAP, OccupancyGrid), costmap (nav2 filter mask), or the "
                             "whole map as npz / zarr (lossless)"),
@@ -690,10 +719,12 @@ def export(
       imac export map.npz --layer static_map --time 2026-03-02T14:00:00Z --format ros -o day
     """
     with _known_errors():
+        if fmt in ("npz", "zarr"):
+            target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
+            _refuse_collisions([("output", target)], [map_path])
         m: Any = _load(map_path)
         if fmt in ("npz", "zarr"):
             # the whole map, losslessly, in the other file format
-            target = output if output.suffix == f".{fmt}" else output.with_suffix(f".{fmt}")
             target.parent.mkdir(parents=True, exist_ok=True)
             try:
                 m.save(target)
@@ -701,12 +732,15 @@ def export(
                 raise CliError(str(exc)) from None
             typer.echo(str(target))
             return
+        if fmt == "costmap" and layer not in (None, "dynamics_cost"):
+            raise CliError(f"--format costmap makes its mask from dynamics_cost, not {layer} "
+                           "(drop --layer)")
         if at_time is not None:
             if m.time_bins is None:
                 raise CliError(f"{map_path}: --time needs a map built with --time-bins "
                                "(this one has none)")
             m = m.at(parse_time(at_time))
-        names = [n.strip() for n in layer.split(",") if n.strip()]
+        names = [n.strip() for n in (layer or "static_map").split(",") if n.strip()]
         if fmt != "bag" and len(names) != 1:
             raise CliError("only --format bag takes several layers")
         if fmt != "costmap":
@@ -773,7 +807,12 @@ def figures(
                                        help="with --hourly: the per-bin curve of the cell at "
                                        "X,Y or the mean over the region X0,Y0,X1,Y1 (m)"),
 ) -> None:
-    """Draw the paper's figures (Fig. 4-8) and the class map as PNGs.
+    """Draw the paper's figures 4 to 8 and the class map as PNGs.
+
+    A --snapshot is refused when it has another resolution or configuration, more scans
+    than the map, or a cell observed outside the map or more often than in it; a map of a
+    later stretch of the same log passes these checks (use the MAP_scanN.npz files that
+    build --snapshots writes).
 
     Examples:
 
@@ -782,9 +821,12 @@ def figures(
       imac figures days.npz -o figs --hourly stationary_occupied --cell 12.5,23.9
     """
     with _known_errors():
-        from .plotting import write_figures
+        from .plotting import FIGURE_STEMS, write_figures
         from .snapshots import same_scans_mismatch, snapshot_mismatch
 
+        _refuse_collisions([("figure", output / f"{stem}.png") for stem in FIGURE_STEMS],
+                           [map_path, *snapshot, *([without_recency] if without_recency
+                                                   else [])])
         m = _load(map_path)
         if hourly is not None:
             from .plotting import write_hourly_figures
@@ -859,6 +901,9 @@ def evaluate(
     with _known_errors():
         from .evaluate import evaluate as run
 
+        if json_out is not None:
+            _refuse_collisions([("--json output", json_out)], [map_path, truth_path])
+
         result = run(_load(map_path), truth_path)
         typer.echo(result.format_table())
         if json_out is not None:
@@ -892,6 +937,8 @@ def view(map_path: Path = typer.Argument(..., help="map file (.npz)"),
     with _known_errors():
         from .viewer import serve_viewer, viewer_html, write_viewer
 
+        if html_out is not None:
+            _refuse_collisions([("--html output", html_out)], [map_path])
         m = _load(map_path)
         if html_out is not None:
             path = write_viewer(m, html_out, title=map_path.name)
@@ -945,6 +992,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         typer.echo("imac: interrupted", err=True)
         return 130
+    except BrokenPipeError:
+        # the reader of stdout left (`imac info MAP | head`): stop quietly, as a tool killed
+        # by SIGPIPE does; stdout goes to /dev/null so the final flush cannot fail again
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..classes import CLASS_COLORS, CLASS_NAMES
+from ..errors import ImacError
 from ..mapfile import atomic_write
 
 if TYPE_CHECKING:
@@ -118,8 +119,12 @@ def _continuous(t: np.ndarray, known: np.ndarray) -> np.ndarray:
     return idx
 
 
-def _encode(name: str, a: np.ndarray, gate: int) -> tuple[np.ndarray, dict[str, Any]]:
-    """``(uint8 indices, layer description)``: palette, legend, what unknown means."""
+def _encode(name: str, a: np.ndarray, gate: int, observations: np.ndarray | None = None
+            ) -> tuple[np.ndarray, dict[str, Any]]:
+    """``(uint8 indices, layer description)``: palette, legend, what unknown means.
+
+    ``observations`` (per cell) greys out the rates (``lambda_*``) of cells below the
+    evidence ``gate``, as activity and occupancy are: their rates are mostly the prior."""
     kind = _kind(name, a)
     below_gate = f"fewer than {gate} observations"
     unknown_text = "never observed"
@@ -164,6 +169,9 @@ def _encode(name: str, a: np.ndarray, gate: int) -> tuple[np.ndarray, dict[str, 
         colour_unknown = _UNKNOWN_ON_GREY  # magma runs from black to near white: blue apart
     elif kind == "rate":
         known = np.isfinite(f)
+        if observations is not None:
+            known &= observations >= gate
+            unknown_text = f"{below_gate} (the rate is mostly the prior)"
         lo, hi = 1e-4, 1.0
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (np.log10(np.maximum(f, lo)) - np.log10(lo)) / (np.log10(hi) - np.log10(lo))
@@ -180,7 +188,9 @@ def _encode(name: str, a: np.ndarray, gate: int) -> tuple[np.ndarray, dict[str, 
     elif kind == "activity":
         known = np.isfinite(f)
         lo, hi, t = 0.0, 1.0, f
-        cmap, log, unit = "RdBu_r", False, "1 keeps state, 0.5 converged, 0 alternates"
+        from ..export.layers import ACTIVITY_CMAP
+
+        cmap, log, unit = ACTIVITY_CMAP, False, "1 keeps state, 0.5 converged, 0 alternates"
         unknown_text = below_gate
         colour_unknown = _UNKNOWN_ON_COLOUR
     else:  # probability
@@ -227,7 +237,7 @@ def viewer_html(m: IMacMap, *, title: str | None = None,
         a = np.asarray(m.layer(name))
         if a.shape != (h, w):
             continue  # not a grid layer
-        idx, desc = _encode(name, a, gate)
+        idx, desc = _encode(name, a, gate, np.asarray(m.state.observations))
         desc["palette"] = base64.b64encode(
             bytes(v for c in desc["palette"] for v in c)).decode("ascii")
         spec = _spec(name)
@@ -307,7 +317,11 @@ def serve_viewer(page: str, *, port: int = 0, open_browser: bool = True,
         def log_message(self, *args: Any) -> None:
             pass
 
-    server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
+    try:
+        server = ThreadingHTTPServer(("127.0.0.1", port), Handler)
+    except OSError as exc:  # busy, or a privileged port: name it
+        raise ImacError(f"cannot serve on 127.0.0.1:{port}: {exc.strerror or exc} (pick "
+                        "another --port, or 0 for a free one)") from None
     url = f"http://127.0.0.1:{server.server_address[1]}/"
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
