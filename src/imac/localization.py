@@ -17,7 +17,14 @@ A beam ending at distance ``d`` from structure with weight ``w`` scores
 helps nor hurts one particle against another whose beam has weight 0 too, and scores below a
 good match (else poses whose beams leave the map would win). A particle whose own position
 is not in known, non-structure space (inside a wall, outside the map) loses
-``off_map_penalty`` nats per scan. The score is tabulated over ``d`` every 0.5 mm (no
+``off_map_penalty`` nats per scan. The *fit* of a pose (its self-assessment, behind
+``unsure`` and ``lost``) is the weighted share of beams within ``fit_dist`` of structure,
+where a weight-0 endpoint counts as one unexplained beam if its cell was never seen occupied
+(``beta_exit - 1 < 1``; unmapped space, or space only ever seen free) or lies off the grid,
+and is left out only where the map did see something there (a person, a pallet, a wall seen
+too rarely to classify). Without that, a wrong pose whose beams pass through walls into
+unmapped space scores a good fit on the few beams that land on structure, and the filter
+is confidently wrong. The score is tabulated over ``d`` every 0.5 mm (no
 ``exp`` or ``log`` per beam). No-hit, invalid and out-of-limit readings are skipped. The sum over a
 scan's beams is multiplied by ``effective_beams / n_beams`` (beams of one scan are not
 independent; without this the posterior collapses onto one particle).
@@ -28,7 +35,10 @@ Models (``model=``):
   above the map's static threshold, or ``stationary_occupied >= 0.5``) with enough evidence
   (the map's ``min_observations``, or the median count of observed cells where lower; then
   cells past that lower gate but still unclassified weigh 1);
-  weights from the classes (:func:`localization_weight`);
+  weights from the classes (:func:`localization_weight`), and on structure cells at least
+  their stationary occupancy ``le / (le + lx)`` (the class thresholds may call a flickering
+  wall face semi-static or noise; with ``robust``'s session-5 thresholds, class weights
+  alone gave 0.025 m RMSE on held-out seed 2 against 0.020 m with this rule);
 - ``"baseline"``: structure = the log-odds grid's occupied cells (``baseline_map == 100``),
   every weight 1 (the standard likelihood field on a standard grid);
 - ``"unweighted"``: the iMac structure with every weight 1 (the ablation).
@@ -335,12 +345,14 @@ def distance_transform(mask: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.
 @nb.njit(**_JIT)
 def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray,
                           ranges: np.ndarray, dist: np.ndarray, weight: np.ndarray,
-                          x0: float, y0: float, inv_res: float, max_dist: float,
+                          unknown: np.ndarray, x0: float, y0: float, inv_res: float,
+                          max_dist: float,
                           w_outside: float, table: np.ndarray, inv_step: float,
                           neutral: float, fit_dist: float, out: np.ndarray,
                           fit: np.ndarray) -> None:  # pragma: no cover - compiled
     """Sum over beams of the weighted log-likelihood of each particle; ``fit`` the weighted
-    share of beams within ``fit_dist`` of structure."""
+    share of beams within ``fit_dist`` of structure, where a weight-0 endpoint on an
+    ``unknown`` cell or outside the grid counts as one unexplained beam."""
     h, w = dist.shape
     nb_ = ranges.size
     for p in range(particles.shape[0]):
@@ -360,10 +372,14 @@ def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.nd
             fu = math.floor(u)
             fv = math.floor(v)
             wt = w_outside
+            unexplained = True
             if 0.0 <= fu < w and 0.0 <= fv < h:
                 wt = weight[int(fv), int(fu)]
+                unexplained = unknown[int(fv), int(fu)]
             if wt <= 0.0:
                 acc += neutral
+                if unexplained:
+                    total += 1.0
                 continue
             uc = u - 0.5
             vc = v - 0.5
@@ -421,7 +437,7 @@ class SensorModel:
                  origin: tuple[float, float], resolution: float,
                  inside: np.ndarray | None = None,
                  config: LocalizationConfig | None = None, *, w_outside: float = 0.0,
-                 model: str = "custom") -> None:
+                 model: str = "custom", unknown: np.ndarray | None = None) -> None:
         cfg = config or LocalizationConfig()
         self.config = cfg
         self.model = model
@@ -436,6 +452,12 @@ class SensorModel:
         wn = w.copy()
         wn[near] = w[nr[near], nc[near]]
         self.weight = np.ascontiguousarray(wn, np.float32)
+        # an endpoint in never-observed space (and not near structure) is unexplained: it
+        # scores neutral but counts against ``fit`` (else a wrong pose whose beams pass
+        # through walls into unmapped space would look like a good one)
+        unk = (np.zeros(self.structure.shape, np.bool_) if unknown is None
+               else np.asarray(unknown, np.bool_))
+        self.unknown = np.ascontiguousarray(unk & ~near & (wn <= 0.0))
         self.free = np.ascontiguousarray(free, np.bool_) & (
             d * self.resolution >= cfg.global_clearance)
         self.w_outside = float(w_outside)
@@ -462,6 +484,7 @@ class SensorModel:
         obs = imac_map.layer("observations")
         gate = max(float(mc.min_observations), 1.0)
         classes = imac_map.layer("classes")
+        unknown = None
         if model == "baseline":
             base = imac_map.layer("baseline_map")
             structure = base == 100
@@ -481,9 +504,15 @@ class SensorModel:
             inside = (obs >= gate) & ~structure
             if model == "imac":
                 weight = localization_weight(classes, obs, gate)
+                # structure counts by how much of the time it is occupied, whatever class
+                # the thresholds gave it (a wall face that flickers is still a wall)
+                weight[structure] = np.maximum(weight[structure],
+                                               np.clip(st[structure], 0.0, 1.0))
                 if sgate < gate:  # too few observations for classes: seen cells count fully
                     low = (classes == int(CellClass.UNKNOWN)) & (obs >= sgate)
                     weight[low] = 1.0
+                # never seen occupied: nothing there could explain a hit
+                unknown = imac_map.layer("beta_exit") < 2.0
                 w_out = 0.0
             else:
                 weight = np.ones(structure.shape, np.float32)
@@ -491,7 +520,8 @@ class SensorModel:
         if not structure.any():
             raise MapFileError("the map has no occupied structure to localise against")
         return cls(structure, weight, free, imac_map.origin, imac_map.resolution, inside,
-                   config, w_outside=w_out, model=model)
+                   config, w_outside=w_out, model=model,
+                   unknown=unknown)
 
     def log_likelihoods(self, particles: npt.ArrayLike, angles: np.ndarray,
                         ranges: np.ndarray, *, coarse: bool = False
@@ -510,7 +540,8 @@ class SensorModel:
         fit = np.empty(p.shape[0])
         cfg = self.config
         _scan_log_likelihoods(p, np.ascontiguousarray(np.cos(a)), np.ascontiguousarray(np.sin(a)),
-                              r, self.dist, self.weight, self.origin[0], self.origin[1],
+                              r, self.dist, self.weight, self.unknown, self.origin[0],
+                              self.origin[1],
                               1.0 / self.resolution, cfg.max_dist, self.w_outside,
                               self._table_global if coarse else self._table,
                               self._inv_step, self.neutral, cfg.fit_dist, out,
@@ -556,7 +587,8 @@ class Estimate:
 
     ``pose`` the laser pose in the map frame (m, m, rad), ``std`` the particles' weighted
     standard deviations (m, m, rad), ``fit`` the weighted share of beams at the estimate within
-    ``fit_dist`` of structure, ``unsure`` spread or fit outside the limits, ``lost`` the filter
+    ``fit_dist`` of structure (a hit on space never seen occupied counts as a miss; see the
+    module docstring), ``unsure`` spread or fit outside the limits, ``lost`` the filter
     has declared itself lost (this scan), ``jumped`` the odometry jumped before this scan,
     ``n_particles``, ``time`` (s).
     """
