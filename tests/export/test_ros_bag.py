@@ -74,7 +74,8 @@ def test_bag_row_order_and_overwrite(tmp_path):
 def test_bag_metadata_is_the_version_humble_reads(small_map, tmp_path):
     """metadata.yaml as ROS 2 Humble (rosbag2 0.15) writes it: version 5, each topic's
     offered_qos_profiles a YAML string (Humble's yaml-cpp cannot convert a list), no key
-    of a later version."""
+    of a later version but ``custom_data`` holding imac's marker alone (rosbag2 reads the
+    metadata's fields by name, so Humble ignores it; it proves imac wrote the folder)."""
     import yaml
 
     bag = write_map_bag(small_map, tmp_path / "maps", ("static_map", "occupancy"))
@@ -83,7 +84,8 @@ def test_bag_metadata_is_the_version_humble_reads(small_map, tmp_path):
     v5 = {"version", "storage_identifier", "duration", "starting_time", "message_count",
           "topics_with_message_count", "compression_format", "compression_mode",
           "relative_file_paths", "files"}
-    assert set(info) <= v5
+    assert set(info) - v5 == {"custom_data"}
+    assert info["custom_data"] == {"imac_writer": "imac"}
     for t in info["topics_with_message_count"]:
         meta = t["topic_metadata"]
         assert set(meta) == {"name", "type", "serialization_format", "offered_qos_profiles"}
