@@ -16,20 +16,10 @@ from typing import Any
 import numpy as np
 
 from .config import MapConfig
+from .evaluate import _dilate as dilate  # the one-cell tolerance of the static-map scores
 from .map import IMacMap
 
-__all__ = ["dilate", "embed", "hit_miss_walls", "wall_scores"]
-
-
-def dilate(a: np.ndarray) -> np.ndarray:
-    """One-cell (8-neighbour) dilation of a boolean grid."""
-    p = np.pad(a, 1)
-    out = np.zeros_like(a)
-    h, w = a.shape
-    for di in (0, 1, 2):
-        for dj in (0, 1, 2):
-            out |= p[di:di + h, dj:dj + w]
-    return out
+__all__ = ["embed", "hit_miss_walls", "wall_scores"]
 
 
 def hit_miss_walls(batches: Sequence[Any], resolution: float, max_range: float = 15.0, *,

@@ -6,6 +6,7 @@ import contextlib
 import io
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
 
 def run_cli(args: Sequence[str]) -> tuple[int, str, list[str]]:
@@ -62,3 +63,18 @@ def good_log(k: int = 6) -> str:
         lines.append(f"ODOM {0.1 * i} 0 0 0 0 0 {i}.0 robot {i}.0\n")
         lines.append(flaser(pose=(0.1 * i, 0.0, 0.0), t=float(i) + 0.5))
     return "".join(lines)
+
+
+def moving_log(k: int = 60, *, seed: float = 0.0) -> str:
+    """A small valid log of ``k`` 24-beam FLASER scans that moves (so every scan adds cells);
+    ``seed`` shifts every reading (another log of the same shape)."""
+    lines = []
+    for i in range(k):
+        ranges = [f"{2.0 + 0.05 * ((i * 7 + j) % 11) + seed:.2f}" for j in range(24)]
+        lines.append(flaser(24, pose=(0.05 * i, 0.02 * i, 0.01 * i), t=1.0 + i, ranges=ranges))
+    return "".join(lines)
+
+
+def names(folder: Path) -> list[str]:
+    """The sorted names in a folder."""
+    return sorted(p.name for p in folder.iterdir())

@@ -12,16 +12,12 @@ import threading
 from pathlib import Path
 
 import pytest
-from _robust import assert_one_error, flaser, run_cli
+from _robust import assert_one_error, moving_log, run_cli
 
 
 def _log(k: int = 60, *, seed: float = 0.0) -> str:
-    """A small valid log of ``k`` FLASER scans that moves (so every scan adds cells)."""
-    lines = ["# tiny\n"]
-    for i in range(k):
-        ranges = [f"{2.0 + 0.05 * ((i * 7 + j) % 11) + seed:.2f}" for j in range(24)]
-        lines.append(flaser(24, pose=(0.05 * i, 0.02 * i, 0.01 * i), t=1.0 + i, ranges=ranges))
-    return "".join(lines)
+    """A small valid log of ``k`` FLASER scans that moves, after a comment line."""
+    return "# tiny\n" + moving_log(k, seed=seed)
 
 
 @pytest.fixture

@@ -12,30 +12,20 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from _robust import assert_one_error, flaser, run_cli
-
-
-def _log(k: int = 40) -> str:
-    lines = []
-    for i in range(k):
-        ranges = [f"{2.0 + 0.05 * ((i * 7 + j) % 11):.2f}" for j in range(24)]
-        lines.append(flaser(24, pose=(0.05 * i, 0.02 * i, 0.01 * i), t=1.0 + i, ranges=ranges))
-    return "".join(lines)
+from _robust import assert_one_error, moving_log, names, run_cli
 
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     d = tmp_path_factory.mktemp("err")
     log = d / "in.log"
-    log.write_text(_log())
+    log.write_text(moving_log(40))
     m = d / "m.npz"
     code, _, err = run_cli(["build", log, "-o", m, "-q"])
     assert code == 0, err
     return log, m
 
 
-def _names(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir())
 
 
 # ------------------------------------------------------------ bad option values: exit 2
@@ -60,12 +50,12 @@ def _names(folder: Path) -> list[str]:
 def test_bad_option_values_exit_2_and_write_nothing(built: tuple[Path, Path],
                                                     args: list[str]) -> None:
     log, m = built
-    before = _names(log.parent)
+    before = names(log.parent)
     code, _, err = run_cli([a.format(log=log, m=m, d=log.parent) for a in args])
     assert code == 2, (code, err)
     assert len(err) == 1 and err[0].startswith("imac: error: "), err
     assert "internal error" not in err[0], err
-    assert _names(log.parent) == before
+    assert names(log.parent) == before
 
 
 # ---------------------------------------------------------------- a closed stdout pipe
@@ -134,7 +124,7 @@ def test_disk_full_errors_name_the_output(built: tuple[Path, Path], tmp_path: Pa
         code, _, err = run_cli(["export", m, "--format", fmt, "-o", out])
         line = assert_one_error(code, err, str(out), "No space left on device")
         assert ".tmp" not in line, line
-        assert _names(small) == ["fill"]
+        assert names(small) == ["fill"]
 
 
 def test_bag_export_into_a_read_only_folder_names_the_bag(built: tuple[Path, Path],

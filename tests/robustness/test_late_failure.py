@@ -17,29 +17,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _robust import assert_one_error, flaser, run_cli
+from _robust import assert_one_error, flaser, moving_log, names, run_cli
 
 from imac import IMacMap, MapConfig, Scan
 from imac.errors import ImacError, MapFileError, MapSizeError
 
 
-def _log(k: int = 60) -> str:
-    lines = []
-    for i in range(k):
-        ranges = [f"{2.0 + 0.05 * ((i * 7 + j) % 11):.2f}" for j in range(24)]
-        lines.append(flaser(24, pose=(0.05 * i, 0.02 * i, 0.01 * i), t=1.0 + i, ranges=ranges))
-    return "".join(lines)
-
-
 @pytest.fixture
 def log(tmp_path: Path) -> Path:
     p = tmp_path / "in.log"
-    p.write_text(_log())
+    p.write_text(moving_log())
     return p
 
 
-def _names(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir())
 
 
 # --------------------------------------------------------------- 5. all outputs or none
@@ -61,13 +51,13 @@ def test_build_refuses_an_unwritable_output_before_the_first_scan(log: Path, cas
         extra = ["--snapshots", "10,30"]
     else:
         out = tmp / ("x" * 230 + ".npz")
-    before = _names(tmp)
+    before = names(tmp)
     try:
         code, _, err = run_cli(["build", log, "-o", out, "-q", *extra])
         if case == "missing_checkpoint_folder" and os.geteuid() == 0:
             pytest.skip("root writes into read-only folders")
         assert_one_error(code, err)
-        assert _names(tmp) == before  # nothing written: no map, no snapshot, no temp file
+        assert names(tmp) == before  # nothing written: no map, no snapshot, no temp file
     finally:
         if (tmp / "ro").exists():
             os.chmod(tmp / "ro", 0o700)
@@ -96,22 +86,22 @@ def test_a_late_failure_leaves_no_snapshot(log: Path, monkeypatch: pytest.Monkey
         real(self, path, **kw)  # type: ignore[arg-type]
 
     monkeypatch.setattr(imap.IMacMap, "save", save)
-    before = _names(log.parent)
+    before = names(log.parent)
     code, _, err = run_cli(["build", log, "-o", log.with_name("o.npz"), "-q",
                             "--snapshots", "10,20"])
     line = assert_one_error(code, err, "No space left")
     assert ".tmp" not in line  # names the target, not a temporary file
-    assert _names(log.parent) == before
+    assert names(log.parent) == before
 
 
 def test_export_with_a_folder_where_the_yaml_goes_writes_nothing(log: Path) -> None:
     m = log.with_name("m.npz")
     assert run_cli(["build", log, "-o", m, "-q"])[0] == 0
     (log.parent / "st.yaml").mkdir()
-    before = _names(log.parent)
+    before = names(log.parent)
     code, _, err = run_cli(["export", m, "--format", "ros", "-o", log.parent / "st"])
     assert_one_error(code, err, "st.yaml")
-    assert _names(log.parent) == before  # no .pgm left behind
+    assert names(log.parent) == before  # no .pgm left behind
 
 
 def test_output_through_a_symlink_writes_the_target(log: Path) -> None:
@@ -130,7 +120,7 @@ def test_sigterm_is_like_ctrl_c(tmp_path: Path, with_checkpoint: bool) -> None:
     log = tmp_path / "big.log.gz"
     with gzip.open(log, "wt") as fh:
         for _ in range(40):
-            fh.write(_log(500))
+            fh.write(moving_log(500))
     ck, out = tmp_path / "ck.npz", tmp_path / "o.npz"
     args = [sys.executable, "-m", "imac.cli", "build", str(log), "-o", str(out),
             "--snapshots", "100"]
@@ -213,9 +203,9 @@ def test_an_over_long_line_is_skipped_without_holding_it(tmp_path: Path) -> None
 
     log = tmp_path / "long.log"
     with open(log, "w") as fh:
-        fh.write(_log(5))
+        fh.write(moving_log(5))
         fh.write("FLASER " + "1 " * (3 * MAX_LINE_BYTES // 2) + "\n")
-        fh.write(_log(5))
+        fh.write(moving_log(5))
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     code, _, err = run_cli(["build", log, "-o", tmp_path / "l.npz"])
     assert code == 0, err
@@ -237,7 +227,7 @@ def test_a_long_log_is_read_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 
     monkeypatch.setattr(carmen.CarmenReader, "_open", counted)
     log = tmp_path / "l.log"
-    log.write_text(_log(30))
+    log.write_text(moving_log(30))
     assert run_cli(["build", log, "-o", tmp_path / "l.npz", "-q"])[0] == 0
     assert opens["n"] == 1
 
@@ -247,7 +237,7 @@ def test_a_beam_count_that_understates_the_readings_is_skipped(tmp_path: Path) -
     lying = ["FLASER 180 " + " ".join(["2.0"] * 183) + " 1 2 0.1 1 2 0.1\n",
              "FLASER 24 " + " ".join(["2.0"] * 26) + " 1 2 0.1 1 2 0.1 5.0\n"]
     log = tmp_path / "lie.log"
-    log.write_text(_log(10) + "".join(lying * 5))
+    log.write_text(moving_log(10) + "".join(lying * 5))
     code, _, err = run_cli(["build", log, "-o", tmp_path / "l.npz"])
     assert code == 0, err
     assert any("read 10 scans" in e for e in err), err
@@ -260,7 +250,7 @@ def test_non_finite_timestamps_are_malformed(tmp_path: Path) -> None:
     from imac.io import open_scans
 
     log = tmp_path / "t.log"
-    log.write_text(_log(3) + flaser(24, t=math.nan).replace("nan robot nan", "nan robot 1.0"))
+    log.write_text(moving_log(3) + flaser(24, t=math.nan).replace("nan robot nan", "nan robot 1.0"))
     src = open_scans(log)
     with pytest.warns(UserWarning, match="time"):
         assert len(list(src)) == 3
@@ -375,10 +365,10 @@ def test_encrypted_member_is_a_map_file_error(payload: tuple[Path, dict[str, np.
 def test_absurd_option_values_are_usage_errors(log: Path, args: list[str]) -> None:
     m = log.with_name("m.npz")
     assert run_cli(["build", log, "-o", m, "-q"])[0] == 0
-    before = _names(log.parent)
+    before = names(log.parent)
     code, _, err = run_cli([a.format(m=m, d=log.parent) for a in args])
     assert code == 2, err
-    assert _names(log.parent) == before
+    assert names(log.parent) == before
 
 
 def test_config_from_a_device_or_huge_file_is_refused(log: Path) -> None:

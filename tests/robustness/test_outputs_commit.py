@@ -9,30 +9,20 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from _robust import assert_one_error, flaser, run_cli
+from _robust import assert_one_error, moving_log, names, run_cli
 
 from imac import MapConfig
 from imac.build import build_map
 from imac.errors import OutputError
 
 
-def _log(k: int = 60) -> str:
-    lines = []
-    for i in range(k):
-        ranges = [f"{2.0 + 0.05 * ((i * 7 + j) % 11):.2f}" for j in range(24)]
-        lines.append(flaser(24, pose=(0.05 * i, 0.02 * i, 0.01 * i), t=1.0 + i, ranges=ranges))
-    return "".join(lines)
-
-
 @pytest.fixture
 def log(tmp_path: Path) -> Path:
     p = tmp_path / "in.log"
-    p.write_text(_log())
+    p.write_text(moving_log())
     return p
 
 
-def _names(folder: Path) -> list[str]:
-    return sorted(p.name for p in folder.iterdir())
 
 
 def _old_outputs(folder: Path) -> dict[str, bytes]:
@@ -65,7 +55,7 @@ def test_a_symlinked_output_is_staged_beside_its_target(log: Path,
     assert code == 0, err
     assert renames and all(a == b for a, b in renames), renames
     assert link.is_symlink() and (other / "y.npz").is_file()
-    assert _names(other) == ["y.npz"]  # no temporary file left there
+    assert names(other) == ["y.npz"]  # no temporary file left there
 
 
 def test_a_symlinked_output_onto_another_filesystem(log: Path) -> None:
@@ -78,28 +68,28 @@ def test_a_symlinked_output_onto_another_filesystem(log: Path) -> None:
         link.symlink_to(Path(d) / "y.npz")
         code, _, err = run_cli(["build", log, "-o", link, "-q", "--snapshots", "20"])
         assert code == 0, err
-        assert _names(Path(d)) == ["y.npz"]
-        assert "m_scan20.npz" in _names(log.parent)
+        assert names(Path(d)) == ["y.npz"]
+        assert "m_scan20.npz" in names(log.parent)
 
 
 def test_a_symlink_into_a_non_folder_is_refused_before_the_first_scan(log: Path) -> None:
     (log.parent / "plain").write_text("x")
     link = log.parent / "m.npz"
     link.symlink_to(Path("plain") / "y.npz")
-    before = _names(log.parent)
+    before = names(log.parent)
     code, _, err = run_cli(["build", log, "-o", link, "-q", "--snapshots", "20"])
     assert_one_error(code, err, str(link))
-    assert _names(log.parent) == before
+    assert names(log.parent) == before
 
 
 def test_a_symlink_loop_as_output_is_an_output_error(log: Path) -> None:
     a, b = log.parent / "a.npz", log.parent / "b.npz"
     a.symlink_to(b.name)
     b.symlink_to(a.name)
-    before = _names(log.parent)
+    before = names(log.parent)
     code, _, err = run_cli(["build", log, "-o", a, "-q"])
     assert_one_error(code, err, str(a))
-    assert _names(log.parent) == before
+    assert names(log.parent) == before
 
 
 # ------------------------------------------------------------------ the final renames
@@ -119,7 +109,7 @@ def test_an_output_that_became_a_folder_during_the_build_writes_nothing(log: Pat
                   snapshots=[20], progress=progress)
     assert ".tmp" not in str(info.value)
     assert made
-    assert _names(log.parent) == sorted([*old, "in.log"])
+    assert names(log.parent) == sorted([*old, "in.log"])
     for name in ("s.npz", "s_scan20.npz"):
         assert (log.parent / name).read_bytes() == old[name]
 
@@ -142,7 +132,7 @@ def test_a_failed_rename_puts_back_the_old_versions(log: Path,
                             "--snapshots", "20"])
     line = assert_one_error(code, err, "s.npz", "Input/output error")
     assert ".tmp" not in line
-    assert _names(log.parent) == sorted([*old, "in.log"])
+    assert names(log.parent) == sorted([*old, "in.log"])
     for name, data in old.items():
         assert (log.parent / name).read_bytes() == data
 
@@ -155,7 +145,7 @@ def test_outputs_are_replaced_when_all_renames_succeed(log: Path) -> None:
     assert (log.parent / "s.npz").read_bytes()[:2] == b"PK"
     assert (log.parent / "s_scan20.npz").read_bytes()[:2] == b"PK"
     assert (log.parent / "s.config.json").read_text().startswith("{")
-    assert _names(log.parent) == ["in.log", "s.config.json", "s.npz", "s_scan20.npz"]
+    assert names(log.parent) == ["in.log", "s.config.json", "s.npz", "s_scan20.npz"]
 
 
 # ------------------------------------------------------------------ --config is an input
@@ -167,4 +157,4 @@ def test_the_config_file_is_never_overwritten(log: Path, name: str) -> None:
                             "--snapshots", "20"])
     assert_one_error(code, err, str(cfg))
     assert cfg.read_text() == "resolution: 0.1\n"
-    assert _names(log.parent) == sorted(["in.log", name])
+    assert names(log.parent) == sorted(["in.log", name])
