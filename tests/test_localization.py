@@ -23,6 +23,7 @@ from imac.localization import (
     distance_transform,
     localization_weight,
     localize,
+    model_inputs,
     pose_errors,
     read_tum,
     relative_motion,
@@ -285,14 +286,25 @@ def test_cli_localize(scene, tmp_path, capsys):
     assert "none.log" in capsys.readouterr().err
 
 
-def test_localization_weight_layer_exports(scene, tmp_path):
+def test_localization_weight_layer_is_the_filters_weight(scene, tmp_path):
     m, _, _ = scene
     layer = m.layer("localization_weight")
-    seen = m.layer("observations") > 0
-    assert np.all(np.isnan(layer[~seen]))
-    assert np.nanmin(layer) >= 0.0 and np.nanmax(layer) == 1.0
-    dyn = m.layer("classes") == CellClass.DYNAMIC
-    assert np.all(layer[dyn] == 0.0)
+    sensor = SensorModel.from_map(m, "imac")
+    # exactly what the filter weighs an endpoint in each cell by, wall rule included
+    assert np.array_equal(layer, sensor.weight.astype(np.float64))
+    assert layer.min() >= 0.0 and layer.max() == 1.0
+    inp = model_inputs(m, "imac")
+    cls_w = localization_weight(m.layer("classes"), m.layer("observations"),
+                                m.config.min_observations)
+    st = np.nan_to_num(m.layer("stationary_occupied"))
+    # structure the classes underweight (a flickering face called semi-static or noise)
+    # weighs its stationary occupancy in the layer as in the filter
+    raised = inp.structure & (cls_w < st - 0.05)
+    assert raised.any()
+    assert np.all(layer[raised] >= st[raised] - 1e-6)
+    # a dynamic cell far from structure weighs nothing
+    dyn = (m.layer("classes") == CellClass.DYNAMIC) & (sensor.dist >= 0.35)
+    assert dyn.any() and np.all(layer[dyn] == 0.0)
     map_path = tmp_path / "m.npz"
     m.save(map_path)
     for fmt, out in (("npy", tmp_path / "w"), ("ros", tmp_path / "wr"),

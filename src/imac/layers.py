@@ -172,11 +172,9 @@ def _dynamics_cost(m: IMacMap, n: int) -> np.ndarray:
 
 _P = "probability"
 def _localization_weight(m: IMacMap, n: int) -> np.ndarray:
-    from .localization import localization_weight
+    from .localization import map_localization_weight
 
-    w = localization_weight(_classes(m, 0), m.state.observations,
-                            max(m.config.min_observations, 1))
-    return _masked(w.astype(np.float64), _seen(m))
+    return map_localization_weight(m).astype(np.float64)
 
 
 _T = (OCCUPIED_THRESH, FREE_THRESH)
@@ -249,8 +247,10 @@ LAYERS: tuple[Layer, ...] = (
           "how often the cell changes state, log scale 1e-4..1e-1 changes per scan, for "
           "nav2 keepout / speed masks; -1 below min_observations", _dynamics_cost),
     Layer("localization_weight", "float64", "weight 0..1", "probability", None, None,
-          "how much a laser endpoint on the cell counts in localisation (imac.localization."
-          "localization_weight: by class, times evidence); NaN unobserved",
+          "how much a laser endpoint in the cell counts in `imac localize --model imac`, "
+          "exactly the filter's weights (imac.localization.map_localization_weight: by "
+          "class times evidence, structure at least its stationary occupancy, an endpoint "
+          "near structure weighs as that structure; 0 where nothing explains a hit)",
           _localization_weight),
 )
 

@@ -96,9 +96,13 @@ __all__ = [
     "ParticleFilter",
     "SensorModel",
     "distance_transform",
+    "ModelInputs",
+    "associate_weights",
     "localization_weight",
     "localize",
     "localize_file",
+    "map_localization_weight",
+    "model_inputs",
     "pose_errors",
     "read_tum",
     "relative_motion",
@@ -341,6 +345,112 @@ def distance_transform(mask: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.
     return dist, r, c
 
 
+FILL_CLEARANCE = 0.2
+"""m: a cell below the evidence gate is structure only this far from gated structure."""
+
+
+@dataclass(frozen=True)
+class ModelInputs:
+    """What a :class:`SensorModel` is built from (all ``(H, W)``): ``structure`` (bool), the
+    per-cell beam ``weight`` (float32, before association), ``free`` (bool, where a global
+    start samples), ``inside`` (bool, where a particle may stand), ``unknown`` (bool or None,
+    where a weight-0 endpoint counts as unexplained) and ``w_outside`` (weight off the grid)."""
+
+    structure: np.ndarray
+    weight: np.ndarray
+    free: np.ndarray
+    inside: np.ndarray
+    unknown: np.ndarray | None
+    w_outside: float
+
+
+def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
+    """The structure, cell weights and free space of ``imac_map`` for ``model``.
+
+    ``"imac"`` / ``"unweighted"``: structure = cells mostly occupied (``static_occupancy`` at
+    or above the map's static threshold, or ``stationary_occupied >= 0.5``) seen at least the
+    map's ``min_observations`` times; a cell seen fewer times (but at least the median count
+    of the observed cells, and at least once) is structure too when it is mostly occupied and
+    farther than :data:`FILL_CLEARANCE` from that gated structure: it fills in what only a few
+    scans saw (a log of keyframes, as Intel's) without thickening well-observed walls by the
+    rarely seen cells beside them (on the simulator, letting every cell past the median count
+    of 8 observations in doubled the structure and the error). ``"imac"`` weights: the class
+    weights times evidence (:func:`localization_weight`); on structure cells at least their
+    stationary occupancy (the class thresholds may call a flickering wall face semi-static or
+    noise), and 1 on filled-in low-evidence structure (no class there).
+    ``"baseline"``: the log-odds grid's occupied cells, weight 1.
+    """
+    if model not in MODELS:
+        raise ConfigError(f"unknown localisation model {model!r} (known: "
+                          f"{', '.join(MODELS)})")
+    mc = imac_map.config
+    obs = imac_map.layer("observations")
+    gate = max(float(mc.min_observations), 1.0)
+    if model == "baseline":
+        base = imac_map.layer("baseline_map")
+        structure = base == 100
+        if not structure.any():
+            raise MapFileError("the map has no occupied structure to localise against")
+        free = base == 0
+        return ModelInputs(structure, np.ones(structure.shape, np.float32), free, free, None,
+                           1.0)
+    so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
+    st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
+    classes = imac_map.layer("classes")
+    seen = obs > 0
+    mostly = (so >= mc.static_threshold) | (st >= 0.5)
+    gated = (obs >= gate) & mostly
+    sgate = max(1.0, min(gate, float(np.median(obs[seen])))) if seen.any() else gate
+    low = (obs >= sgate) & (obs < gate) & mostly
+    if low.any():
+        if gated.any():
+            dg, _, _ = distance_transform(gated)
+            low &= dg * imac_map.resolution > FILL_CLEARANCE
+    structure = gated | low
+    if not structure.any():
+        raise MapFileError("the map has no occupied structure to localise against")
+    free = classes == int(CellClass.STATIC_FREE)
+    inside = (obs >= gate) & ~structure
+    if model == "unweighted":
+        return ModelInputs(structure, np.ones(structure.shape, np.float32), free, inside,
+                           None, 1.0)
+    weight = localization_weight(classes, obs, gate)
+    # structure counts by how much of the time it is occupied, whatever class the
+    # thresholds gave it (a wall face that flickers is still a wall)
+    weight[gated] = np.maximum(weight[gated], np.clip(st[gated], 0.0, 1.0)).astype(np.float32)
+    weight[low] = 1.0
+    # never seen occupied: nothing there could explain a hit
+    unknown = imac_map.layer("beta_exit") < 2.0
+    return ModelInputs(structure, weight, free, inside, unknown, 0.0)
+
+
+def associate_weights(structure: np.ndarray, weight: npt.ArrayLike, resolution: float,
+                      assoc_dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The weight an endpoint in each cell gets: that of the nearest structure cell within
+    ``assoc_dist`` (m), else the cell's own. Returns ``(dist_cells, weight (float32),
+    near)``: the distance transform of ``structure`` in cells, the weights, the cells within
+    ``assoc_dist`` of structure."""
+    d, nr, nc = distance_transform(structure)
+    w = np.asarray(weight, np.float32)
+    near = (d * resolution <= assoc_dist) & (nr >= 0)
+    wn = w.copy()
+    wn[near] = w[nr[near], nc[near]]
+    return d, np.ascontiguousarray(wn, np.float32), near
+
+
+def map_localization_weight(imac_map: IMacMap,
+                            config: LocalizationConfig | None = None) -> np.ndarray:
+    """The beam weight ``--model imac`` gives an endpoint in each cell of ``imac_map``
+    (float32 ``(H, W)``, 0..1): exactly :attr:`SensorModel.weight` of
+    ``SensorModel.from_map(imac_map, "imac", config)`` (what the layer
+    ``localization_weight`` exports): :func:`model_inputs`' cell weights, associated to the
+    nearest structure within ``assoc_dist`` (:func:`associate_weights`)."""
+    cfg = config or LocalizationConfig()
+    inp = model_inputs(imac_map, "imac")
+    return associate_weights(inp.structure, inp.weight, imac_map.resolution,
+                             cfg.assoc_dist)[1]
+
+
 # ------------------------------------------------------------------------------ kernels
 @nb.njit(**_JIT)
 def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray,
@@ -444,14 +554,10 @@ class SensorModel:
         self.structure = np.ascontiguousarray(structure, np.bool_)
         self.origin = (float(origin[0]), float(origin[1]))
         self.resolution = float(resolution)
-        d, nr, nc = distance_transform(self.structure)
+        d, wn, near = associate_weights(self.structure, weight, self.resolution,
+                                        cfg.assoc_dist)
         self.dist = np.minimum(d * self.resolution, cfg.max_dist)
-        w = np.asarray(weight, np.float32)
-        # an endpoint near structure takes that structure's weight, else its own cell's
-        near = (d * self.resolution <= cfg.assoc_dist) & (nr >= 0)
-        wn = w.copy()
-        wn[near] = w[nr[near], nc[near]]
-        self.weight = np.ascontiguousarray(wn, np.float32)
+        self.weight = wn
         # an endpoint in never-observed space (and not near structure) is unexplained: it
         # scores neutral but counts against ``fit`` (else a wrong pose whose beams pass
         # through walls into unmapped space would look like a good one)
@@ -477,51 +583,10 @@ class SensorModel:
     def from_map(cls, imac_map: IMacMap, model: str = "imac",
                  config: LocalizationConfig | None = None) -> SensorModel:
         """The sensor model of ``imac_map`` for ``model`` (see :data:`MODELS`)."""
-        if model not in MODELS:
-            raise ConfigError(f"unknown localisation model {model!r} (known: "
-                              f"{', '.join(MODELS)})")
-        mc = imac_map.config
-        obs = imac_map.layer("observations")
-        gate = max(float(mc.min_observations), 1.0)
-        classes = imac_map.layer("classes")
-        unknown = None
-        if model == "baseline":
-            base = imac_map.layer("baseline_map")
-            structure = base == 100
-            weight = np.ones(structure.shape, np.float32)
-            free = base == 0
-            inside = free
-            w_out = 1.0
-        else:
-            so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
-            st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
-            # the evidence gate, or the median count of the observed cells where that is
-            # lower (a log of keyframes, as Intel's, has few cells past the gate)
-            seen = obs > 0
-            sgate = min(gate, float(np.median(obs[seen]))) if seen.any() else gate
-            structure = (obs >= sgate) & ((so >= mc.static_threshold) | (st >= 0.5))
-            free = classes == int(CellClass.STATIC_FREE)
-            inside = (obs >= gate) & ~structure
-            if model == "imac":
-                weight = localization_weight(classes, obs, gate)
-                # structure counts by how much of the time it is occupied, whatever class
-                # the thresholds gave it (a wall face that flickers is still a wall)
-                weight[structure] = np.maximum(weight[structure],
-                                               np.clip(st[structure], 0.0, 1.0))
-                if sgate < gate:  # too few observations for classes: seen cells count fully
-                    low = (classes == int(CellClass.UNKNOWN)) & (obs >= sgate)
-                    weight[low] = 1.0
-                # never seen occupied: nothing there could explain a hit
-                unknown = imac_map.layer("beta_exit") < 2.0
-                w_out = 0.0
-            else:
-                weight = np.ones(structure.shape, np.float32)
-                w_out = 1.0
-        if not structure.any():
-            raise MapFileError("the map has no occupied structure to localise against")
-        return cls(structure, weight, free, imac_map.origin, imac_map.resolution, inside,
-                   config, w_outside=w_out, model=model,
-                   unknown=unknown)
+        inp = model_inputs(imac_map, model)
+        return cls(inp.structure, inp.weight, inp.free, imac_map.origin, imac_map.resolution,
+                   inp.inside, config, w_outside=inp.w_outside, model=model,
+                   unknown=inp.unknown)
 
     def log_likelihoods(self, particles: npt.ArrayLike, angles: np.ndarray,
                         ranges: np.ndarray, *, coarse: bool = False
