@@ -30,16 +30,46 @@ from imac.localization import (
 from imac.sim import drifting_odometry, simulate
 from imac.sim.laser import compose
 
+BUSY = {"n_people": 12, "n_vehicles": 3, "slot_on_mean": 200.0, "slot_off_mean": 100.0,
+        "slot_min_on": 50.0, "slot_min_off": 20.0, "door_closed_mean": 45.0}
+"""The `demo` layout with three times the people, more vehicles and pallets that move about
+twice as often (the held-out scenario with more change)."""
 
-def scenario(seed: int, map_scans: int, start: int, length: int, noise: float = 0.02):
+
+def scenario(seed: int, map_scans: int, start: int, length: int, noise: float = 0.02,
+             busy: bool = False):
     """(map, sim, odometry laser poses of scans start:start+length)."""
     sim = simulate("demo", seed=seed, n_scans=start + length, laser_n_beams=541,
-                   laser_rate=10.0, laser_range_noise=noise)
+                   laser_rate=10.0, laser_range_noise=noise, **(BUSY if busy else {}))
     m = IMacMap(MapConfig.robust())
     for s in range(0, map_scans, 2000):
         m.integrate_arrays(*sim.packed(s, min(s + 2000, map_scans)))
     odo = drifting_odometry(sim.true_robot_poses[start:start + length], seed=1000 + seed)
     return m, sim, compose(odo, sim.laser.offset)
+
+
+def changed_share(sim, map_scans: int, start: int, length: int) -> np.ndarray:
+    """Per scan of start:start+length, the share of beams whose true range differs by more
+    than 0.1 m from the world the map saw: its walls and racks plus every pallet, cage and
+    door in the state it had most of the mapping time, nobody walking. Those beams end on
+    (or pass where the map had) a person, a vehicle, a moved pallet or a changed door."""
+    import dataclasses
+
+    from imac.sim.laser import cast_scans
+    from imac.sim.world import Rect
+
+    w = sim.world
+    pm = w.timed_presence(sim.times[:map_scans]).mean(axis=0)
+    kept = tuple(Rect(*r.box, kind="rack") for r, p in zip(w.timed, pm, strict=True)
+                 if p >= 0.5)
+    seen = dataclasses.replace(w, statics=w.statics + kept, agents=(), timed=())
+    sl = slice(start, start + length)
+    lz = sim.laser
+    now = cast_scans(w, sim.true_poses[sl], sim.times[sl], sim.angles, lz.max_range)
+    then = cast_scans(seen, sim.true_poses[sl], sim.times[sl], sim.angles, lz.max_range)
+    now = np.nan_to_num(now, posinf=lz.max_range)
+    then = np.nan_to_num(then, posinf=lz.max_range)
+    return (np.abs(now - then) > 0.1).mean(axis=1)
 
 
 def run(sensor: SensorModel, sim, odom: np.ndarray, start: int, cfg: LocalizationConfig,
@@ -110,6 +140,9 @@ def main() -> None:
     ap.add_argument("--length", type=int, default=3000)
     ap.add_argument("--models", default=",".join((*MODELS, "greedy")))
     ap.add_argument("--json", default=None)
+    ap.add_argument("--busy", action="store_true", help="the scenario with more change (BUSY)")
+    ap.add_argument("--changed", type=float, default=0.2,
+                    help="a scan is 'changed' when at least this share of its beams is")
     ap.add_argument("--set", action="append", default=[], help="config field=value")
     args = ap.parse_args()
     changes = {}
@@ -119,22 +152,32 @@ def main() -> None:
     cfg = LocalizationConfig(**changes)
     rows = []
     for seed in [int(s) for s in args.seeds.split(",")]:
-        m, sim, odom = scenario(seed, args.map_scans, args.start, args.length)
+        m, sim, odom = scenario(seed, args.map_scans, args.start, args.length,
+                                busy=args.busy)
+        share = changed_share(sim, args.map_scans, args.start, args.length)
+        changed = share >= args.changed
+        truth = sim.true_poses[args.start:args.start + args.length]
+        print(f"seed {seed}: {changed.mean():.1%} of the scans changed (median share of "
+              f"changed beams {np.median(share):.1%})")
         dead = pose_errors(odom - odom[0] + sim.true_poses[args.start], sim.true_poses[
             args.start:args.start + args.length])
         print(f"seed {seed}: dead reckoning max {dead['max_m']:.2f} m")
         for model in args.models.split(","):
             if model == "greedy":
                 sensor = SensorModel.from_map(m, "unweighted", cfg)
-                res, _ = greedy(sensor, sim, odom, args.start)
+                res, est = greedy(sensor, sim, odom, args.start)
             else:
                 sensor = SensorModel.from_map(m, model, cfg)
-                res, _ = run(sensor, sim, odom, args.start, cfg)
-            res.update(seed=seed, model=model)
+                res, est = run(sensor, sim, odom, args.start, cfg)
+            ch = pose_errors(est[changed], truth[changed]) if changed.any() else {
+                "rmse_m": float("nan"), "max_m": float("nan")}
+            res.update(seed=seed, model=model, busy=args.busy, changed_scans=float(
+                changed.mean()), changed_rmse_m=ch["rmse_m"], changed_max_m=ch["max_m"])
             rows.append(res)
             print(f"  {model:<10} rmse {res['rmse_m']:.4f} m  max {res['max_m']:.3f} m  "
                   f"heading {res['heading_rmse_deg']:.3f} deg  unsure {res['unsure']:.3f}  "
-                  f"lost {res['lost']}  {res['realtime']:.1f}x real time", flush=True)
+                  f"lost {res['lost']}  {res['realtime']:.1f}x real time | changed scans rmse "
+                  f"{res['changed_rmse_m']:.4f} max {res['changed_max_m']:.3f}", flush=True)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1)

@@ -93,11 +93,11 @@ __all__ = [
     "MODELS",
     "Estimate",
     "LocalizationConfig",
+    "ModelInputs",
     "ParticleFilter",
     "SensorModel",
-    "distance_transform",
-    "ModelInputs",
     "associate_weights",
+    "distance_transform",
     "localization_weight",
     "localize",
     "localize_file",
@@ -147,7 +147,14 @@ class LocalizationConfig:
     ``init_sigma_xy`` / ``init_sigma_theta`` the spread about an initial pose,
     ``converged_spread`` (m) at which a global start counts as converged (its estimate must
     also fit at least ``lost_fit``, a global start after at least ``global_min_scans``
-    scans), ``global_effective_beams`` the ``effective_beams`` of
+    scans and once the odometry has moved ``global_min_travel`` m since the global start;
+    until then the estimate is ``ambiguous``), ``global_candidates`` how many poses a global
+    start draws over the free space and scores on ``global_candidate_beams`` beams of its
+    first scan to keep the ``global_particles`` best (uniform samples alone rarely put a
+    particle within the basin of the true pose and heading), ``hypothesis_cell`` (m) the
+    squares an unsettled cloud is split into hypotheses by, each resampled within itself
+    with its total weight kept and at least ``hypothesis_min_particles`` particles (no
+    hypothesis dies by resampling chance, only by the scans), ``global_effective_beams`` the ``effective_beams`` of
     a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
     the wider ``sigma_hit`` and ``global_jitter_xy`` (m) / ``global_jitter_theta`` (rad) the
     noise per scan of the particles until then (they explore about their samples),
@@ -184,6 +191,11 @@ class LocalizationConfig:
     lost_fit: float = 0.35
     global_effective_beams: float = 10.0
     global_min_scans: int = 0
+    global_min_travel: float = 3.0
+    global_candidates: int = 200_000
+    global_candidate_beams: int = 60
+    hypothesis_cell: float = 1.0
+    hypothesis_min_particles: int = 20
     global_sigma_hit: float = 0.15
     global_jitter_xy: float = 0.05
     global_jitter_theta: float = 0.03
@@ -402,10 +414,9 @@ def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
     gated = (obs >= gate) & mostly
     sgate = max(1.0, min(gate, float(np.median(obs[seen])))) if seen.any() else gate
     low = (obs >= sgate) & (obs < gate) & mostly
-    if low.any():
-        if gated.any():
-            dg, _, _ = distance_transform(gated)
-            low &= dg * imac_map.resolution > FILL_CLEARANCE
+    if low.any() and gated.any():
+        dg, _, _ = distance_transform(gated)
+        low &= dg * imac_map.resolution > FILL_CLEARANCE
     structure = gated | low
     if not structure.any():
         raise MapFileError("the map has no occupied structure to localise against")
@@ -655,7 +666,9 @@ class Estimate:
     ``fit_dist`` of structure (a hit on space never seen occupied counts as a miss; see the
     module docstring), ``unsure`` spread or fit outside the limits, ``lost`` the filter
     has declared itself lost (this scan), ``jumped`` the odometry jumped before this scan,
-    ``n_particles``, ``time`` (s).
+    ``n_particles``, ``time`` (s), ``ambiguous`` the filter has not settled on one pose (a
+    global start or a search still weighing places apart; ``pose`` is then the mean of
+    several hypotheses and no answer).
     """
 
     time: float
@@ -666,6 +679,7 @@ class Estimate:
     lost: bool
     jumped: bool
     n_particles: int
+    ambiguous: bool = False
 
 
 def relative_motion(a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[float, float, float]:
@@ -699,6 +713,8 @@ class ParticleFilter:
         self._searching = 0
         self._spread_next = False
         self._phase_scans = 0
+        self._travel = 0.0
+        self._fresh_global = False
         self.converged = False
         self.n_lost = 0
         if initial_pose is not None:
@@ -725,10 +741,12 @@ class ParticleFilter:
         n = self.config.global_particles
         self.particles = self.sensor.sample_free(n, self.rng)
         self.weights = np.full(n, 1.0 / n)
+        self._fresh_global = True
         self.converged = False
         self._bad = 0
         self._searching = 0
         self._phase_scans = 0
+        self._travel = 0.0
 
     def search_locally(self) -> None:
         """Search about the current cloud like a global start: ten times ``particles`` (at
@@ -755,6 +773,8 @@ class ParticleFilter:
             dx, dy, dth = relative_motion(prev, cur)
             t = math.hypot(dx, dy)
             jumped = t > cfg.jump_translation or abs(dth) > cfg.jump_rotation
+            if not jumped:
+                self._travel += t
         if jumped and self.converged:
             self.search_locally()
         n = self.particles.shape[0]
@@ -780,6 +800,17 @@ class ParticleFilter:
         """Weigh the particles by a scan's valid hits (rad, m)."""
         if ranges.size == 0:
             return
+        cfg = self.config
+        if self._fresh_global:  # keep the best of many candidates for the first scan
+            self._fresh_global = False
+            n = cfg.global_particles
+            if cfg.global_candidates > n:
+                cand = self.sensor.sample_free(cfg.global_candidates, self.rng)
+                step = max(1, ranges.size // max(1, cfg.global_candidate_beams))
+                cl, _ = self.sensor.log_likelihoods(cand, angles[::step], ranges[::step],
+                                                    coarse=True)
+                self.particles = cand[np.argpartition(-cl, n - 1)[:n]]
+                self.weights = np.full(n, 1.0 / n)
         ll, _ = self.sensor.log_likelihoods(self.particles, angles, ranges,
                                             coarse=not self.converged)
         eff = (self.config.effective_beams if self.converged
@@ -817,6 +848,46 @@ class ParticleFilter:
         self.particles = self.particles[idx].copy()
         self.weights = np.full(n, 1.0 / n)
 
+    def resample_hypotheses(self, n: int | None = None) -> None:
+        """Resample a multi-modal cloud hypothesis by hypothesis: the particles are grouped
+        by ``hypothesis_cell`` (m) squares of position; each group keeps its total weight and
+        is resampled (systematic) within itself to a share of the ``n`` particles
+        proportional to that weight but at least ``hypothesis_min_particles`` (the heaviest
+        groups first when not every group fits). Plain resampling lets look-alike places
+        (the rack aisles of a warehouse) die by chance before the robot has moved far enough
+        to tell them apart; here only the scans' likelihoods remove them."""
+        cfg = self.config
+        n = self.particles.shape[0] if n is None else n
+        w = self.weights
+        cell = max(cfg.hypothesis_cell, 1e-3)
+        key = (np.floor(self.particles[:, 0] / cell).astype(np.int64) * 1_000_003
+               + np.floor(self.particles[:, 1] / cell).astype(np.int64))
+        _, inv = np.unique(key, return_inverse=True)
+        mass = np.bincount(inv, weights=w)
+        order = np.argsort(-mass)
+        floor_n = max(1, int(cfg.hypothesis_min_particles))
+        alive = order[mass[order] > 1e-9 * mass[order[0]]][: max(1, n // floor_n)]
+        m_alive = mass[alive] / mass[alive].sum()
+        counts = np.maximum(floor_n, np.floor(m_alive * n)).astype(np.int64)
+        while counts.sum() > n:  # trim the largest groups back to n in total
+            j = int(np.argmax(counts))
+            counts[j] -= min(counts[j] - floor_n, counts.sum() - n) or 1
+        by_group = np.argsort(inv, kind="stable")
+        bounds = np.searchsorted(inv[by_group], np.arange(mass.size + 1))
+        new_p = []
+        new_w = []
+        for g, c, mg in zip(alive, counts, m_alive, strict=True):
+            members = by_group[bounds[g]:bounds[g + 1]]
+            cw = np.cumsum(w[members])
+            cw /= cw[-1]
+            u = (self.rng.random() + np.arange(c)) / c
+            new_p.append(self.particles[members[np.minimum(np.searchsorted(cw, u),
+                                                           members.size - 1)]])
+            new_w.append(np.full(c, mg / c))
+        self.particles = np.concatenate(new_p)
+        wt = np.concatenate(new_w)
+        self.weights = wt / wt.sum()
+
     def step(self, odom_pose: Sequence[float], angles: np.ndarray, ranges: np.ndarray,
              time: float = 0.0) -> Estimate:
         """One scan: predict with the odometry pose (only its increment is used), weigh by
@@ -832,14 +903,18 @@ class ParticleFilter:
         self._phase_scans += 1
         need = cfg.lost_fit
         if (not self.converged and spread <= cfg.converged_spread and fit >= need
-                and (self._searching or self._phase_scans >= cfg.global_min_scans)):
+                and (self._searching or (self._phase_scans >= cfg.global_min_scans
+                                         and self._travel >= cfg.global_min_travel))):
             self.resample(cfg.particles)
             self.converged = True
             self._searching = 0
         else:
             ess = 1.0 / float(np.sum(self.weights**2))
             if ess < 0.5 * self.particles.shape[0]:
-                self.resample()
+                if self.converged:
+                    self.resample()
+                else:
+                    self.resample_hypotheses()
         lost = False
         if fit >= cfg.unsure_fit:
             self._strikes = 0
@@ -864,7 +939,8 @@ class ParticleFilter:
                   or fit < cfg.unsure_fit)
         return Estimate(float(time), (float(mean[0]), float(mean[1]), float(mean[2])),
                         (float(std[0]), float(std[1]), float(std[2])), fit, bool(unsure),
-                        lost, bool(jumped), int(self.particles.shape[0]))
+                        lost, bool(jumped), int(self.particles.shape[0]),
+                        not self.converged)
 
 
 def localize(imac_map: IMacMap | SensorModel, scans: Iterable[Scan], *,
