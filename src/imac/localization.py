@@ -154,8 +154,8 @@ class LocalizationConfig:
     particle within the basin of the true pose and heading), ``hypothesis_cell`` (m) the
     squares an unsettled cloud is split into hypotheses by, each resampled within itself
     with its total weight kept and at least ``hypothesis_min_particles`` particles (no
-    hypothesis dies by resampling chance, only by the scans), ``global_effective_beams`` the ``effective_beams`` of
-    a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
+    hypothesis dies by resampling chance, only by the scans), ``global_effective_beams``
+    the ``effective_beams`` of a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
     the wider ``sigma_hit`` and ``global_jitter_xy`` (m) / ``global_jitter_theta`` (rad) the
     noise per scan of the particles until then (they explore about their samples),
     ``unsure_spread``
