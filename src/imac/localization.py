@@ -155,11 +155,11 @@ class LocalizationConfig:
     squares an unsettled cloud is split into hypotheses by, each resampled within itself
     with its total weight kept and at least ``hypothesis_min_particles`` particles (no
     hypothesis dies by resampling chance, only by the scans), ``global_effective_beams``
-    the ``effective_beams`` of a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
-    the wider ``sigma_hit`` and ``global_jitter_xy`` (m) / ``global_jitter_theta`` (rad) the
-    noise per scan of the particles until then (they explore about their samples),
-    ``unsure_spread``
-    (m) / ``unsure_fit`` above / below which an estimate is flagged unsure, ``lost_fit`` and
+    the ``effective_beams`` of a scan until then (softer: the cloud must not collapse
+    early), ``global_sigma_hit`` (m) the wider ``sigma_hit`` and ``global_jitter_xy`` (m) /
+    ``global_jitter_theta`` (rad) the noise per scan of the particles until then (they
+    explore about their samples), ``unsure_spread`` (m) / ``unsure_fit`` above / below
+    which an estimate is flagged unsure, ``lost_fit`` and
     ``lost_scans`` when the filter declares itself lost, ``recover`` whether it then starts
     globally, ``jump_translation`` (m) / ``jump_rotation`` (rad) the increment beyond which
     odometry is taken as a jump, ``jump_sigma_xy`` / ``jump_sigma_theta`` the spread added
