@@ -376,6 +376,15 @@ class ModelInputs:
     w_outside: float
 
 
+LOW_GATE = 3.0
+"""Observations a cell below the map's evidence gate needs to count as structure or weigh 1."""
+
+
+def _low_gate(seen_counts: np.ndarray, gate: float) -> float:
+    """The lower evidence gate: :data:`LOW_GATE`, at most ``gate``."""
+    return min(gate, LOW_GATE)
+
+
 def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
     """The structure, cell weights and free space of ``imac_map`` for ``model``.
 
@@ -389,7 +398,8 @@ def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
     of 8 observations in doubled the structure and the error). ``"imac"`` weights: the class
     weights times evidence (:func:`localization_weight`); on structure cells at least their
     stationary occupancy (the class thresholds may call a flickering wall face semi-static or
-    noise), and 1 on filled-in low-evidence structure (no class there).
+    noise), and 1 on every cell past the lower gate that has no class (too few observations
+    for one; a map of keyframes has few others).
     ``"baseline"``: the log-odds grid's occupied cells, weight 1.
     """
     if model not in MODELS:
@@ -412,7 +422,7 @@ def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
     seen = obs > 0
     mostly = (so >= mc.static_threshold) | (st >= 0.5)
     gated = (obs >= gate) & mostly
-    sgate = max(1.0, min(gate, float(np.median(obs[seen])))) if seen.any() else gate
+    sgate = _low_gate(obs[seen], gate)
     low = (obs >= sgate) & (obs < gate) & mostly
     if low.any() and gated.any():
         dg, _, _ = distance_transform(gated)
@@ -429,7 +439,8 @@ def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
     # structure counts by how much of the time it is occupied, whatever class the
     # thresholds gave it (a wall face that flickers is still a wall)
     weight[gated] = np.maximum(weight[gated], np.clip(st[gated], 0.0, 1.0)).astype(np.float32)
-    weight[low] = 1.0
+    if sgate < gate:  # too few observations for classes: seen cells count fully
+        weight[(classes == int(CellClass.UNKNOWN)) & (obs >= sgate)] = 1.0
     # never seen occupied: nothing there could explain a hit
     unknown = imac_map.layer("beta_exit") < 2.0
     return ModelInputs(structure, weight, free, inside, unknown, 0.0)
