@@ -53,7 +53,7 @@ def main() -> None:
         odo = drifting_odometry(truth, seed=args.seed)
         dead = pose_errors(odo - odo[0] + truth[0], truth)
         # Intel keeps only keyframes (one per ~3 s, up to metres apart): no jump limit there
-        cfg = LocalizationConfig(jump_translation=5.0)
+        cfg = LocalizationConfig(jump_translation=5.0)  # `imac localize --jump-translation 5`
         trajs = {"corrected poses (truth)": truth[:, :2]}
         print(f"{name}: {len(scans)} scans, dead reckoning max {dead['max_m']:.2f} m")
         for model in ("imac", "baseline"):

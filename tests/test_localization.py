@@ -15,7 +15,7 @@ from hypothesis.extra.numpy import arrays
 from imac import IMacMap, MapConfig
 from imac.classes import CellClass
 from imac.cli import main
-from imac.errors import ConfigError
+from imac.errors import ConfigError, MapFileError
 from imac.localization import (
     LocalizationConfig,
     ParticleFilter,
@@ -233,6 +233,71 @@ def test_odometry_jump_is_survived(scene):
     assert est[100].jumped and est[100].unsure and not est[99].jumped
     err = pose_errors([e.pose for e in est[200:]], sim.true_poses[START + 200:START + LENGTH])
     assert err["max_m"] < 0.2
+
+
+def test_odometry_rotation_jump_is_detected(scene):
+    m, sim, odo = scene
+    # the odometry frame turns 2.5 rad (rigidly, about the pose of scan 100) between two
+    # scans (the simulator's own corners turn up to pi / 2 between two scans)
+    jumped = odo.copy()
+    c, s_ = math.cos(2.5), math.sin(2.5)
+    rel = odo[100:, :2] - odo[100, :2]
+    jumped[100:, 0] = odo[100, 0] + c * rel[:, 0] - s_ * rel[:, 1]
+    jumped[100:, 1] = odo[100, 1] + s_ * rel[:, 0] + c * rel[:, 1]
+    jumped[100:, 2] = odo[100:, 2] + 2.5
+    assert LocalizationConfig().jump_rotation < math.pi  # a wrapped turn can exceed it
+    cfg = LocalizationConfig(particles=200)
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(sim.true_poses[START]), cfg)
+    est = _run(pf, sim, jumped, n=200)
+    assert est[100].jumped, [i for i, e in enumerate(est) if e.jumped]
+    assert not any(e.jumped for e in est[101:]), [i for i, e in enumerate(est) if e.jumped]
+    err = pose_errors([e.pose for e in est[150:]], sim.true_poses[START + 150:START + 200])
+    assert err["max_m"] < 0.2 and err["heading_rmse_deg"] < 2.0
+
+
+def _flat_sensor(free: bool, cfg: LocalizationConfig | None = None) -> SensorModel:
+    structure = np.zeros((40, 40), np.bool_)
+    structure[5, 5:35] = True
+    inside = ~structure
+    inside[20:30, 20:30] = False  # a block a particle may not stand in
+    return SensorModel(structure, np.zeros(structure.shape, np.float32),
+                       np.full(structure.shape, free) & inside, (0.0, 0.0), 0.05, inside,
+                       cfg or LocalizationConfig(particles=2, global_particles=10))
+
+
+def test_a_particle_off_the_known_free_space_loses_the_penalty():
+    cfg = LocalizationConfig(particles=2, global_particles=10)
+    pf = ParticleFilter(_flat_sensor(True, cfg), (0.5, 0.5, 0.0), cfg)
+    pf.particles = np.array([[0.5, 0.5, 0.0], [1.25, 1.25, 0.0]])  # free, inside the block
+    pf.weights = np.full(2, 0.5)
+    pf.update(np.array([0.0, 0.5]), np.array([0.3, 0.3]))  # beams of weight 0: neutral
+    assert pf.weights[1] == pytest.approx(pf.weights[0] * math.exp(-cfg.off_map_penalty),
+                                          rel=1e-6)
+
+
+def test_no_free_space_searches_locally_or_refuses_a_global_start():
+    sensor = _flat_sensor(False)
+    with pytest.raises(MapFileError, match="initial pose"):
+        ParticleFilter(sensor, None)
+    pf = ParticleFilter(sensor, (0.5, 0.5, 0.0))
+    pf.reset_global()  # what a filter lost twice does: no free space, so a local search
+    assert not pf.converged and pf.particles.shape[0] == sensor.config.global_particles
+    e = pf.step((0.0, 0.0, 0.0), np.array([0.0]), np.array([0.3]))
+    assert np.all(np.isfinite(e.pose))
+
+
+def test_few_scans_weigh_seen_cells_and_mark_unknown(scene):
+    _, sim, _ = scene
+    few = IMacMap(MapConfig.robust())
+    few.integrate_arrays(*sim.packed(0, 40))  # every cell far below the evidence gate
+    sensor = SensorModel.from_map(few, "imac")
+    classes = few.layer("classes")
+    assert np.all(classes == CellClass.UNKNOWN)
+    # cells seen a few times count (no class can say otherwise), else nothing would
+    assert np.mean(sensor.weight[few.layer("observations") >= 3] > 0) > 0.9
+    # a hit where the map never saw anything occupied is unexplained (counts against fit)
+    never = (few.layer("beta_exit") < 2.0) & (sensor.weight <= 0)
+    assert never.any() and np.array_equal(sensor.unknown, never & (sensor.dist > 0.3))
 
 
 def test_localize_iterator_and_global_start(scene):

@@ -679,6 +679,18 @@ def _localize_command(
     fmt: Optional[str] = typer.Option(None, "--format",  # noqa: UP045
                                       help="carmen or rosbag (default: from the name)"),
     seed: int = typer.Option(0, "--seed", help="seed of the filter's random generator"),
+    pose: Optional[str] = typer.Option(None, "--pose",  # noqa: UP045
+                                       help="fixed sensor pose X,Y,THETA for a laser that "
+                                       "does not move (bags without TF), as in build"),
+    scan_topic: Optional[str] = typer.Option(None, "--scan-topic",  # noqa: UP045
+                                             help="LaserScan topic (bags)"),
+    jump_translation: float = typer.Option(1.0, "--jump-translation",
+                                           help="odometry increments longer than this are "
+                                           "jumps [m] (raise it for logs of keyframes, "
+                                           "e.g. 5 for Intel)"),
+    jump_rotation: float = typer.Option(2.0, "--jump-rotation",
+                                        help="odometry turns larger than this between two "
+                                        "scans are jumps [rad], below pi"),
 ) -> None:
     """Track the laser's pose in a map: Monte Carlo localisation, TUM trajectory out.
 
@@ -691,7 +703,7 @@ def _localize_command(
       imac localize map.npz later_run.log -o base.tum --model baseline
     """
     with _known_errors():
-        pose = _parse_pose(initial_pose, "--initial-pose")
+        start = _parse_pose(initial_pose, "--initial-pose")
         if model not in ("imac", "baseline"):
             raise CliError(f"--model must be imac or baseline, got {model!r}")
         if particles < 1:
@@ -699,11 +711,16 @@ def _localize_command(
         from .localization import LocalizationConfig, localize_file
 
         _refuse_collisions([("trajectory output", output)], [map_path, log])
-        cfg = LocalizationConfig(particles=particles, seed=seed)
+        _check_number(jump_translation, "--jump-translation", low=0, above=True, unit="m")
+        _check_number(jump_rotation, "--jump-rotation", low=0, above=True, unit="rad")
+        opts = _split_for_bag_options([log], fmt, _reader_options(
+            pose, scan_topic, None, None, None, False, fmt))
+        cfg = LocalizationConfig(particles=particles, seed=seed,
+                                 jump_translation=jump_translation, jump_rotation=jump_rotation)
         bar = _Progress(_progress_enabled())
         try:
-            s = localize_file(map_path, log, output, initial_pose=pose, model=model, config=cfg,
-                              fmt=fmt, progress=bar.update)
+            s = localize_file(map_path, log, output, initial_pose=start, model=model,
+                              config=cfg, fmt=fmt, progress=bar.update, reader_options=opts)
         finally:
             bar.close()
         typer.echo(f"{s['scans']:,} scans localised ({s['model']} model, "

@@ -202,7 +202,7 @@ class LocalizationConfig:
     lost_scans: int = 20
     recover: bool = True
     jump_translation: float = 1.0
-    jump_rotation: float = 3.2
+    jump_rotation: float = 2.0
     jump_sigma_xy: float = 0.3
     jump_sigma_theta: float = 0.3
     global_clearance: float = 0.2
@@ -748,7 +748,15 @@ class ParticleFilter:
         self._searching = 0
 
     def reset_global(self) -> None:
-        """Start over the whole known free space (global localisation)."""
+        """Start over the whole known free space (global localisation). On a map without
+        known free space a filter that has a cloud searches about it instead (a start
+        without one is refused: :class:`MapFileError`)."""
+        if not self.sensor.free.any():
+            if getattr(self, "particles", None) is not None:
+                self.search_locally()
+                return
+            raise MapFileError("the map has no known free space (static free cells) to "
+                               "start globally in: give an initial pose")
         n = self.config.global_particles
         self.particles = self.sensor.sample_free(n, self.rng)
         self.weights = np.full(n, 1.0 / n)
@@ -1030,7 +1038,13 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
 
     cfg = config or LocalizationConfig()
     m = IMacMap.load(map_path)
-    sensor = SensorModel.from_map(m, model, cfg)
+    try:
+        sensor = SensorModel.from_map(m, model, cfg)
+        if initial_pose is None and not sensor.free.any():
+            raise MapFileError("the map has no known free space (static free cells) to "
+                               "start globally in: give --initial-pose")
+    except MapFileError as exc:
+        raise MapFileError(f"{map_path}: {exc}") from None
     source = open_scans(log_path, format=fmt, **(reader_options or {}))
     times: list[float] = []
     poses: list[tuple[float, float, float]] = []
