@@ -347,6 +347,8 @@ def test_cli_localize(scene, tmp_path, capsys):
     e = pose_errors(p, sim.true_poses[START:START + 200])
     assert e["rmse_m"] < 0.1
     assert main(["localize", str(map_path), str(log), "-o", str(out), "--model", "x"]) == 2
+    assert main(["localize", str(map_path), str(log), "-o", str(out),
+                 "--jump-translation=-1"]) == 2
     assert main(["localize", str(map_path), str(tmp_path / "none.log"), "-o", str(out)]) == 1
     assert "none.log" in capsys.readouterr().err
 

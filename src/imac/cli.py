@@ -726,7 +726,8 @@ def _localize_command(
         typer.echo(f"{s['scans']:,} scans localised ({s['model']} model, "
                    f"{'global start' if s['global'] else 'initial pose given'}) in "
                    f"{s['seconds']:.1f} s: {s['realtime']:.1f}x real time; unsure on "
-                   f"{100 * s['unsure']:.1f} % of scans, lost {s['lost']} time(s), "
+                   f"{100 * s['unsure']:.1f} % of scans (ambiguous on "
+                   f"{100 * s['ambiguous']:.1f} %), lost {s['lost']} time(s), "
                    f"{s['jumps']} odometry jump(s); wrote {s['output']}", err=True)
 
 

@@ -1029,7 +1029,8 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
     done. Returns a summary: ``scans``, ``seconds`` (wall time of the filter), ``log_seconds``
     (span of the scans' stamps), ``realtime`` (their ratio), ``unsure`` (share of scans
     flagged unsure), ``lost`` (times the filter declared itself lost), ``jumps`` (odometry
-    jumps), ``model``, ``particles``, ``output``.
+    jumps), ``ambiguous`` (share of scans before the filter settled on one pose),
+    ``model``, ``particles``, ``output``.
     """
     import time as _time
 
@@ -1048,7 +1049,7 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
     source = open_scans(log_path, format=fmt, **(reader_options or {}))
     times: list[float] = []
     poses: list[tuple[float, float, float]] = []
-    unsure = lost = jumps = 0
+    unsure = lost = jumps = ambiguous = 0
     t0 = _time.perf_counter()
     for est in localize(sensor, source, initial_pose=initial_pose, config=cfg):
         times.append(est.time)
@@ -1056,6 +1057,7 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
         unsure += est.unsure
         lost += est.lost
         jumps += est.jumped
+        ambiguous += est.ambiguous
         if progress is not None and len(times) % 50 == 0:
             progress(len(times))
     seconds = _time.perf_counter() - t0
@@ -1065,5 +1067,6 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
     span = (times[-1] - times[0]) if len(times) > 1 else 0.0
     return {"scans": len(times), "seconds": seconds, "log_seconds": span,
             "realtime": span / seconds if seconds > 0 else float("inf"),
-            "unsure": unsure / len(times), "lost": lost, "jumps": jumps, "model": model,
+            "unsure": unsure / len(times), "lost": lost, "jumps": jumps,
+            "ambiguous": ambiguous / len(times), "model": model,
             "particles": cfg.particles, "global": initial_pose is None, "output": str(out)}
