@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from imac import IMacMap, MapConfig
+from imac import IMacMap, MapConfig, Scan
 from imac.classes import CellClass
 from imac.cli import main
 from imac.errors import ConfigError, MapFileError
@@ -351,6 +351,16 @@ def test_cli_localize(scene, tmp_path, capsys):
                  "--jump-translation=-1"]) == 2
     assert main(["localize", str(map_path), str(tmp_path / "none.log"), "-o", str(out)]) == 1
     assert "none.log" in capsys.readouterr().err
+
+
+def test_localization_weight_layer_of_a_map_without_structure_is_zero():
+    empty = IMacMap(MapConfig.robust())
+    empty.integrate(Scan(time=0.0, pose=(0.0, 0.0, 0.0), angles=np.array([0.0, 0.5]),
+                         ranges=np.array([np.inf, np.inf])))  # free space seen, no hit
+    layer = empty.layer("localization_weight")
+    assert layer.size > 0 and np.all(layer == 0.0)
+    with pytest.raises(MapFileError, match="no occupied structure"):
+        SensorModel.from_map(empty, "imac")
 
 
 def test_localization_weight_layer_is_the_filters_weight(scene, tmp_path):

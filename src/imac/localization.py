@@ -466,9 +466,13 @@ def map_localization_weight(imac_map: IMacMap,
     (float32 ``(H, W)``, 0..1): exactly :attr:`SensorModel.weight` of
     ``SensorModel.from_map(imac_map, "imac", config)`` (what the layer
     ``localization_weight`` exports): :func:`model_inputs`' cell weights, associated to the
-    nearest structure within ``assoc_dist`` (:func:`associate_weights`)."""
+    nearest structure within ``assoc_dist`` (:func:`associate_weights`); all 0 on a map
+    without structure (which the filter refuses)."""
     cfg = config or LocalizationConfig()
-    inp = model_inputs(imac_map, "imac")
+    try:
+        inp = model_inputs(imac_map, "imac")
+    except MapFileError:  # no structure (an empty map): nothing explains a hit
+        return np.zeros(imac_map.layer("observations").shape, np.float32)
     return associate_weights(inp.structure, inp.weight, imac_map.resolution,
                              cfg.assoc_dist)[1]
 
