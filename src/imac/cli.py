@@ -897,8 +897,9 @@ def figures(
 @app.command("simulate")
 def simulate(
     preset: str = typer.Argument(..., help="tiny, demo, warehouse, warehouse_b, "
-                                 "warehouse_busy, or daily / daily_b (3 days on wall-clock "
-                                 "schedules, Unix times; truth per hour of day)"),
+                                 "warehouse_busy, hospital / hospital_b (a hospital floor "
+                                 "of its own generator), or daily / daily_b (3 days on "
+                                 "wall-clock schedules, Unix times; truth per hour of day)"),
     output: Path = typer.Option(..., "-o", "--output", help="folder to write into"),
     seed: int = typer.Option(0, "--seed", help="random seed"),
     scans: Optional[int] = typer.Option(None, "--scans",  # noqa: UP045

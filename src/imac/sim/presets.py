@@ -9,12 +9,15 @@ and a seed into a :class:`imac.sim.world.World` and the robot's :class:`Trajecto
 
 Presets (:data:`PRESETS`): ``tiny`` (tests), ``demo`` (a minute end to end), ``warehouse``
 (paper-like, 100k scans at 12.5 Hz = 2.2 h), ``warehouse_b`` (another layout: racks along y,
-other size), ``warehouse_busy`` (the warehouse layout with much more traffic and turnover).
+other size), ``warehouse_busy`` (the warehouse layout with much more traffic and turnover),
+``hospital`` and ``hospital_b`` (a hospital floor laid out by :mod:`imac.sim.scenes`, its own
+generator, written to be held out: corridors, rooms, internal doors, beds, people).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -46,6 +49,10 @@ class SimConfig:
     the first version opened them for 1.5 + 3 s, which a laser cannot tell from a wall).
     The robot patrols the aisle graph at ``robot_speed`` (m/s); the logged pose gets Gaussian
     noise ``pose_noise_xy`` (m) and ``pose_noise_theta`` (rad) per scan.
+    ``layout``: ``"warehouse"`` (the generator of this module) or the name of a scene of
+    :data:`imac.sim.scenes.SCENE_LAYOUTS` (``"hospital"``, ``"hospital_b"``), which lays out
+    its own floor and reads only the size, traffic counts, pauses, robot speed, shift, scan
+    count, pose noise and laser of this config.
     """
 
     name: str = "custom"
@@ -80,6 +87,7 @@ class SimConfig:
     pose_noise_theta: float = 0.0
     shift: tuple[float, float] = (0.0137, 0.0219)
     laser: LaserSpec = field(default_factory=LaserSpec)
+    layout: str = "warehouse"
 
     def replace(self, **changes: object) -> SimConfig:
         """A copy with fields changed; ``laser_<field>`` keys change the laser."""
@@ -118,6 +126,23 @@ PRESETS: dict[str, SimConfig] = {
         name="warehouse_busy", n_people=14, n_vehicles=4, pause_probability=0.5,
         slot_on_mean=1200.0, slot_off_mean=600.0, slot_min_on=200.0,
         door_closed_mean=120.0, door_open_mean=40.0,
+    ),
+    # scenes written from scratch (imac.sim.scenes), held out from every calibration
+    "hospital": SimConfig(
+        name="hospital", layout="hospital", width=42.0, height=25.0, n_scans=15_000,
+        n_people=8, n_vehicles=1, pause_probability=0.25, pause_mean=15.0, robot_speed=0.8,
+        shift=(0.0311, 0.0173),
+        laser=LaserSpec(n_beams=541, fov=math.radians(270.0), max_range=20.0,
+                        range_noise=0.015, dropout_nan=0.003, dropout_nohit=0.001,
+                        offset=(0.12, 0.0, 0.0), rate=10.0),
+    ),
+    "hospital_b": SimConfig(
+        name="hospital_b", layout="hospital_b", width=30.0, height=31.0, n_scans=15_000,
+        n_people=6, n_vehicles=1, pause_probability=0.35, pause_mean=20.0, robot_speed=0.7,
+        shift=(0.0077, 0.0283),
+        laser=LaserSpec(n_beams=361, fov=math.radians(240.0), max_range=20.0,
+                        range_noise=0.015, dropout_nan=0.003, dropout_nohit=0.001,
+                        offset=(0.12, 0.0, 0.0), rate=10.0),
     ),
 }
 
@@ -242,6 +267,13 @@ def _walk(nodes: np.ndarray, edges: list[tuple[int, int]], length: float,
 
 def build_world(cfg: SimConfig, seed: int) -> tuple[World, Trajectory]:
     """The world and the robot's (true) trajectory for ``cfg`` and ``seed``."""
+    if cfg.layout != "warehouse":
+        from .scenes import SCENE_LAYOUTS, build_hospital
+
+        if cfg.layout not in SCENE_LAYOUTS:
+            raise ValueError(f"unknown layout {cfg.layout!r} (known: warehouse, "
+                             f"{', '.join(SCENE_LAYOUTS)})")
+        return build_hospital(cfg, seed)
     rng = np.random.default_rng(seed)
     lay = _layout(cfg, rng)
     dur = cfg.duration
