@@ -4,7 +4,9 @@ For each run (``variant:seed``, default ``hospital:0,hospital:1``) and each pose
 none and 3 cm / 0.3 deg per scan): simulate, build the map with a preset (default ``robust``,
 what ``imac build`` uses) at its default resolution and range, compute the truth (overlap rule,
 every scan traced; it depends on the true poses only, so both pose noises share it) and score
-with :func:`imac.evaluate.evaluate`: class macro-F1 and per-class F1 against the seen truth,
+with :func:`imac.evaluate.evaluate`: class macro-F1 and per-class F1 against the seen truth
+(and, as ``one_entry``, against the seen truth in which one seen entry makes a crossed cell
+dynamic instead of the truth's two),
 static map F1 with one-cell tolerance, and the ghost rates (geometric and seen) of the static
 map and of the log-odds grid of the same build. Only public API is used, so the script scores
 any checkout::
@@ -18,6 +20,7 @@ any checkout::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -47,13 +50,59 @@ def _truth(sim: Any, m: IMacMap, cache: str, tag: str) -> Truth:
     return t
 
 
+def _one_entry(truth: Truth) -> Truth:
+    """The truth with a cell people crossed dynamic in ``classes_seen`` after one seen entry
+    (the truth's default asks for two; issue #20: a cell crossed once is dynamic)."""
+    from imac.sim.truth import seen_classes
+
+    return dataclasses.replace(truth, classes_seen=seen_classes(
+        truth.classes, truth.entries_seen, truth.exits_seen, truth.hits_possible, 1),
+        dynamic_min_events=1)
+
+
 def _num(v: Any) -> float | None:
     return None if v is None or not np.isfinite(v) else round(float(v), 4)
 
 
+def figure(path: str, truth: Truth, m: IMacMap, title: str) -> None:
+    """The seen truth's classes beside the map's ``classes`` layer (same lattice window)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from imac.classes import CLASS_COLORS, CLASS_NAMES
+    from imac.evaluate import align_to_truth
+
+    cls = align_to_truth(m.layer("classes"), m.origin_cell, truth, np.uint8(0))
+    seen = truth.classes_seen.copy()
+    seen[~truth.observable] = 0
+    res = truth.resolution
+    i0, j0 = truth.origin_cell
+    h, w = seen.shape
+    ext = (i0 * res, (i0 + w) * res, j0 * res, (j0 + h) * res)
+    cmap = ListedColormap([CLASS_COLORS[k] for k in range(7)])
+    fig, ax = plt.subplots(2, 1, figsize=(12, 14), sharex=True)
+    for a, img, name in ((ax[0], seen, "truth (seen classes; grey: never observable)"),
+                         (ax[1], cls, f"map classes: {title}")):
+        a.imshow(img, origin="lower", extent=ext, cmap=cmap, vmin=0, vmax=6,
+                 interpolation="nearest")
+        a.set_title(name, fontsize=10)
+        a.set_ylabel("y (m)")
+    ax[1].set_xlabel("x (m)")
+    ax[0].legend(handles=[Patch(facecolor=CLASS_COLORS[k], edgecolor="0.4",
+                                label=CLASS_NAMES[k]) for k in range(7)],
+                 loc="upper center", bbox_to_anchor=(0.5, 1.12), ncol=7, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def score_run(variant: str, seed: int, preset: str, scans: int, beams: int,
-              noises: list[float], cache: str) -> list[dict[str, Any]]:
-    """Rows of scores of one run, one per pose noise (m)."""
+              noises: list[float], cache: str, fig: str = "") -> list[dict[str, Any]]:
+    """Rows of scores of one run, one per pose noise (m); ``fig``: a PNG of the first."""
     out = []
     over: dict[str, Any] = {}
     if scans:
@@ -82,12 +131,16 @@ def score_run(variant: str, seed: int, preset: str, scans: int, beams: int,
         t0 = time.perf_counter()
         r = evaluate(m, truth)
         t_eval = time.perf_counter() - t0
+        r1 = evaluate(m, _one_entry(truth))
         row = {
             "run": f"{variant}:{seed}", "preset": preset, "pose_noise_m": noise,
             "scans": sim.n_scans, "beams": int(sim.angles.size),
             "macro_f1_seen": _num(r.macro_f1_seen),
             "class_f1_seen": {k: _num(r.class_f1_seen.get(k)) for k in CLASS_KEYS},
             "cells_seen": {k: int(v) for k, v in r.n_class_cells_seen.items()},
+            "confusion_seen": r.confusion_seen,  # rows: truth codes 1..5, columns: map 0..6
+            "one_entry": {"macro_f1_seen": _num(r1.macro_f1_seen),
+                          "class_f1_seen": {k: _num(r1.class_f1_seen.get(k)) for k in CLASS_KEYS}},
             "static_f1_tol": _num(r.static_f1_tol),
             "static_precision_tol": _num(r.static_precision_tol),
             "static_recall_tol": _num(r.static_recall_tol),
@@ -100,6 +153,9 @@ def score_run(variant: str, seed: int, preset: str, scans: int, beams: int,
         }
         out.append(row)
         print(_line(row), flush=True)
+        if fig and len(out) == 1:
+            figure(fig, truth, m, f"{variant}:{seed}, {preset}, pose noise {noise} m, "
+                   f"macro-F1 (seen) {row['macro_f1_seen']}")
     return out
 
 
@@ -137,6 +193,7 @@ def main() -> None:
                     help="logged pose noise (m; heading noise 10 x that in degrees)")
     ap.add_argument("--cache", default="", help="folder keeping the truths")
     ap.add_argument("--out", default="", help="JSON report")
+    ap.add_argument("--figure", default="", help="PNG of the first run's truth and classes")
     args = ap.parse_args()
     noises = [float(x) for x in args.pose_noise.split(",") if x.strip()]
     rows: list[dict[str, Any]] = []
@@ -145,7 +202,7 @@ def main() -> None:
         for spec in filter(None, args.runs.split(",")):
             variant, seed = spec.split(":")
             rows += score_run(variant, int(seed), preset, args.scans, args.beams, noises,
-                              args.cache)
+                              args.cache, "" if rows else args.figure)
             if args.out:  # keep what is done
                 tmp = args.out + ".tmp"
                 with open(tmp, "w") as fh:
