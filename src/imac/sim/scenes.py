@@ -38,7 +38,9 @@ the outer wall):
   enough.
 
 Everything is in the map frame (m, s) and shifted by ``SimConfig.shift`` so that faces avoid
-cell edges; everything is drawn from ``numpy.random.default_rng(seed)``. The scenes are
+cell edges; everything is drawn from ``numpy.random.default_rng([seed, 20])``. The floor of a
+seed does not depend on the run's length, the schedules and the traffic do (they span
+``SimConfig.duration``). The scenes are
 reached like the warehouse presets, through :data:`imac.sim.PRESETS` (``hospital``,
 ``hospital_b``) and :func:`imac.sim.simulate`, since a :class:`~imac.sim.SimConfig` whose
 ``layout`` names a scene of :data:`SCENE_LAYOUTS` is built here.
