@@ -6,7 +6,7 @@ what ``imac build`` uses) at its default resolution and range, compute the truth
 every scan traced; it depends on the true poses only, so both pose noises share it) and score
 with :func:`imac.evaluate.evaluate`: class macro-F1 and per-class F1 against the seen truth
 (and, as ``one_entry``, against the seen truth in which one seen entry makes a crossed cell
-dynamic instead of the truth's two),
+dynamic instead of the truth's two; ``table_one``: Table I alone, without the objects),
 static map F1 with one-cell tolerance, and the ghost rates (geometric and seen) of the static
 map and of the log-odds grid of the same build. Only public API is used, so the script scores
 any checkout::
@@ -58,6 +58,26 @@ def _one_entry(truth: Truth) -> Truth:
     return dataclasses.replace(truth, classes_seen=seen_classes(
         truth.classes, truth.entries_seen, truth.exits_seen, truth.hits_possible, 1),
         dynamic_min_events=1)
+
+
+def _table_one(m: IMacMap, truth: Truth) -> dict[str, Any] | None:
+    """Class scores of Table I alone (the ``table_one`` layer), where the checkout has it."""
+    from imac.evaluate import align_to_truth, evaluate_layers
+
+    try:
+        t1 = m.layer("table_one")
+    except Exception:  # an older checkout: no such layer
+        return None
+    oc = m.origin_cell
+    r = evaluate_layers(
+        truth, classes=align_to_truth(t1, oc, truth, np.uint8(0)),
+        static_map=align_to_truth(m.layer("static_map"), oc, truth, np.int8(-1)),
+        baseline_map=align_to_truth(m.layer("baseline_map"), oc, truth, np.int8(-1)),
+        occupancy=align_to_truth(m.layer("occupancy"), oc, truth, np.nan),
+        observations=align_to_truth(m.layer("observations"), oc, truth, 0),
+        min_observations=m.config.min_observations)
+    return {"macro_f1_seen": _num(r.macro_f1_seen),
+            "class_f1_seen": {k: _num(r.class_f1_seen.get(k)) for k in CLASS_KEYS}}
 
 
 def _num(v: Any) -> float | None:
@@ -132,6 +152,7 @@ def score_run(variant: str, seed: int, preset: str, scans: int, beams: int,
         r = evaluate(m, truth)
         t_eval = time.perf_counter() - t0
         r1 = evaluate(m, _one_entry(truth))
+        t1 = _table_one(m, truth)
         row = {
             "run": f"{variant}:{seed}", "preset": preset, "pose_noise_m": noise,
             "scans": sim.n_scans, "beams": int(sim.angles.size),
@@ -141,6 +162,7 @@ def score_run(variant: str, seed: int, preset: str, scans: int, beams: int,
             "confusion_seen": r.confusion_seen,  # rows: truth codes 1..5, columns: map 0..6
             "one_entry": {"macro_f1_seen": _num(r1.macro_f1_seen),
                           "class_f1_seen": {k: _num(r1.class_f1_seen.get(k)) for k in CLASS_KEYS}},
+            "table_one": t1,
             "static_f1_tol": _num(r.static_f1_tol),
             "static_precision_tol": _num(r.static_precision_tol),
             "static_recall_tol": _num(r.static_recall_tol),
