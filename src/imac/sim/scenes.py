@@ -251,29 +251,29 @@ def _floor(w: float, h: float, lay: HospitalLayout, rng: np.random.Generator) ->
                Rect(0.0, _OUTER, _OUTER, h - _OUTER), Rect(w - _OUTER, _OUTER, w, h - _OUTER)]
     rooms: list[_Room] = []
     # rooms on the outer sides
-    for cuts in (_split(x_in0, x_in1, lay.room_width, rng),):
-        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-            rooms.append(_Room(a, b, _OUTER, ca0 - t, 0, -1, ca0 - 0.5 * t))
-    for cuts in (_split(x_in0, x_in1, lay.room_width, rng),):
-        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-            rooms.append(_Room(a, b, cb1 + t, h - _OUTER, 1, +1, cb1 + 0.5 * t))
+    cuts = _split(x_in0, x_in1, lay.room_width, rng)
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        rooms.append(_Room(a, b, _OUTER, ca0 - t, 0, -1, ca0 - 0.5 * t))
+    cuts = _split(x_in0, x_in1, lay.room_width, rng)
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        rooms.append(_Room(a, b, cb1 + t, h - _OUTER, 1, +1, cb1 + 0.5 * t))
     # the core: blocks between the cross corridors, one row or two back to back
     edges = [x_in0] + [v for xc in cross for v in (xc - 0.5 * cwv - t, xc + 0.5 * cwv + t)] \
         + [x_in1]
     two_rows = core1 - core0 >= 9.0
     core_mid = 0.5 * (core0 + core1)
     for a, b in zip(edges[0::2], edges[1::2], strict=True):
-        for cuts in (_split(a, b, lay.room_width, rng),):
-            for ra, rb in zip(cuts[:-1], cuts[1:], strict=True):
-                if two_rows:
-                    rooms.append(_Room(ra, rb, core0, core_mid - 0.5 * _PART, 0, +1,
-                                       ca0 + cw + 0.5 * t))
-                    rooms.append(_Room(ra, rb, core_mid + 0.5 * _PART, core1, 1, -1,
-                                       cb0 - 0.5 * t))
-                elif rng.random() < 0.5:
-                    rooms.append(_Room(ra, rb, core0, core1, 0, +1, ca0 + cw + 0.5 * t))
-                else:
-                    rooms.append(_Room(ra, rb, core0, core1, 1, -1, cb0 - 0.5 * t))
+        cuts = _split(a, b, lay.room_width, rng)
+        for ra, rb in zip(cuts[:-1], cuts[1:], strict=True):
+            if two_rows:
+                rooms.append(_Room(ra, rb, core0, core_mid - 0.5 * _PART, 0, +1,
+                                   ca0 + cw + 0.5 * t))
+                rooms.append(_Room(ra, rb, core_mid + 0.5 * _PART, core1, 1, -1,
+                                   cb0 - 0.5 * t))
+            elif rng.random() < 0.5:
+                rooms.append(_Room(ra, rb, core0, core1, 0, +1, ca0 + cw + 0.5 * t))
+            else:
+                rooms.append(_Room(ra, rb, core0, core1, 1, -1, cb0 - 0.5 * t))
         if two_rows:
             statics.append(Rect(a, core_mid - 0.5 * _PART, b, core_mid + 0.5 * _PART))
     # partitions between neighbouring rooms of the same row
@@ -282,7 +282,7 @@ def _floor(w: float, h: float, lay: HospitalLayout, rng: np.random.Generator) ->
             if x_in0 + 0.01 < x < x_in1 - 0.01 and not any(
                     abs(x - e) < 1e-6 for e in edges[1:-1]):
                 statics.append(Rect(x - 0.5 * _PART, r.y0, x + 0.5 * _PART, r.y1))
-    # a door per room; the store rooms are the deepest core or outer rooms at random
+    # a door per room; store rooms drawn at random
     for r in rooms:
         dw = float(rng.choice(lay.door_widths))
         lo, hi = r.x0 + 0.5 * _PART + 0.3, r.x1 - 0.5 * _PART - 0.3 - dw
