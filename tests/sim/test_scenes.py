@@ -156,7 +156,7 @@ def test_simulate_to_files(tmp_path):
     assert logp.stat().st_size > 0 and truthp.stat().st_size > 0
 
 
-def test_unknown_door_kind_free():
+def test_every_timed_shape_is_a_door_or_a_named_object():
     # every timed rectangle is a door or one of the named objects (the truth's two causes)
     world, _ = _world("hospital_b", 1)
     assert all(isinstance(t, TimedRect) and (t.is_door or t.kind in OBJECT_SIZES)
