@@ -81,6 +81,19 @@ class MapConfig:
             ``paper()``: Eq. 11 alone); on in the ``robust`` preset (0.6 and 0.1), measured
             on real corrected logs and simulated pose noise (docs/REAL_DATA.md,
             docs/EVALUATION.md).
+        wall_length, wall_occupancy, wall_exit, wall_min_occupied, wall_support,
+            wall_bridge: the wall-line rule of ``static_map`` (:mod:`imac.structure`), on
+            when ``wall_length > 0`` (``robust``: 2 m; off in ``MapConfig()`` and ``paper()``).
+            A *candidate* is a cell the flicker rule marks, or one occupied at least
+            ``wall_occupancy`` of the time (0..1) that leaves the occupied state at
+            ``wall_exit`` per scan or faster and was seen occupied at least
+            ``wall_min_occupied`` times. A candidate is occupied only where its structure
+            (the 8-connected Eq. 11 cells, candidates and cells occupied at least
+            ``wall_support`` of the time, gaps up to ``2 wall_bridge`` m joined) spans at
+            least ``wall_length`` m (bounding-box diagonal): a wall face lies on a long line,
+            a pallet's face on a compact body (1-2 m). With it on, the flicker rule's cells
+            need the line too. Chosen on FR079, Intel and the simulated training runs
+            demo:0 and warehouse_busy:1 (docs/REAL_DATA.md, docs/EVALUATION.md).
         last_state_prior: the current-occupancy prior, ``(0.2, 0.8)`` after an occupied
             observation for the default 0.8.
         activity_power_of_two: ``activity_N`` uses ``2**N`` steps (the authors' code) instead
@@ -160,6 +173,20 @@ class MapConfig:
     flicker_exit: float = field(default=0.1, metadata=_meta(
         'static map flicker rule: lambda_exit at or above this (a wall face under pose '
         'noise)', '1/scan'))
+    # the wall-line rule of static_map (imac.structure): off here, on in robust
+    wall_length: float = field(default=0.0, metadata=_meta(
+        'static map wall-line rule: flickering cells on structure at least this long are '
+        'occupied (0 = off)', 'm'))
+    wall_occupancy: float = field(default=0.55, metadata=_meta(
+        'wall-line rule: candidates occupied at least this fraction of the time', ''))
+    wall_exit: float = field(default=0.01, metadata=_meta(
+        'wall-line rule: candidates leave the occupied state at least this fast', '1/scan'))
+    wall_min_occupied: float = field(default=5.0, metadata=_meta(
+        'wall-line rule: candidates seen occupied at least this often', ''))
+    wall_support: float = field(default=0.3, metadata=_meta(
+        'wall-line rule: cells occupied this fraction of the time connect a line', ''))
+    wall_bridge: float = field(default=0.1, metadata=_meta(
+        'wall-line rule: gaps up to twice this join a line', 'm'))
     last_state_prior: float = field(default=0.8, metadata=_meta(
         'current occupancy: prior of the last observed state', ''))
     activity_power_of_two: bool = field(default=False, metadata=_meta(
@@ -254,6 +281,12 @@ class MapConfig:
         need(0.5 <= self.static_threshold < 1, "static_threshold must be in [0.5, 1)")
         need(0.5 <= self.flicker_occupancy <= 1, "flicker_occupancy must be in [0.5, 1]")
         need(0 < self.flicker_exit <= 1, "flicker_exit must be in (0, 1]")
+        need(self.wall_length >= 0, f"wall_length must be >= 0 m, got {self.wall_length}")
+        need(0 < self.wall_occupancy <= 1, "wall_occupancy must be in (0, 1]")
+        need(0 < self.wall_exit <= 1, "wall_exit must be in (0, 1]")
+        need(self.wall_min_occupied >= 0, "wall_min_occupied must be >= 0")
+        need(0 < self.wall_support <= 1, "wall_support must be in (0, 1]")
+        need(0 <= self.wall_bridge <= 10, "wall_bridge must be 0..10 m")
         need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
         for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied",
                      "door_occupancy"):
@@ -382,6 +415,10 @@ ROBUST: dict[str, Any] = {
     # 0.1 m 0.60 -> 0.84, docs/EVALUATION.md: static F1 under pose noise 0.83 -> 0.96)
     "flicker_occupancy": 0.6,
     "flicker_exit": 0.1,
+    # the wall-line rule: flickering cells count only on structure 2 m or longer, which keeps
+    # the faces of compact pallets out and lets slower-flickering wall faces in (chosen on
+    # FR079, Intel, demo:0 and warehouse_busy:1; docs/REAL_DATA.md, docs/EVALUATION.md)
+    "wall_length": 2.0,
     "effective_exits_only": True,
     "entry_static_free": 0.005,
     "entry_high": 0.1,

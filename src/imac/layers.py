@@ -31,6 +31,7 @@ from .classes import ClassThresholds, classify
 from .errors import UnknownLayerError
 from .objects import SURFACE_THRESHOLDS, refine_classes
 from .state import LOG_ODDS_SCALE
+from .structure import wall_line_occupied
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -113,9 +114,17 @@ def _log_odds_probability(m: IMacMap) -> np.ndarray:
 def _static_map(m: IMacMap, n: int) -> np.ndarray:
     cfg = m.config
     le, lx = m.rates()
-    occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
-    if cfg.flicker_occupancy < 1.0:
-        occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
+    if cfg.wall_length > 0:
+        occ = wall_line_occupied(
+            le, lx, m.state.beta_exit - 1.0, _seen(m), cfg.resolution,
+            static_threshold=cfg.static_threshold, flicker_occupancy=cfg.flicker_occupancy,
+            flicker_exit=cfg.flicker_exit, occupancy=cfg.wall_occupancy,
+            exit_rate=cfg.wall_exit, min_occupied=cfg.wall_min_occupied,
+            support=cfg.wall_support, bridge=cfg.wall_bridge, length=cfg.wall_length)
+    else:
+        occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
+        if cfg.flicker_occupancy < 1.0:
+            occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
     out = np.where(occ, 100, 0).astype(np.int8)
     out[~_seen(m)] = -1
     return out
@@ -198,7 +207,8 @@ LAYERS: tuple[Layer, ...] = (
     Layer("static_map", "int8", "0 free / 100 occupied / -1 unknown", "trinary", "trinary",
           "static_threshold", "static occupancy >= static_threshold is occupied (and, when "
           "flicker_occupancy < 1, the flicker rule: le / (le + lx) >= flicker_occupancy and "
-          "lambda_exit >= flicker_exit)",
+          "lambda_exit >= flicker_exit; when wall_length > 0, flickering cells only on structure "
+          "at least wall_length long, imac.structure)",
           _static_map),
     Layer("occupancy", "float64", _P, "probability", "trinary", _T,
           "current P(occupied) from the last state (prior last_state_prior); NaN below "

@@ -1,0 +1,134 @@
+"""The wall-line rule of the static map: a flickering cell on a line of structure is wall.
+
+A single chain cannot tell a wall face that flickers under pose and range error from the face
+of a pallet that stood for minutes: both are hit most of the time and observed free now and
+then (docs/REAL_DATA.md, docs/EVALUATION.md "Walls under pose noise"). Their neighbourhoods
+differ: a wall face lies on a long line of structure, a pallet's face on the outline of a
+compact body (1-2 m across) with floor around it. :func:`wall_line_occupied` keeps a
+*candidate* cell (one that flickers: :func:`imac.queries.flicker_occupied`, or occupied at
+least ``occupancy`` of the time with a revealed occupied state that it leaves at a rate of at
+least ``exit_rate``) only when the structure it belongs to is at least ``length`` metres
+across. The structure is the 8-connected component, after bridging gaps of up to
+``2 bridge`` metres, of the Eq. 11 cells, the candidates and the *support* cells (observed,
+occupied at least ``support`` of the time). Pure functions over arrays; no I/O.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+from .queries import flicker_occupied, static_occupancy
+
+__all__ = ["component_extent", "wall_line_occupied"]
+
+_JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+@nb.njit(**_JIT)
+def _components(mask: np.ndarray, labels: np.ndarray) -> int:
+    """8-connected components of the 2-D boolean ``mask``: labels 1..n into ``labels`` (0
+    outside), numbered in raster order of their first cell; returns n."""
+    h, w = mask.shape
+    queue = np.empty(h * w, np.int64)
+    n = 0
+    for r0 in range(h):
+        for c0 in range(w):
+            if not mask[r0, c0] or labels[r0, c0] != 0:
+                continue
+            n += 1
+            labels[r0, c0] = n
+            head = 0
+            tail = 1
+            queue[0] = r0 * w + c0
+            while head < tail:  # breadth first
+                k = queue[head]
+                head += 1
+                r = k // w
+                c = k - r * w
+                for rr in range(max(r - 1, 0), min(r + 2, h)):
+                    for cc in range(max(c - 1, 0), min(c + 2, w)):
+                        if mask[rr, cc] and labels[rr, cc] == 0:
+                            labels[rr, cc] = n
+                            queue[tail] = rr * w + cc
+                            tail += 1
+    return n
+
+
+def _grow(mask: npt.NDArray[np.bool_], cells: int) -> npt.NDArray[np.bool_]:
+    """``mask`` dilated by ``cells`` (square neighbourhood, Chebyshev distance)."""
+    out = mask.copy()
+    for _ in range(cells):
+        grown = out.copy()
+        grown[1:, :] |= out[:-1, :]
+        grown[:-1, :] |= out[1:, :]
+        out = grown.copy()
+        out[:, 1:] |= grown[:, :-1]
+        out[:, :-1] |= grown[:, 1:]
+    return out
+
+
+def component_extent(cells: npt.ArrayLike, bridge_cells: int) -> np.ndarray:
+    """Per cell of ``cells`` (2-D bool), the diagonal of the bounding box, in cells, of the
+    ``cells`` of its component; components are 8-connected after dilating ``cells`` by
+    ``bridge_cells`` (so gaps of up to ``2 bridge_cells`` cells join). 0 outside ``cells``."""
+    cells = np.asarray(cells, dtype=bool)
+    labels = np.zeros(cells.shape, np.int64)
+    n = _components(np.ascontiguousarray(_grow(cells, max(int(bridge_cells), 0))), labels)
+    rr, cc = np.nonzero(cells)
+    lab = labels[rr, cc]
+    big = np.iinfo(np.int64).max
+    rmin = np.full(n + 1, big)
+    cmin = np.full(n + 1, big)
+    rmax = np.full(n + 1, -1)
+    cmax = np.full(n + 1, -1)
+    np.minimum.at(rmin, lab, rr)
+    np.minimum.at(cmin, lab, cc)
+    np.maximum.at(rmax, lab, rr)
+    np.maximum.at(cmax, lab, cc)
+    diag = np.hypot((rmax - rmin + 1).astype(np.float64), (cmax - cmin + 1).astype(np.float64))
+    out = np.zeros(cells.shape)
+    out[rr, cc] = diag[lab]
+    return out
+
+
+def wall_line_occupied(le: npt.ArrayLike, lx: npt.ArrayLike, occupied_observations: npt.ArrayLike,
+                       seen: npt.ArrayLike, resolution: float, *, static_threshold: float,
+                       flicker_occupancy: float, flicker_exit: float, occupancy: float,
+                       exit_rate: float, min_occupied: float, support: float, bridge: float,
+                       length: float) -> npt.NDArray[np.bool_]:
+    """The occupied cells of the static map under the wall-line rule (2-D bool).
+
+    Args:
+        le, lx: the rates (per scan), 2-D arrays of the map's window.
+        occupied_observations: observations in the occupied state (``beta_exit - 1``).
+        seen: cells observed at least once.
+        resolution: cell size (m).
+        static_threshold: Eq. 11's threshold: those cells are occupied whatever their
+            neighbourhood.
+        flicker_occupancy, flicker_exit: the flicker rule (candidates; 1 / any: none).
+        occupancy, exit_rate, min_occupied: the other candidates: stationary occupancy at or
+            above ``occupancy`` (0..1), ``lx`` at or above ``exit_rate`` (per scan), and at
+            least ``min_occupied`` observations in the occupied state.
+        support: observed cells occupied at least this fraction of the time (0..1) join the
+            structure (they connect a line) without being marked.
+        bridge: gaps of up to twice this (m) join a structure (at least one cell).
+        length: a candidate is occupied when its structure's bounding box diagonal is at
+            least this (m).
+    """
+    le = np.asarray(le, np.float64)
+    lx = np.asarray(lx, np.float64)
+    seen = np.asarray(seen, bool)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        stationary = le / (le + lx)
+    eq11 = (static_occupancy(le, lx) >= static_threshold) & seen
+    cand = ((stationary >= occupancy) & (lx >= exit_rate)
+            & (np.asarray(occupied_observations) >= min_occupied))
+    if flicker_occupancy < 1.0:
+        cand |= flicker_occupied(le, lx, flicker_occupancy, flicker_exit)
+    cand &= seen & ~eq11
+    structure = eq11 | cand | ((stationary >= support) & seen)
+    bridge_cells = max(round(bridge / resolution), 1)
+    extent = component_extent(structure, bridge_cells) * resolution
+    return eq11 | (cand & (extent >= length))
