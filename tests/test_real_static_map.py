@@ -10,9 +10,9 @@ import pytest
 from imac import IMacMap, MapConfig, queries
 from imac.io import iter_batches, open_scans
 
-#: the static map's wall recall (measured 0.950 / 0.843 on FR079 at 0.05 / 0.1 m, 0.986 /
-#: 0.963 on Intel; docs/REAL_DATA.md): the issue's 0.9 everywhere but FR079 at 0.1 m
-RECALL_MIN = {("fr079", 0.05): 0.9, ("fr079", 0.1): 0.8, ("intel", 0.05): 0.9,
+#: the static map's wall recall (measured 0.979 / 0.954 on FR079 at 0.05 / 0.1 m, 0.990 /
+#: 0.976 on Intel with the wall-line rule; docs/REAL_DATA.md): the issue's 0.9 everywhere
+RECALL_MIN = {("fr079", 0.05): 0.9, ("fr079", 0.1): 0.9, ("intel", 0.05): 0.9,
               ("intel", 0.1): 0.9}
 
 
