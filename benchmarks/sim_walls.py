@@ -84,8 +84,9 @@ def score(m: IMacMap, truth: Truth) -> dict[str, Any]:
         occupancy=align_to_truth(m.layer("occupancy"), oc, truth, np.nan),
         observations=align_to_truth(m.layer("observations"), oc, truth, 0),
         min_observations=m.config.min_observations)
-    return {"f1_tol": r.static_f1_tol, "ghost": r.ghost_rates,
-            "ghost_baseline": r.ghost_rates_baseline}
+    return {"f1_tol": r.static_f1_tol, "precision_tol": r.static_precision_tol,
+            "recall_tol": r.static_recall_tol, "ghost": r.ghost_rates,
+            "ghost_cells": r.ghost_cells, "ghost_baseline": r.ghost_rates_baseline}
 
 
 def main() -> None:
@@ -111,8 +112,10 @@ def main() -> None:
              "query_s": time.perf_counter() - t0}
         report.append(r)
         g, gb = r["ghost"], r["ghost_baseline"]
-        print(f"{spec:22s} static F1(tol) {r['f1_tol']:.3f} | ghosts semi-static "
-              f"{100 * g['semi_static']:.2f} % door {100 * g['door']:.2f} % dynamic "
+        n = r["ghost_cells"]
+        print(f"{spec:22s} static F1(tol) {r['f1_tol']:.3f} (P {r['precision_tol']:.3f} R "
+              f"{r['recall_tol']:.3f}) | ghosts semi-static {100 * g['semi_static']:.2f} % "
+              f"({n['semi_static']} cells) door {100 * g['door']:.2f} % ({n['door']}) dynamic "
               f"{100 * g['dynamic']:.2f} % | grid semi-static {100 * gb['semi_static']:.2f} % "
               f"| build {tb:.0f} s, score {r['query_s']:.1f} s", flush=True)
     if args.out:
