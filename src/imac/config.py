@@ -351,9 +351,11 @@ class MapConfig:
         flickering wall faces in the static map (held-out static F1 with one-cell tolerance
         at 15k scans 0.970-0.986, the defaults 0.835-0.962; under 3 cm pose noise 0.85, the
         defaults 0.46), and the flicker rule of ``static_map`` (``flicker_occupancy`` 0.6,
-        ``flicker_exit`` 0.1), which keeps wall faces that flicker under pose error (held-out
-        demo:2 under 3 cm pose noise 0.83 -> 0.96; FR079's walls at 0.1 m found 0.60 -> 0.84,
-        docs/REAL_DATA.md).
+        ``flicker_exit`` 0.1) with the wall-line rule (``wall_length`` 2 m, :mod:`imac.structure`),
+        which keep wall faces that flicker under pose error where they lie on a line of
+        structure, and not the faces of compact pallets (held-out static F1 with one-cell
+        tolerance 0.962-0.985 with and without 3 cm pose noise, Eq. 11 alone 0.77-0.84 under
+        noise; FR079's walls at 0.1 m found 0.60 -> 0.95, docs/REAL_DATA.md).
         """
         base: dict[str, Any] = dict(ROBUST)
         base.update(overrides)
