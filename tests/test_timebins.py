@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from imac import IMacMap, MapConfig, Scan
 from imac.queries import transition_matrix
@@ -302,3 +304,56 @@ def test_window_growth_inside_a_bin_keeps_its_counts() -> None:
             n += 1
             np.testing.assert_array_equal(bins.counts[s].astype(np.float64), counts)
     assert n >= 4
+
+
+def _pre_event_scans(free_hours: dict[int, int], event_hour: int) -> list[Scan]:
+    """One beam along +x: ``free_hours[h]`` scans of range 0.7 in hour ``h`` (the cell at
+    0.35 m seen free only), then, in ``event_hour``, ranges alternating 0.35 / 0.7 (its
+    first events)."""
+    out = []
+    for h, n in sorted(free_hours.items()):
+        out += [Scan(time=T0 + h * 3600.0 + 60.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                     ranges=[0.7]) for k in range(n)]
+    out += [Scan(time=T0 + event_hour * 3600.0 + 60.0 * k, pose=(0.05, 0.05, 0.0),
+                 angles=[0.0], ranges=[[0.35, 0.7][k % 2]]) for k in range(8)]
+    return out
+
+
+def test_observations_before_a_cells_first_event_fall_in_their_bin() -> None:
+    """A cell seen free only in hour 3, its first event in hour 7: hour 3's bin counts those
+    free observations (before: they fell in no bin, and hour 3 read its prior)."""
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    scans = _pre_event_scans({3: 12}, 7)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    ref = _per_bin_reference(cfg, scans)
+    bins = m.time_bins
+    assert bins is not None
+    r, c = m.row_col(0.35, 0.05)
+    i, j = c + m.origin_cell[0], r + m.origin_cell[1]
+    s = int(bins.slot[r, c])
+    assert s >= 0
+    assert ref[(i, j)][3, 1] == 12.0  # the reference: 11 free updates in hour 3 (+ prior)
+    np.testing.assert_array_equal(bins.counts[s].astype(np.float64), ref[(i, j)])
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.dictionaries(st.integers(0, 23), st.integers(1, 30), min_size=1, max_size=5),
+       st.integers(0, 23))
+def test_bins_hold_every_observation_of_the_whole_day(free: dict[int, int], event: int) -> None:
+    """Without recency, a slotted cell's bins sum to its whole-day counters (each bin of the
+    hours before its first event gets a share of them; exact when one bin saw it)."""
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    scans = _pre_event_scans(free, event)
+    scans.sort(key=lambda s: s.time)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    bins = m.time_bins
+    assert bins is not None
+    st_ = m.state
+    cells = np.flatnonzero(bins.slot.reshape(-1) >= 0)
+    assert cells.size >= 1
+    whole = np.stack([a.reshape(-1)[cells] for a in (st_.alpha_entry, st_.beta_entry,
+                                                     st_.alpha_exit, st_.beta_exit)], axis=1)
+    per_bin = bins.counts[bins.slot.reshape(-1)[cells]].astype(np.float64) - 1.0
+    np.testing.assert_allclose(per_bin.sum(axis=1), whole - 1.0, rtol=1e-6, atol=1e-4)

@@ -73,6 +73,9 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, dict[str, An
         raise MapFileError(f"{path}: damaged checkpoint ({n} scans vs {m.n_scans})")
     if m._bins is not None:  # the open interval of the build, continued exactly
         keys = ("time_open", "time_last_bin", "time_obs0", "time_last0", "time_cells0",
-                "time_cnt0")
-        m._bins.restore_interval(read_arrays(path, keys))
+                "time_cnt0", "time_seen")
+        try:
+            m._bins.restore_interval(read_arrays(path, keys))
+        except ValueError as exc:
+            raise MapFileError(f"{path}: damaged checkpoint ({exc})") from None
     return m, inputs

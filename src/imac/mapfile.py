@@ -434,7 +434,7 @@ _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans
                "format_version", "config", *_TIME_KEYS, "events")
 #: optional keys beyond the map's: what checkpoints add
 _OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
-                  "time_obs0", "time_last0", "time_cells0", "time_cnt0")
+                  "time_obs0", "time_last0", "time_cells0", "time_cnt0", "time_seen")
 _MAX_CONFIG_BYTES = 1 << 20
 _MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
 _MAX_ORIGIN = 2**40

@@ -21,8 +21,11 @@ times only.
   that was only ever seen in one state cannot differ between bins, and the whole-day chain
   answers for it. A cell gets its slot when an interval ends in which it saw its first event;
   its counters before that interval follow from its observation count and last state (it was
-  seen in one state only), so that interval is counted exactly; observations of the cell in
-  earlier intervals (before it had a slot) are in no bin.
+  seen in one state only), so that interval is counted exactly. Its observations in earlier
+  intervals (before it had a slot: all in that one state) are attributed to the bins then:
+  every cell without a slot keeps one bit per bin (``seen``: the bin observed it), and the
+  slot's bins marked get those observations in equal shares (exact when the cell was seen in
+  one bin only or equally often in each; the whole-day chain has them exactly either way).
 - Exactness: a bin's counters equal what counting the bin's observations alone would give
   while the cell's whole-day pairs are below ``n_limit``. Where a whole-day pair is at the
   limit, its change is no count (recency rescales it): the bin then takes the observations
@@ -117,6 +120,9 @@ class TimeBins:
         bins, period, utc_offset: the binning (count, s, s).
         slot: ``(H, W)`` int32 per cell of the window: its row in ``counts``, -1 (no bins)
             or -2 (bins dropped: alike).
+        seen: ``(H, W, ceil(K / 8))`` uint8 bit ``b`` set where a cell without a slot was
+            observed in bin ``b`` (the bins its observations before its first event are
+            attributed to when it gets a slot; cleared then).
         counts: ``(S, K, 4)`` counters (``alpha_entry, beta_entry, alpha_exit, beta_exit``,
             prior 1) of the ``S`` slotted cells in each of the ``K`` bins.
         scans: ``(K,)`` int64 scans integrated per bin.
@@ -134,6 +140,7 @@ class TimeBins:
         self.recency = recency
         self.n_limit = float(n_limit)
         self.slot = np.full(shape, -1, np.int32)
+        self.seen = np.zeros((*shape, (self.bins + 7) // 8), np.uint8)
         self.counts = np.ones((0, self.bins, 4), self.dtype)
         self.scans = np.zeros(self.bins, np.int64)
         self.first_time = math.nan
@@ -201,8 +208,9 @@ class TimeBins:
         cells = np.concatenate([self._cells0, new])
         before = np.concatenate([self._cnt0, self._unslotted_before(new)])
         after = _gather(state, cells)
+        obs_flat = state.observations.reshape(-1)
         obs0 = self._obs0.reshape(-1)[cells].astype(np.float64)
-        d_obs = state.observations.reshape(-1)[cells].astype(np.float64) - obs0
+        d_obs = obs_flat[cells].astype(np.float64) - obs0
         # the first observation of a never-seen cell steps no pair
         d_obs -= (obs0 == 0) & (d_obs > 0)
         add = self._increments(before, after, d_obs)
@@ -214,8 +222,45 @@ class TimeBins:
                 cur[over, a] *= self.n_limit / cur[over, bb]
                 cur[over, bb] = self.n_limit
         self.counts[rows, b, :] = cur.astype(self.dtype)
+        if new.size:
+            self._attribute_before(new, flat_slot[new])
+        # the cells still without a slot that this interval observed: mark its bin
+        seen = self.seen.reshape(-1, self.seen.shape[-1])
+        marked = np.flatnonzero((flat_slot == -1) & (obs_flat != self._obs0.reshape(-1)))
+        if marked.size:
+            seen[marked, b >> 3] |= np.uint8(1 << (b & 7))
         self._open = -1
         self._obs0 = self._last0 = self._cnt0 = self._cells0 = None
+
+    def _attribute_before(self, cells: np.ndarray, rows: np.ndarray) -> None:
+        """Add the observations of newly slotted ``cells`` before the interval that gave them
+        their slot (``n - 1`` updates of the one state's pair for ``n`` observations: the first
+        steps no pair) to the bins their ``seen`` bits mark, in equal shares; clear the bits."""
+        assert self._obs0 is not None and self._last0 is not None
+        seen = self.seen.reshape(-1, self.seen.shape[-1])
+        bits = np.unpackbits(seen[cells], axis=1, bitorder="little")[:, :self.bins]
+        seen[cells] = 0
+        n = self._obs0.reshape(-1)[cells].astype(np.float64)
+        last = self._last0.reshape(-1)[cells]
+        k = bits.sum(axis=1)
+        upd = np.maximum(n - 1.0, 0.0)
+        if self.recency:
+            upd = np.minimum(upd, self.n_limit - 1.0)
+        ok = (k > 0) & (upd > 0) & (last >= 0)
+        if not ok.any():
+            return
+        share = np.where(ok, upd / np.maximum(k, 1), 0.0)
+        col = np.where(last == 1, 3, 1)
+        add = bits * share[:, None]
+        cur = self.counts[rows, :, :].astype(np.float64)
+        idx = np.arange(cells.size)
+        cur[idx, :, col] = cur[idx, :, col] + add
+        if self.recency:
+            for a, bb in ((0, 1), (2, 3)):
+                over = cur[:, :, bb] > self.n_limit
+                cur[:, :, a][over] *= self.n_limit / cur[:, :, bb][over]
+                cur[:, :, bb][over] = self.n_limit
+        self.counts[rows, :, :] = cur.astype(self.dtype)
 
     def _unslotted_before(self, cells: np.ndarray) -> np.ndarray:
         """Whole-day counters at the interval's start of cells that had no slot then: seen
@@ -310,11 +355,15 @@ class TimeBins:
             rows, cols = np.divmod(self._cells0, max(o.width, 1))
             self._cells0 = (rows + dj) * w.width + cols + di
         slot = np.full(w.shape, -1, np.int32)
+        seen = np.zeros((*w.shape, self.seen.shape[-1]), np.uint8)
         i_lo, i_hi = max(o.i0, w.i0), min(o.i0 + o.width, w.i0 + w.width)
         j_lo, j_hi = max(o.j0, w.j0), min(o.j0 + o.height, w.j0 + w.height)
         if i_lo < i_hi and j_lo < j_hi:
             slot[j_lo - w.j0:j_hi - w.j0, i_lo - w.i0:i_hi - w.i0] = self.slot[
                 j_lo - o.j0:j_hi - o.j0, i_lo - o.i0:i_hi - o.i0]
+            seen[j_lo - w.j0:j_hi - w.j0, i_lo - w.i0:i_hi - w.i0] = self.seen[
+                j_lo - o.j0:j_hi - o.j0, i_lo - o.i0:i_hi - o.i0]
+        self.seen = seen
         keep = np.unique(slot[slot >= 0])
         if keep.size != self.counts.shape[0]:  # cropped: renumber the slots kept
             remap = np.full(self.counts.shape[0], -1, np.int32)
@@ -329,6 +378,7 @@ class TimeBins:
         out = TimeBins(self.bins, self.period, self.utc_offset, self.slot.shape,
                        self.dtype.name, recency=self.recency, n_limit=self.n_limit)
         out.slot = self.slot.copy()
+        out.seen = self.seen.copy()
         out.counts = self.counts.copy()
         out.scans = self.scans.copy()
         out.first_time, out.last_time = self.first_time, self.last_time
@@ -349,12 +399,15 @@ class TimeBins:
         return out
 
     def interval_arrays(self) -> dict[str, np.ndarray]:
-        """The open interval (for a checkpoint: resuming continues it exactly)."""
+        """The open interval and the ``seen`` bits (for a checkpoint: resuming continues the
+        build exactly)."""
         if self._open < 0:
-            return {"time_open": np.int64(-1), "time_last_bin": np.int64(self._last_bin)}
+            return {"time_open": np.int64(-1), "time_last_bin": np.int64(self._last_bin),
+                    "time_seen": self.seen}
         assert self._obs0 is not None and self._last0 is not None
         assert self._cnt0 is not None and self._cells0 is not None
         return {"time_open": np.int64(self._open), "time_last_bin": np.int64(self._last_bin),
+                "time_seen": self.seen,
                 "time_obs0": self._obs0, "time_last0": self._last0,
                 "time_cells0": self._cells0.astype(np.int64), "time_cnt0": self._cnt0}
 
@@ -362,6 +415,12 @@ class TimeBins:
         """Reopen the interval :meth:`interval_arrays` saved."""
         if "time_last_bin" in data:
             self._last_bin = int(data["time_last_bin"])
+        seen = data.get("time_seen")
+        if seen is not None:
+            if seen.shape != self.seen.shape or seen.dtype != np.uint8:
+                raise ValueError(f"time_seen must be {self.seen.shape} uint8, got "
+                                 f"{seen.shape} {seen.dtype}")
+            self.seen = np.ascontiguousarray(seen)
         b = int(data["time_open"]) if "time_open" in data else -1
         if b < 0:
             return
@@ -379,7 +438,8 @@ class TimeBins:
 
     def nbytes(self) -> int:
         """Bytes of the per-bin state (slot map and counters)."""
-        return int(self.slot.nbytes + self.counts.nbytes + self.scans.nbytes)
+        return int(self.slot.nbytes + self.seen.nbytes + self.counts.nbytes
+                   + self.scans.nbytes)
 
     def split_cells(self, p: float) -> np.ndarray:
         """``(S,)`` bool per slot: its bins differ (G-test of homogeneity at level ``p``)."""
