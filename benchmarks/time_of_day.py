@@ -12,17 +12,28 @@ seen while the shape stands, and a cell it covers a sliver of is mostly seen fre
 - ``bins apart``: the same map with ``time_split_p=1`` (every cell that saw events answered
   by its bins' own counters: the "24 independent chains" of the issue);
 - ``counting``: per-hour occupied fraction of the observations, ``o_b / (o_b + f_b)``;
+- ``binned surface``: ``m.layer("surface_occupied", time=t)``: the same chains, a surface
+  that flickers (``static_map``'s flicker rule of the ``robust`` preset, thresholds as
+  chosen for wall faces, not tuned here) read as occupied;
 - ``FreMEn-n``: Krajnik et al.'s spectral model (ICRA 2014; the structure of ``CFrelement``
   in github.com/gestom/fremen: mean ``gain``, spectrum of the states minus the mean's
   "balance" at periods ``24 h / k``, the ``n`` strongest components kept,
   ``gain + sum 2 |c| cos(2 pi t / T - phase)`` clipped to [0, 1]) computed from the same
   per-hour observation counts (observation times at the hour's centre).
 
+Two truths per cell-hour: the geometry's (the fraction of the hour a shape stands on the cell,
+``HourlyTruth.hourly``) and the laser's (the fraction of the noise-free rays' observations of
+the cell in that hour that are hits, ``HourlyTruth.hits / observed``: what an observation of
+the cell finds, which is what ``stationary_occupied`` estimates; a face cell a pallet covers in
+part is crossed free by the rays through its uncovered part, so the two differ there).
+
 Bytes per cell: the state of the map (``IMacMap.nbytes``) over its cells; for FreMEn the
 whole-day map plus, per cell with bins, ``gain`` and ``n`` (amplitude, phase, period) float32
 (what FreMEn keeps to predict).
 
-Usage: ``python benchmarks/time_of_day.py [--runs dev|held_out|all] [--days 3] [--json F]``
+Usage: ``python benchmarks/time_of_day.py [--runs dev|held_out|new|all] [--days 3] [--json F]
+[--cache DIR]`` (``--cache``: keep each run's scans and truth in ``DIR`` as ``.npz``, and reuse
+them).
 """
 
 from __future__ import annotations
@@ -30,17 +41,22 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from imac import IMacMap, MapConfig
-from imac.sim.daily import DAILY_PRESETS, hourly_truth, simulate_daily
+from imac.geometry import GridWindow
+from imac.sim.daily import DAILY_PRESETS, HourlyTruth, hourly_truth, simulate_daily
 
 RUNS = {
     "dev": [("daily", 1), ("daily", 2)],
     "quick": [("daily", 1)],
     "held_out": [("daily_b", 11), ("daily_b", 12), ("daily", 13)],
+    # measured once, after every change of the model was made (never looked at before)
+    "new": [("daily_b", 21), ("daily", 23)],
 }
 FREMEN_ORDERS = (1, 2, 3, 4, 6)
 
@@ -101,7 +117,7 @@ def hour_times(m: IMacMap, cfg_offset: float, first: float) -> np.ndarray:
     return midnight + (np.arange(24) + 0.5) * 3600.0
 
 
-def hourly_maps(sim: Any, base: MapConfig, utc_offset: float) -> list[IMacMap]:
+def hourly_maps(sim: Run, base: MapConfig, utc_offset: float) -> list[IMacMap]:
     """24 independent maps, map ``h`` fed only the scans of hour ``h`` (local)."""
     from imac.timebins import bin_of
 
@@ -109,15 +125,7 @@ def hourly_maps(sim: Any, base: MapConfig, utc_offset: float) -> list[IMacMap]:
     maps = []
     for h in range(24):
         m = IMacMap(base)
-        idx = np.flatnonzero(hour == h)
-        for a in range(0, idx.size, 2000):
-            sel = idx[a:a + 2000]
-            n = sim.angles.size
-            m.integrate_arrays(sim.poses[sel], np.arange(sel.size + 1, dtype=np.int64) * n,
-                               np.tile(sim.angles, sel.size),
-                               sim.ranges[sel].reshape(-1).astype(np.float64),
-                               np.full(sel.size, sim.laser.range_min),
-                               np.full(sel.size, sim.laser.max_range))
+        sim.integrate_into(m, np.flatnonzero(hour == h))
         maps.append(m)
     return maps
 
@@ -135,18 +143,77 @@ def _on_window(m: IMacMap, layer: np.ndarray, window: Any) -> np.ndarray:
     return out
 
 
+@dataclass
+class Run:
+    """A run's scans (the arguments of ``integrate_arrays``) and its truth."""
+
+    poses: np.ndarray
+    angles: np.ndarray
+    ranges: np.ndarray
+    times: np.ndarray
+    range_min: float
+    max_range: float
+    truth: HourlyTruth
+
+    def integrate_into(self, m: IMacMap, sel: np.ndarray | None = None,
+                       batch: int = 2000) -> None:
+        """Feed the scans ``sel`` (all by default) in batches, with their times."""
+        idx = np.arange(self.times.size) if sel is None else sel
+        n = self.angles.size
+        for a in range(0, idx.size, batch):
+            s = idx[a:a + batch]
+            m.integrate_arrays(self.poses[s].astype(np.float64),
+                               np.arange(s.size + 1, dtype=np.int64) * n,
+                               np.tile(self.angles, s.size),
+                               self.ranges[s].reshape(-1).astype(np.float64),
+                               np.full(s.size, self.range_min), np.full(s.size, self.max_range),
+                               times=self.times[s])
+
+
+def load_run(preset: str, seed: int, days: float, flat: IMacMap, cache: str | None) -> Run:
+    """Simulate a run, integrate it into ``flat`` and compute its truth on ``flat``'s window
+    (or read scans and truth from ``cache``)."""
+    res = flat.config.resolution
+    path = Path(cache) / f"{preset}_{seed}_{days:g}d_{res:g}m.npz" if cache else None
+    if path is not None and path.exists():
+        z = np.load(path)
+        win = GridWindow(*(int(v) for v in z["window"]), float(z["resolution"]))
+        truth = HourlyTruth(win, z["hourly"], z["kind"], z["observed"], z["hits"])
+        run = Run(z["poses"], z["angles"], z["ranges"], z["times"], float(z["range_min"]),
+                  float(z["max_range"]), truth)
+        run.integrate_into(flat)
+        return run
+    sim = simulate_daily(preset, seed=seed, days=days)
+    lz = sim.laser
+    probe = flat
+    run = Run(sim.poses, sim.angles, sim.ranges, sim.times, lz.range_min, lz.max_range,
+              None)  # type: ignore[arg-type]
+    run.integrate_into(probe)
+    run.truth = hourly_truth(sim, probe.window, stride=8)
+    if path is not None:
+        w = probe.window
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, poses=run.poses, angles=run.angles, ranges=run.ranges, times=run.times,
+                 range_min=run.range_min, max_range=run.max_range,
+                 window=np.array([w.i0, w.j0, w.width, w.height]), resolution=w.resolution,
+                 hourly=run.truth.hourly, kind=run.truth.kind, observed=run.truth.observed,
+                 hits=run.truth.hits)
+        tmp.replace(path)
+    return run
+
+
 def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
-                 with_hourly_maps: bool = False, only_hourly_maps: bool = False
-                 ) -> dict[str, Any]:
+                 with_hourly_maps: bool = False, only_hourly_maps: bool = False,
+                 cache: str | None = None) -> dict[str, Any]:
     """Every model on one run; returns the metrics."""
     t0 = time.perf_counter()
-    sim = simulate_daily(preset, seed=seed, days=days)
     flat = IMacMap(base)
-    sim.integrate_into(flat)
+    sim = load_run(preset, seed, days, flat, cache)
     binned = IMacMap(base.replace(time_bins=24, time_utc_offset=DAILY_PRESETS[preset].utc_offset))
     sim.integrate_into(binned)
-    truth = hourly_truth(sim, binned.window, stride=8)
-    assert flat.window == binned.window
+    truth = sim.truth
+    assert flat.window == binned.window == truth.window
     ts = hour_times(binned, DAILY_PRESETS[preset].utc_offset, float(sim.times[0]))
     preds: dict[str, np.ndarray] = {}
     preds["whole-day"] = np.repeat(flat.layer("stationary_occupied")[None], 24, axis=0)
@@ -159,6 +226,8 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
     if only_hourly_maps:
         preds = {k: preds[k] for k in ("whole-day", "24 maps")}
     preds["binned"] = np.stack([binned.layer("stationary_occupied", time=t) for t in ts])
+    preds["binned surface"] = np.stack([binned.layer("surface_occupied", time=t) for t in ts])
+    preds["whole-day surface"] = np.repeat(flat.layer("surface_occupied")[None], 24, axis=0)
     cells = binned.shape[0] * binned.shape[1]
     slots = binned.time_bins.n_slots
     # the same map with nothing borrowed from the whole day: no per-cell test, and the cells
@@ -171,12 +240,16 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
     for n in FREMEN_ORDERS:
         preds[f"FreMEn-{n}"] = fremen(o, f, n)
     nbytes.update({"whole-day": flat.nbytes() / cells, "binned": binned.nbytes() / cells,
+                   "binned surface": binned.nbytes() / cells,
+                   "whole-day surface": flat.nbytes() / cells,
                    "bins apart": binned.nbytes() / cells,
                    "counting": (flat.nbytes() + slots * 24 * 8 + cells * 4) / cells})
     for n in FREMEN_ORDERS:
         nbytes[f"FreMEn-{n}"] = (flat.nbytes() + slots * (4 + 12 * n) + cells * 4) / cells
     seen = truth.observed >= 2
     solid = truth.solid()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        laser = np.where(truth.observed > 0, truth.hits / np.maximum(truth.observed, 1), np.nan)
     out: dict[str, Any] = {"preset": preset, "seed": seed, "days": days,
                            "cells": cells, "cells_with_bins": slots, "models": {}}
     for name, p in preds.items():
@@ -190,6 +263,8 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
             err = np.abs(p[sel] - truth.hourly[sel])
             row[f"mae_{kname}"] = float(err.mean()) if err.size else float("nan")
             row[f"n_{kname}"] = int(err.size)
+            err = np.abs(p[sel] - laser[sel])
+            row[f"laser_mae_{kname}"] = float(err.mean()) if err.size else float("nan")
         sel = seen & (np.isin(truth.kind, (3, 4)) & solid)[None] & np.isfinite(p)
         row["half_hour_right"] = float(np.mean((p[sel] > 0.5) == (truth.hourly[sel] > 0.5)))
         out["models"][name] = row
@@ -199,7 +274,7 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--runs", default="dev", choices=["dev", "quick", "held_out", "all"])
+    ap.add_argument("--runs", default="dev", choices=["dev", "quick", "held_out", "new", "all"])
     ap.add_argument("--days", type=float, default=3.0)
     ap.add_argument("--preset", default="robust", choices=["robust", "default"])
     ap.add_argument("--split-p", type=float, default=None)
@@ -209,27 +284,32 @@ def main() -> None:
                     help="also 24 independent maps, one per hour of day")
     ap.add_argument("--only-hourly-maps", action="store_true",
                     help="only the whole-day map and the 24 independent maps")
-    ap.add_argument("--run", default=None, help="one run, PRESET:SEED")
+    ap.add_argument("--run", default=None, help="runs PRESET:SEED[,PRESET:SEED...]")
+    ap.add_argument("--cache", default=None, help="keep / reuse scans and truth in this folder")
     args = ap.parse_args()
     base = MapConfig.preset(args.preset, resolution=args.resolution)
     if args.split_p is not None:
         base = base.replace(time_split_p=args.split_p)
-    runs = RUNS["dev"] + RUNS["held_out"] if args.runs == "all" else RUNS[args.runs]
+    runs = (RUNS["dev"] + RUNS["held_out"] + RUNS["new"] if args.runs == "all"
+            else RUNS[args.runs])
     if args.run:
-        name, seed = args.run.split(":")
-        runs = [(name, int(seed))]
+        runs = [(r.split(":")[0], int(r.split(":")[1])) for r in args.run.split(",")]
     results = []
     for preset, seed in runs:
-        r = evaluate_run(preset, seed, args.days, base, args.hourly_maps, args.only_hourly_maps)
+        r = evaluate_run(preset, seed, args.days, base, args.hourly_maps, args.only_hourly_maps,
+                         args.cache)
         results.append(r)
         print(f"\n{preset} seed {seed}: {r['cells_with_bins']:,} of {r['cells']:,} cells with "
               f"bins ({r['seconds']:.0f} s)")
-        print(f"{'model':12s} {'B/cell':>7s} {'door':>7s} {'pallet':>7s} {'>half':>7s} "
-              f"{'static':>7s} {'floor':>7s}")
+        print(f"{'model':18s} {'B/cell':>7s} {'door':>7s} {'pallet':>7s} {'>half':>7s} "
+              f"{'static':>7s} {'floor':>7s} | laser: {'door':>6s} {'pallet':>6s} "
+              f"{'static':>6s}")
         for name, row in r["models"].items():
-            print(f"{name:12s} {row['bytes_per_cell']:7.1f} {row['mae_door']:7.3f} "
+            print(f"{name:18s} {row['bytes_per_cell']:7.1f} {row['mae_door']:7.3f} "
                   f"{row['mae_night_pallet']:7.3f} {row['half_hour_right']:7.3f} "
-                  f"{row['mae_static']:7.3f} {row['mae_floor']:7.3f}")
+                  f"{row['mae_static']:7.3f} {row['mae_floor']:7.3f} |        "
+                  f"{row['laser_mae_door']:6.3f} {row['laser_mae_night_pallet']:6.3f} "
+                  f"{row['laser_mae_static']:6.3f}")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)

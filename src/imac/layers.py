@@ -121,6 +121,18 @@ def _static_map(m: IMacMap, n: int) -> np.ndarray:
     return out
 
 
+def _surface_occupied(m: IMacMap, n: int) -> np.ndarray:
+    """Stationary P(occupied), with a flickering surface (the flicker rule of ``static_map``)
+    read as occupied: 1."""
+    cfg = m.config
+    le, lx = m.rates()
+    p = queries.stationary_distribution(le, lx)[..., 1]
+    if cfg.flicker_occupancy < 1.0:
+        p = np.where(queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit),
+                     1.0, p)
+    return _masked(p, _seen(m))
+
+
 def _table_one(m: IMacMap, n: int) -> np.ndarray:
     st = m.state
     return classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
@@ -192,6 +204,10 @@ LAYERS: tuple[Layer, ...] = (
     Layer("stationary_occupied", "float64", _P, "probability", "trinary", _T,
           "stationary P(occupied), Eq. 10; NaN unobserved",
           lambda m, n: _masked(queries.stationary_distribution(*m.rates())[..., 1], _seen(m))),
+    Layer("surface_occupied", "float64", _P, "probability", "trinary", _T,
+          "stationary P(occupied), a surface that flickers (static_map's flicker rule, "
+          "flicker_occupancy < 1) read as occupied (1); stationary_occupied where the rule is "
+          "off; NaN unobserved", _surface_occupied),
     Layer("static_occupancy", "float64", _P, "probability", "trinary", _T,
           "0.5 (1 + lambda_entry - lambda_exit), Eq. 11; NaN unobserved",
           lambda m, n: _masked(queries.static_occupancy(*m.rates()), _seen(m))),

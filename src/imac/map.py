@@ -50,7 +50,8 @@ at that time (the bin never observed the cell, or the cell's bins do not differ)
 
 #: layers that ``layer(name, time=t)`` answers from the bin of ``t`` (the others do not
 #: depend on the time of day and are the same at every time)
-TIME_LAYERS = ("lambda_entry", "lambda_exit", "stationary_occupied", "static_occupancy",
+TIME_LAYERS = ("lambda_entry", "lambda_exit", "stationary_occupied", "surface_occupied",
+               "static_occupancy",
                "static_map", "occupancy", "classes", "activity_<N>", "dynamics_cost",
                "observations", "alpha_entry", "beta_entry", "alpha_exit", "beta_exit",
                "revealed_free", "revealed_occupied", "time_fallback")

@@ -1,0 +1,78 @@
+"""The ``surface_occupied`` layer: stationary P(occupied) with a flickering surface read as
+occupied (static_map's flicker rule), with and without a time."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from imac import IMacMap, MapConfig, Scan
+
+T0 = 1772409600.0  # 2026-03-02 00:00:00 UTC
+
+
+def _flicker_scans(n: int = 600, seed: int = 0) -> list[Scan]:
+    """One beam along +x ending in the cell at 0.5-0.6 m 70 % of the time (a face crossed free
+    by 30 % of the rays) and in the cell at 0.7-0.8 m otherwise, through hours 0-5."""
+    rng = np.random.default_rng(seed)
+    return [Scan(time=T0 + 30.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                 ranges=[0.5 if rng.random() < 0.7 else 0.7]) for k in range(n)]
+
+
+def _reference(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
+    """Plain Python: where a cell passes the flicker rule 1, else le / (le + lx)."""
+    cfg = m.config
+    out = np.full(le.shape, np.nan)
+    for (r, c), a in np.ndenumerate(le):
+        if m.state.observations[r, c] == 0:
+            continue
+        b = lx[r, c]
+        p = a / (a + b)
+        flick = cfg.flicker_occupancy < 1.0 and p >= cfg.flicker_occupancy and (
+            b >= cfg.flicker_exit)
+        out[r, c] = 1.0 if flick else p
+    return out
+
+
+def test_a_flickering_face_reads_occupied_and_other_cells_their_stationary_occupancy() -> None:
+    m = IMacMap(MapConfig.robust(resolution=0.1))
+    m.integrate_many(_flicker_scans())
+    le, lx = m.rates()
+    got = m.layer("surface_occupied")
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(_reference(m, le, lx)))
+    np.testing.assert_allclose(got, _reference(m, le, lx), equal_nan=True)
+    face = m.row_col(0.55, 0.05)
+    far = m.row_col(0.75, 0.05)  # seen only when hit: occupied, never leaves it
+    near = m.row_col(0.25, 0.05)  # always crossed free
+    stat = m.layer("stationary_occupied")
+    assert 0.5 < stat[face] < 0.95
+    assert got[face] == 1.0
+    assert got[far] == stat[far] > 0.95
+    assert got[near] == stat[near] < 0.05
+
+
+def test_without_the_flicker_rule_it_is_stationary_occupied() -> None:
+    m = IMacMap(MapConfig(resolution=0.1))
+    m.integrate_many(_flicker_scans(200))
+    np.testing.assert_array_equal(m.layer("surface_occupied"), m.layer("stationary_occupied"))
+
+
+def test_at_a_time_it_follows_the_bin() -> None:
+    """By night (hours 0-5) the face flickers; by day (hours 8-10) the beam ends short of it
+    (the cell unobserved) and at 0.35 m: the face's day bin is the whole day's, and the cell at
+    0.35 m flickers by day only."""
+    scans = _flicker_scans()
+    rng = np.random.default_rng(1)
+    scans += [Scan(time=T0 + 8 * 3600.0 + 30.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                   ranges=[0.3 if rng.random() < 0.8 else 0.4]) for k in range(600)]
+    m = IMacMap(MapConfig.robust(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    night, day = T0 + 2.5 * 3600.0, T0 + 9.5 * 3600.0
+    cell = m.row_col(0.35, 0.05)
+    assert m.layer("surface_occupied", time=day)[cell] == 1.0
+    assert m.layer("surface_occupied", time=night)[cell] < 0.2
+    for t in (night, day):
+        bins = m.time_bins
+        assert bins is not None
+        c = bins.counters_at(m.state, m.time_bin(t), m.config.time_split_p)
+        ref = _reference(m, c.alpha_entry / c.beta_entry, c.alpha_exit / c.beta_exit)
+        np.testing.assert_allclose(m.layer("surface_occupied", time=t), ref, equal_nan=True)
