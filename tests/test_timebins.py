@@ -357,3 +357,49 @@ def test_bins_hold_every_observation_of_the_whole_day(free: dict[int, int], even
                                                      st_.alpha_exit, st_.beta_exit)], axis=1)
     per_bin = bins.counts[bins.slot.reshape(-1)[cells]].astype(np.float64) - 1.0
     np.testing.assert_allclose(per_bin.sum(axis=1), whole - 1.0, rtol=1e-6, atol=1e-4)
+
+
+def test_a_cell_seen_only_in_two_alike_bins_keeps_them_across_the_first_midnight() -> None:
+    """A cell first seen at 22 h, flickering in hours 22 and 23 (alike), then free by day and
+    flickering again the next night: the first midnight must not drop its bins (only 2 of 24
+    hours seen; before, they were dropped for good and the day hours read the whole day)."""
+    scans = []
+    for k, t in enumerate(np.arange(T0 + 22 * 3600.0, T0 + 24 * 3600.0, 60.0)):  # night 1
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                          ranges=[0.3 if k % 2 else 0.7]))  # the same in both hours
+    for t in np.arange(T0 + 24 * 3600.0, T0 + 46 * 3600.0, 120.0):  # day 2: free
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0], ranges=[0.7]))
+    for k, t in enumerate(np.arange(T0 + 46 * 3600.0, T0 + 48 * 3600.0 + 600.0, 60.0)):
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                          ranges=[0.3 if k % 2 else 0.7]))  # night 2
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    r, c = m.row_col(0.35, 0.05)
+    bins = m.time_bins
+    assert bins is not None
+    assert bins.slot[r, c] >= 0
+    day = m.layer("stationary_occupied", time=T0 + 12.5 * 3600.0)[r, c]
+    night = m.layer("stationary_occupied", time=T0 + 22.5 * 3600.0)[r, c]
+    assert day < 0.05 < 0.3 < night
+
+
+def test_a_night_pallets_face_keeps_its_bins_and_reads_occupied_at_night() -> None:
+    """The night-pallet case of the 3-day runs: a face seen free from 12 h (no event yet), a
+    pallet from 22 h to 06 h (its first events at 22 h), then free again. Before, its bins
+    held only hours 22-23 at the first midnight, looked alike and were dropped for good: the
+    whole-day chain (about a third occupied) answered at night."""
+    scans = []
+    t_end = T0 + 2 * 86400.0 + 12 * 3600.0
+    for t in np.arange(T0 + 12 * 3600.0, t_end, 90.0):
+        hour = int(bin_of(t, 24, 86400.0, 0.0))
+        pallet = hour >= 22 or hour < 6
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                          ranges=[0.3 if pallet else 0.7]))
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    r, c = m.row_col(0.35, 0.05)
+    assert m.time_bins is not None and m.time_bins.slot[r, c] >= 0
+    for h in (23, 2, 4):
+        assert m.layer("stationary_occupied", time=T0 + (h + 0.5) * 3600.0)[r, c] > 0.9
+    for h in (9, 15, 20):
+        assert m.layer("stationary_occupied", time=T0 + (h + 0.5) * 3600.0)[r, c] < 0.1

@@ -35,7 +35,8 @@ times only.
   rescaled to ``n_limit`` when its ``beta`` passes it (the inactive pair's forgetting is not
   replayed per bin).
 - Memory: once per period (when the bins wrap around) the slots of cells whose bins look
-  alike with plenty of evidence (:data:`PRUNE_MIN_OBS`, :data:`PRUNE_P`) are freed for good
+  alike with plenty of evidence over most of the period (:data:`PRUNE_MIN_OBS`,
+  :data:`PRUNE_MIN_BINS`, :data:`PRUNE_P`) are freed for good
   (marked -2: never slotted again; the whole-day chain answers for them at every time), so
   per-bin state stays where bins differ or may still turn out to.
 - Which answer a time gets (borrowing strength from the whole-day chain): per cell, a G-test
@@ -55,13 +56,17 @@ import numpy as np
 
 from .state import CellState
 
-__all__ = ["PRUNE_MIN_OBS", "PRUNE_P", "BinnedCounters", "TimeBins", "bin_of",
+__all__ = ["PRUNE_MIN_BINS", "PRUNE_MIN_OBS", "PRUNE_P", "BinnedCounters", "TimeBins", "bin_of",
            "chi2_quantile"]
 
 #: a cell's bins are dropped (its slot freed for good, the whole-day chain answers) once it has
-#: this many observations per observed bin and its bins look alike: the G statistic below the
-#: upper ``PRUNE_P`` quantile (0.5: below the median of what identical bins would give)
+#: this many observations per observed bin, at least ``PRUNE_MIN_BINS`` of the bins observed it
+#: (hours never seen cannot be judged alike: a pallet face slotted at 22 h and seen only in the
+#: night's bins before the first midnight looks alike there) and its bins look alike: the G
+#: statistic below the upper ``PRUNE_P`` quantile (0.5: below the median of what identical bins
+#: would give)
 PRUNE_MIN_OBS = 20.0
+PRUNE_MIN_BINS = 0.5
 PRUNE_P = 0.5
 
 
@@ -319,7 +324,8 @@ class TimeBins:
         n = f + o
         seen = (n > 0).sum(axis=1)
         g, df = _g_statistic(o, f)
-        alike = (seen >= 2) & (n.sum(axis=1) >= PRUNE_MIN_OBS * seen) & (
+        enough = max(2, math.ceil(PRUNE_MIN_BINS * self.bins))
+        alike = (seen >= enough) & (n.sum(axis=1) >= PRUNE_MIN_OBS * seen) & (
             g < chi2_quantile(df, PRUNE_P))
         if not alike.any():
             return 0
