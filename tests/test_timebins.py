@@ -380,7 +380,7 @@ def test_a_cell_seen_only_in_two_alike_bins_keeps_them_across_the_first_midnight
     assert bins.slot[r, c] >= 0
     day = m.layer("stationary_occupied", time=T0 + 12.5 * 3600.0)[r, c]
     night = m.layer("stationary_occupied", time=T0 + 22.5 * 3600.0)[r, c]
-    assert day < 0.05 < 0.3 < night
+    assert day < 0.05 and night > 0.3
 
 
 def test_a_night_pallets_face_keeps_its_bins_and_reads_occupied_at_night() -> None:
