@@ -403,3 +403,49 @@ def test_a_night_pallets_face_keeps_its_bins_and_reads_occupied_at_night() -> No
         assert m.layer("stationary_occupied", time=T0 + (h + 0.5) * 3600.0)[r, c] > 0.9
     for h in (9, 15, 20):
         assert m.layer("stationary_occupied", time=T0 + (h + 0.5) * 3600.0)[r, c] < 0.1
+
+
+def test_classes_and_whole_day_layers_at_a_time() -> None:
+    """``classes`` at a time are Table I's from the bin's counters (before: AttributeError);
+    layers that do not depend on the time (objects, localization_weight) are the whole day's;
+    ``observations`` keeps its dtype."""
+    from imac.classes import ClassThresholds, classify
+
+    m, _ = _scene_map(record_events=True)
+    t = T0 + 12.5 * 3600.0
+    bins = m.time_bins
+    assert bins is not None
+    c = bins.counters_at(m.state, m.time_bin(t), m.config.time_split_p)
+    want = classify(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit, c.observations,
+                    ClassThresholds.from_config(m.config))
+    np.testing.assert_array_equal(m.layer("classes", time=t), want)
+    for name in ("objects", "object_class", "localization_weight"):
+        np.testing.assert_array_equal(m.layer(name, time=t), m.layer(name))
+    assert m.layer("observations", time=t).dtype == m.layer("observations").dtype
+
+
+def test_a_time_stamp_stepping_back_over_a_bin_boundary_ends_no_period(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two scans at 09:00 arrive swapped (08:59:59.5 after 09:00:00.5): before, the bin going
+    down counted as the bins wrapping and dropped alike bins mid-day."""
+    from imac.timebins import TimeBins
+
+    calls: list[float] = []
+    real = TimeBins.prune
+
+    def spy(self: TimeBins) -> int:
+        calls.append(self.last_time)
+        return real(self)
+
+    monkeypatch.setattr(TimeBins, "prune", spy)
+    ts = list(np.arange(T0 + 8 * 3600.0, T0 + 9 * 3600.0 - 1.0, 60.0))
+    ts += [T0 + 9 * 3600.0 + 0.5, T0 + 9 * 3600.0 - 0.5]  # swapped
+    ts += list(np.arange(T0 + 9 * 3600.0 + 60.0, T0 + 10 * 3600.0, 60.0))
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    for k, t in enumerate(ts):
+        m.integrate(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                         ranges=[[0.3, 0.5, 0.7][k % 3]]))
+    assert calls == []
+    m.integrate(Scan(time=T0 + 86400.0 + 60.0, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                     ranges=[0.3]))  # the next day: one period ended
+    assert len(calls) == 1

@@ -339,7 +339,8 @@ class IMacMap:
             raise ValueError(f"batch of {k} scans needs {k} finite times, got {times.size}")
         for lo, hi, b in self._bins.runs(times):
             a, e = int(offsets[lo]), int(offsets[hi])
-            self._bins.begin(self.state, b)  # pending deferred work applied first
+            # pending deferred work applied first
+            self._bins.begin(self.state, b, float(times[lo]))
             self._integrate_checked(poses[lo:hi], offsets[lo:hi + 1] - a, angles[a:e],
                                     ranges[a:e], range_min[lo:hi], limit[lo:hi], most_beams)
             self._bins.count_scans(b, times[lo:hi])
@@ -601,12 +602,16 @@ class IMacMap:
         spec, n = resolve_layer(name) if name != TIME_FALLBACK else (None, 0)
         bins = self._need_bins()
         b = int(bins.bin_of(unix_time(time)))
+        if spec is not None and spec.name not in TIME_LAYERS:
+            # not time-dependent (objects, the baseline grid, ...): the whole-day layer
+            return spec.compute(self, n)
         c = bins.counters_at(self.state, b, self.config.time_split_p)
         if spec is None:
             return c.fallback.copy()
         st = self.state
         view = _StateView(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit,
-                          st.last_state, c.observations, st.log_odds)
+                          st.last_state, c.observations.astype(st.observations.dtype),
+                          st.log_odds)
         return spec.compute(_MapAtBin(view, self.config), n)
 
     # ------------------------------------------------------------------- objects
@@ -792,6 +797,10 @@ class MapAtTime:
 
 class _MapAtBin:
     """What a layer's compute function reads, for one time bin."""
+
+    #: the object refinement of ``classes`` is of the whole log: at a time, ``classes`` are
+    #: Table I's from the bin's counters
+    has_events = False
 
     def __init__(self, state: _StateView, config: MapConfig) -> None:
         self.state = state

@@ -171,12 +171,21 @@ class TimeBins:
         edges = [0, *cut.tolist(), b.size]
         return [(edges[n], edges[n + 1], int(b[edges[n]])) for n in range(len(edges) - 1)]
 
-    def begin(self, state: CellState, b: int) -> None:
-        """Open an interval of bin ``b`` (closing the open one of another bin first)."""
+    def begin(self, state: CellState, b: int, t: float | None = None) -> None:
+        """Open an interval of bin ``b`` for scans from Unix time ``t`` (s) on (closing the
+        open one of another bin first). A period ended (the alike bins are dropped) when ``t``
+        lies in a later period than the last scan integrated; a time stamp that steps back over
+        a bin boundary ends none. Without ``t``, a bin below the last one ends a period."""
         if self._open == b:
             return
         self.close(state)
-        if 0 <= b < self._last_bin:  # the bins wrapped around: a period ended
+        if t is None:
+            wrapped = 0 <= b < self._last_bin
+        else:
+            wrapped = not math.isnan(self.last_time) and math.floor(
+                (t + self.utc_offset) / self.period) > math.floor(
+                (self.last_time + self.utc_offset) / self.period)
+        if wrapped:
             self.prune()
         self._last_bin = b
         self._open = b
