@@ -449,3 +449,53 @@ def test_a_time_stamp_stepping_back_over_a_bin_boundary_ends_no_period(
     m.integrate(Scan(time=T0 + 86400.0 + 60.0, pose=(0.05, 0.05, 0.0), angles=[0.0],
                      ranges=[0.3]))  # the next day: one period ended
     assert len(calls) == 1
+
+
+def _door_scans(days: float = 2.0, step: float = 90.0) -> list[Scan]:
+    """One beam along +x; the cell at 0.35 m is a door shut 07-19 h (the beam ends there) and
+    open otherwise (the beam ends at 0.7 m), from midnight."""
+    out = []
+    for t in np.arange(T0, T0 + days * 86400.0, step):
+        hour = int(bin_of(t, 24, 86400.0, 0.0))
+        out.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                        ranges=[0.3 if 7 <= hour < 19 else 0.7]))
+    return out
+
+
+def test_bins_under_every_update_forgetting_hold_counts_and_rates_stay_probabilities() -> None:
+    """The default recency forgets the inactive pair on every update, so a pair's change over
+    an interval is no count. Before, the door's opening hour got lambda_entry 2.96 and
+    predict_at diverged; now every bin's counters are observations and events of its hours:
+    equal to counting them where the hour saw one state, close in the hours the door moves."""
+    cfg = MapConfig(resolution=0.1, time_bins=24)  # recency on, forgetting every update
+    assert cfg.recency and cfg.forgetting == "every_update" and cfg.eta < 1.0
+    scans = _door_scans()
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    ref = _per_bin_reference(cfg, scans)
+    bins = m.time_bins
+    assert bins is not None
+    r, c = m.row_col(0.35, 0.05)
+    s = int(bins.slot[r, c])
+    assert s >= 0
+    got = bins.counts[s].astype(np.float64)
+    want = ref[(c + m.origin_cell[0], r + m.origin_cell[1])]
+    assert np.all(got[:, 0] <= got[:, 1] + 1e-6) and np.all(got[:, 2] <= got[:, 3] + 1e-6)
+    steady = [h for h in range(24) if h not in (7, 19)]
+    # (hours 0-6 of the first day come before the first event: equal shares, the first
+    # observation, which steps no pair, shared among them)
+    np.testing.assert_allclose(got[steady], want[steady], rtol=1e-4, atol=1.0)
+    # the hours the door moves: the observations add up, one event each way
+    moving = [7, 19]
+    np.testing.assert_allclose(got[moving, 1] + got[moving, 3],
+                               want[moving, 1] + want[moving, 3], rtol=1e-4)
+    np.testing.assert_allclose(got[moving][:, [0, 2]].sum(axis=1),
+                               want[moving][:, [0, 2]].sum(axis=1), atol=0.6)
+    for t in (T0 + 7.2 * 3600.0, T0 + 19.2 * 3600.0):
+        le = m.layer("lambda_entry", time=t)[r, c]
+        lx = m.layer("lambda_exit", time=t)[r, c]
+        assert 0.0 <= le <= 1.0 and 0.0 <= lx <= 1.0
+    p = m.cell(0.35, 0.05).predict_at(T0 + 86400.0 + 12 * 3600.0, start=[1.0, 0.0],
+                                      now=T0 + 86400.0 + 5 * 3600.0, scans_per_second=1 / 90)
+    assert np.all(np.isfinite(p)) and np.all(p >= -1e-9) and abs(p.sum() - 1.0) < 1e-9
+    assert p[1] > 0.9  # shut at noon

@@ -164,7 +164,8 @@ class IMacMap:
         self._has_record = True
         cfg = self.config
         self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
-                               cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit)
+                               cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit,
+                               eta=_every_update_eta(cfg))
                       if cfg.time_bins > 0 else None)
         self._params_of: tuple[MapConfig, kernel.Params] | None = None
 
@@ -822,6 +823,12 @@ class _StateView:
     last_state: np.ndarray
     observations: np.ndarray
     log_odds: np.ndarray
+
+
+def _every_update_eta(cfg: MapConfig) -> float:
+    """The forgetting factor the kernel applies to the inactive pair on every update (1.0:
+    none, as without recency or with ``forgetting="at_limit"``)."""
+    return float(cfg.eta) if cfg.recency and cfg.forgetting == "every_update" else 1.0
 
 
 def unix_time(t: TimeLike) -> float:

@@ -417,7 +417,9 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
         raise MapFileError(f"{p}: time_span must be two float64 times")
     bins = TimeBins(k, config.time_period, config.time_utc_offset, shape,
                     state.alpha_entry.dtype.name, recency=config.recency,
-                    n_limit=config.n_limit)
+                    n_limit=config.n_limit,
+                    eta=(float(config.eta) if config.recency
+                         and config.forgetting == "every_update" else 1.0))
     pruned = data["time_pruned"]
     if pruned.ndim != 1 or pruned.dtype != np.int64 or (pruned.size and (
             pruned.min() < 0 or pruned.max() >= shape[0] * shape[1])):

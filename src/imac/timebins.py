@@ -137,13 +137,14 @@ class TimeBins:
 
     def __init__(self, bins: int, period: float, utc_offset: float, shape: tuple[int, int],
                  count_dtype: str = "float32", *, recency: bool = True,
-                 n_limit: float = 10000.0) -> None:
+                 n_limit: float = 10000.0, eta: float = 1.0) -> None:
         self.bins = int(bins)
         self.period = float(period)
         self.utc_offset = float(utc_offset)
         self.dtype = np.dtype(count_dtype)
         self.recency = recency
         self.n_limit = float(n_limit)
+        self.eta = float(eta)
         self.slot = np.full(shape, -1, np.int32)
         self.seen = np.zeros((*shape, (self.bins + 7) // 8), np.uint8)
         self.counts = np.ones((0, self.bins, 4), self.dtype)
@@ -305,6 +306,63 @@ class TimeBins:
         lim = self.n_limit * (1.0 - 1e-6)
         at_e = after[:, 1] >= lim
         at_x = after[:, 3] >= lim
+        if self.eta < 1.0:
+            out = self._unforget(before, after, d_obs)
+            at = at_e | at_x
+            if not at.any():
+                return out
+            out[at] = self._increments_at_limit(before[at], after[at], d_obs[at], d[at],
+                                                at_e[at], at_x[at])
+            return out
+        return self._increments_at_limit(before, after, d_obs, d, at_e, at_x)
+
+    def _unforget(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray
+                  ) -> np.ndarray:
+        """The interval's counts when the inactive pair forgets on every update
+        (``x <- 1 + (x - 1) eta``): the change of a pair is then no count. With ``k_e`` free-
+        and ``k_x`` occupied-state updates (``k_e + k_x`` the cell's new observations), a
+        pair's excess over the prior 1 is ``before eta^k_other + added g(k_other)``, ``g`` the
+        mean forgetting of an update spread evenly over the interval; ``k_e`` solves both
+        pairs' ``beta`` equations (bisection: the misfit grows with ``k_e``), and the events
+        follow from the ``alpha`` equations, kept within ``0..k``. Exact when the interval saw
+        the cell in one state; the counts are always observations and events of the interval
+        (so every bin's rates stay within 0..1)."""
+        lg = math.log(self.eta)
+        yb0, yb1 = before - 1.0, after - 1.0
+        n = np.maximum(d_obs, 0.0)
+
+        def shrink(k: np.ndarray) -> np.ndarray:
+            return np.exp(lg * k)
+
+        def mean_shrink(k: np.ndarray) -> np.ndarray:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                g = (1.0 - np.exp(lg * k)) / (-lg * k)
+            return np.where(k > 1e-9, g, 1.0)
+
+        lo = np.zeros_like(n)
+        hi = n.copy()
+        for _ in range(40):
+            k_e = 0.5 * (lo + hi)
+            k_x = n - k_e
+            r = ((yb0[:, 1] * shrink(k_x) + k_e * mean_shrink(k_x) - yb1[:, 1])
+                 - (yb0[:, 3] * shrink(k_e) + k_x * mean_shrink(k_e) - yb1[:, 3]))
+            up = r < 0
+            lo = np.where(up, k_e, lo)
+            hi = np.where(up, hi, k_e)
+        k_e = 0.5 * (lo + hi)
+        k_x = n - k_e
+        e_e = (yb1[:, 0] - yb0[:, 0] * shrink(k_x)) / mean_shrink(k_x)
+        e_x = (yb1[:, 2] - yb0[:, 2] * shrink(k_e)) / mean_shrink(k_e)
+        out = np.empty_like(before)
+        out[:, 0] = np.clip(e_e, 0.0, k_e)
+        out[:, 1] = k_e
+        out[:, 2] = np.clip(e_x, 0.0, k_x)
+        out[:, 3] = k_x
+        return out
+
+    def _increments_at_limit(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray,
+                             d: np.ndarray, at_e: np.ndarray, at_x: np.ndarray) -> np.ndarray:
+        """The interval's counts where a pair may be at ``n_limit`` (no forgetting between)."""
         k_e = np.maximum(d[:, 1], 0.0)
         k_x = np.maximum(d[:, 3], 0.0)
         k_e = np.where(at_e & ~at_x, np.maximum(d_obs - k_x, 0.0), k_e)
@@ -391,7 +449,8 @@ class TimeBins:
         """A deep copy (an open interval stays open in the copy, sharing its snapshot, which
         neither changes)."""
         out = TimeBins(self.bins, self.period, self.utc_offset, self.slot.shape,
-                       self.dtype.name, recency=self.recency, n_limit=self.n_limit)
+                       self.dtype.name, recency=self.recency, n_limit=self.n_limit,
+                       eta=self.eta)
         out.slot = self.slot.copy()
         out.seen = self.seen.copy()
         out.counts = self.counts.copy()
