@@ -499,3 +499,33 @@ def test_bins_under_every_update_forgetting_hold_counts_and_rates_stay_probabili
                                       now=T0 + 86400.0 + 5 * 3600.0, scans_per_second=1 / 90)
     assert np.all(np.isfinite(p)) and np.all(p >= -1e-9) and abs(p.sum() - 1.0) < 1e-9
     assert p[1] > 0.9  # shut at noon
+
+
+def test_a_cell_whose_bins_are_alike_is_answered_by_the_whole_day() -> None:
+    """The per-cell G-test: a cell flickering the same way in hours 3 and 4 (bins kept: no
+    period ended) answers with the whole-day chain at both hours; one whose hours differ
+    answers with each bin's own chain."""
+    scans = []
+    for k, t in enumerate(np.arange(T0 + 3 * 3600.0, T0 + 5 * 3600.0, 30.0)):
+        hour = int(bin_of(t, 24, 86400.0, 0.0))
+        near = [0.3, 0.7][k % 2]  # the cell at 0.35 m: the same in both hours
+        far = 1.1 if hour == 3 else [0.9, 1.1][k % 2]  # at 0.95 m: free at 3 h, flicker at 4 h
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0, 0.0],
+                          ranges=[near, far]))
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    bins = m.time_bins
+    assert bins is not None
+    alike, apart = m.row_col(0.35, 0.05), m.row_col(0.95, 0.05)
+    assert bins.slot[alike] >= 0 and bins.slot[apart] >= 0
+    split = bins.split_cells(m.config.time_split_p)
+    assert not split[bins.slot[alike]] and split[bins.slot[apart]]
+    for h in (3, 4):
+        t = T0 + (h + 0.5) * 3600.0
+        assert m.layer("time_fallback", time=t)[alike]
+        assert not m.layer("time_fallback", time=t)[apart]
+        assert m.layer("stationary_occupied", time=t)[alike] == m.layer(
+            "stationary_occupied")[alike]
+    p3 = m.layer("stationary_occupied", time=T0 + 3.5 * 3600.0)[apart]
+    p4 = m.layer("stationary_occupied", time=T0 + 4.5 * 3600.0)[apart]
+    assert p3 < 0.1 and p4 > 0.3
