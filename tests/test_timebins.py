@@ -245,6 +245,13 @@ def test_cli_build_info_export_figures_with_time_bins(tmp_path: Path,
                  "stationary_occupied", "--cell", "10,10,14,12"]) == 0
     assert (tmp_path / "f" / "hourly_stationary_occupied.png").stat().st_size > 0
     assert (tmp_path / "f" / "hourly_stationary_occupied_curve.png").stat().st_size > 0
+    capsys.readouterr()
+    assert main(["export", str(out), "--layer", "static_map", "--time", "nan", "--format",
+                 "npy", "-o", str(tmp_path / "n")]) == 2  # a usage error, not an internal one
+    assert "not finite" in capsys.readouterr().err
+    assert main(["figures", str(out), "-o", str(tmp_path / "g"), "--hourly",
+                 "stationary_occupied", "--cell", "99,99"]) == 2
+    assert "outside the map" in capsys.readouterr().err
     flat = tmp_path / "flat.npz"
     assert main(["build", str(log), "-o", str(flat), "--resolution", "0.2", "-q"]) == 0
     capsys.readouterr()

@@ -799,9 +799,13 @@ def parse_time(text: str) -> float:
     import datetime as dt
 
     try:
-        return float(text)
+        v = float(text)
     except ValueError:
         pass
+    else:
+        if not math.isfinite(v):
+            raise CliError(f"--time {text!r} is not finite (Unix seconds or ISO 8601)")
+        return v
     try:
         t = dt.datetime.fromisoformat(text.replace("Z", "+00:00").replace("z", "+00:00"))
     except ValueError:
@@ -873,7 +877,13 @@ def figures(
 
             if m.time_bins is None:
                 raise CliError(f"{map_path}: --hourly needs a map built with --time-bins")
-            for p in write_hourly_figures(m, hourly, output, box=_parse_box(cell), dpi=dpi):
+            box = _parse_box(cell)
+            if box is not None:
+                x0, x1, y0, y1 = m.window.extent
+                if not (x0 <= box[0] and box[2] < x1 and y0 <= box[1] and box[3] < y1):
+                    raise CliError(f"--cell {cell}: lies outside the map ({x0:g}..{x1:g} x "
+                                   f"{y0:g}..{y1:g} m)")
+            for p in write_hourly_figures(m, hourly, output, box=box, dpi=dpi):
                 typer.echo(str(p))
             return
         snaps = [_load(p) for p in snapshot] + [m] if snapshot else None
