@@ -26,8 +26,13 @@ times only.
   every cell without a slot keeps one bit per bin (``seen``: the bin observed it), and the
   slot's bins marked get those observations in equal shares (exact when the cell was seen in
   one bin only or equally often in each; the whole-day chain has them exactly either way).
-- Exactness: a bin's counters equal what counting the bin's observations alone would give
-  while the cell's whole-day pairs are below ``n_limit``. Where a whole-day pair is at the
+- Exactness: without forgetting (``recency=False`` or ``forgetting="at_limit"``) a bin's
+  counters equal what counting the bin's observations alone would give while the cell's
+  whole-day pairs are below ``n_limit``. With the default forgetting of the inactive pair on
+  every update (``eta``) a pair's change is no count: the interval's observations of each
+  state and its events are solved from both pairs' forgetting (:meth:`TimeBins._unforget`:
+  exact where the interval saw the cell in one state, close where it changed; always counts
+  of the interval, so a bin's rates stay within 0..1). Where a whole-day pair is at the
   limit, its change is no count (recency rescales it): the bin then takes the observations
   of that pair as the cell's new observations minus those of the other pair, and the events as
   the change of ``alpha`` plus what the rescaling took (exact when the events come at the end
