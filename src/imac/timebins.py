@@ -312,8 +312,10 @@ class TimeBins:
         at_e = after[:, 1] >= lim
         at_x = after[:, 3] >= lim
         if self.eta < 1.0:
-            out = self._unforget(before, after, d_obs)
-            at = at_e | at_x
+            out = np.zeros_like(before)
+            seen = d_obs > 0  # a cell the interval did not observe added nothing
+            out[seen] = self._unforget(before[seen], after[seen], d_obs[seen])
+            at = (at_e | at_x) & seen
             if not at.any():
                 return out
             out[at] = self._increments_at_limit(before[at], after[at], d_obs[at], d[at],
@@ -346,7 +348,7 @@ class TimeBins:
 
         lo = np.zeros_like(n)
         hi = n.copy()
-        for _ in range(40):
+        for _ in range(26):  # within n / 2**26 observations
             k_e = 0.5 * (lo + hi)
             k_x = n - k_e
             r = ((yb0[:, 1] * shrink(k_x) + k_e * mean_shrink(k_x) - yb1[:, 1])
