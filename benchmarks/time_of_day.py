@@ -213,7 +213,17 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
     binned = IMacMap(base.replace(time_bins=24, time_utc_offset=DAILY_PRESETS[preset].utc_offset))
     sim.integrate_into(binned)
     truth = sim.truth
-    assert flat.window == binned.window == truth.window
+    assert flat.window == truth.window
+
+    def on_truth(m: IMacMap, arr: np.ndarray) -> np.ndarray:
+        """A layer (or a stack of them) of ``m`` on the truth's window: batches cut at bin
+        boundaries can grow the binned map's window to other margins."""
+        if m.window == truth.window:
+            return arr
+        if arr.ndim == 2:
+            return _on_window(m, arr, truth.window)
+        return np.stack([_on_window(m, a, truth.window) for a in arr])
+
     ts = hour_times(binned, DAILY_PRESETS[preset].utc_offset, float(sim.times[0]))
     preds: dict[str, np.ndarray] = {}
     preds["whole-day"] = np.repeat(flat.layer("stationary_occupied")[None], 24, axis=0)
@@ -225,17 +235,20 @@ def evaluate_run(preset: str, seed: int, days: float, base: MapConfig,
         nbytes["24 maps"] = 24 * flat.nbytes() / (binned.shape[0] * binned.shape[1])
     if only_hourly_maps:
         preds = {k: preds[k] for k in ("whole-day", "24 maps")}
-    preds["binned"] = np.stack([binned.layer("stationary_occupied", time=t) for t in ts])
-    preds["binned surface"] = np.stack([binned.layer("surface_occupied", time=t) for t in ts])
+    preds["binned"] = on_truth(binned, np.stack([binned.layer("stationary_occupied", time=t)
+                                                 for t in ts]))
+    preds["binned surface"] = on_truth(binned, np.stack([binned.layer("surface_occupied", time=t)
+                                                         for t in ts]))
     preds["whole-day surface"] = np.repeat(flat.layer("surface_occupied")[None], 24, axis=0)
     cells = binned.shape[0] * binned.shape[1]
     slots = binned.time_bins.n_slots
     # the same map with nothing borrowed from the whole day: no per-cell test, and the cells
     # without bins (never changed, or bins dropped as alike) answered by the whole day anyway
     binned.config = binned.config.replace(time_split_p=1.0)
-    preds["bins apart"] = np.stack([binned.layer("stationary_occupied", time=t) for t in ts])
+    preds["bins apart"] = on_truth(binned, np.stack([binned.layer("stationary_occupied", time=t)
+                                                     for t in ts]))
     binned.config = binned.config.replace(time_split_p=base.time_split_p)
-    o, f = bin_counts(binned)
+    o, f = (on_truth(binned, a) for a in bin_counts(binned))
     preds["counting"] = counting(o, f)
     for n in FREMEN_ORDERS:
         preds[f"FreMEn-{n}"] = fremen(o, f, n)
