@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from imac import IMacMap, MapConfig, Scan
 from imac.queries import transition_matrix
@@ -243,6 +245,13 @@ def test_cli_build_info_export_figures_with_time_bins(tmp_path: Path,
                  "stationary_occupied", "--cell", "10,10,14,12"]) == 0
     assert (tmp_path / "f" / "hourly_stationary_occupied.png").stat().st_size > 0
     assert (tmp_path / "f" / "hourly_stationary_occupied_curve.png").stat().st_size > 0
+    capsys.readouterr()
+    assert main(["export", str(out), "--layer", "static_map", "--time", "nan", "--format",
+                 "npy", "-o", str(tmp_path / "n")]) == 2  # a usage error, not an internal one
+    assert "not finite" in capsys.readouterr().err
+    assert main(["figures", str(out), "-o", str(tmp_path / "g"), "--hourly",
+                 "stationary_occupied", "--cell", "99,99"]) == 2
+    assert "outside the map" in capsys.readouterr().err
     flat = tmp_path / "flat.npz"
     assert main(["build", str(log), "-o", str(flat), "--resolution", "0.2", "-q"]) == 0
     capsys.readouterr()
@@ -302,3 +311,228 @@ def test_window_growth_inside_a_bin_keeps_its_counts() -> None:
             n += 1
             np.testing.assert_array_equal(bins.counts[s].astype(np.float64), counts)
     assert n >= 4
+
+
+def _pre_event_scans(free_hours: dict[int, int], event_hour: int) -> list[Scan]:
+    """One beam along +x: ``free_hours[h]`` scans of range 0.7 in hour ``h`` (the cell at
+    0.35 m seen free only), then, in ``event_hour``, ranges alternating 0.35 / 0.7 (its
+    first events)."""
+    out = []
+    for h, n in sorted(free_hours.items()):
+        out += [Scan(time=T0 + h * 3600.0 + 60.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                     ranges=[0.7]) for k in range(n)]
+    out += [Scan(time=T0 + event_hour * 3600.0 + 60.0 * k, pose=(0.05, 0.05, 0.0),
+                 angles=[0.0], ranges=[[0.35, 0.7][k % 2]]) for k in range(8)]
+    return out
+
+
+def test_observations_before_a_cells_first_event_fall_in_their_bin() -> None:
+    """A cell seen free only in hour 3, its first event in hour 7: hour 3's bin counts those
+    free observations (before: they fell in no bin, and hour 3 read its prior)."""
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    scans = _pre_event_scans({3: 12}, 7)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    ref = _per_bin_reference(cfg, scans)
+    bins = m.time_bins
+    assert bins is not None
+    r, c = m.row_col(0.35, 0.05)
+    i, j = c + m.origin_cell[0], r + m.origin_cell[1]
+    s = int(bins.slot[r, c])
+    assert s >= 0
+    assert ref[(i, j)][3, 1] == 12.0  # the reference: 11 free updates in hour 3 (+ prior)
+    np.testing.assert_array_equal(bins.counts[s].astype(np.float64), ref[(i, j)])
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.dictionaries(st.integers(0, 23), st.integers(1, 30), min_size=1, max_size=5),
+       st.integers(0, 23))
+def test_bins_hold_every_observation_of_the_whole_day(free: dict[int, int], event: int) -> None:
+    """Without recency, a slotted cell's bins sum to its whole-day counters (each bin of the
+    hours before its first event gets a share of them; exact when one bin saw it)."""
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    scans = _pre_event_scans(free, event)
+    scans.sort(key=lambda s: s.time)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    bins = m.time_bins
+    assert bins is not None
+    st_ = m.state
+    cells = np.flatnonzero(bins.slot.reshape(-1) >= 0)
+    assert cells.size >= 1
+    whole = np.stack([a.reshape(-1)[cells] for a in (st_.alpha_entry, st_.beta_entry,
+                                                     st_.alpha_exit, st_.beta_exit)], axis=1)
+    per_bin = bins.counts[bins.slot.reshape(-1)[cells]].astype(np.float64) - 1.0
+    np.testing.assert_allclose(per_bin.sum(axis=1), whole - 1.0, rtol=1e-6, atol=1e-4)
+
+
+def test_a_cell_seen_only_in_two_alike_bins_keeps_them_across_the_first_midnight() -> None:
+    """A cell first seen at 22 h, flickering in hours 22 and 23 (alike), then free by day and
+    flickering again the next night: the first midnight must not drop its bins (only 2 of 24
+    hours seen; before, they were dropped for good and the day hours read the whole day)."""
+    scans = []
+    for k, t in enumerate(np.arange(T0 + 22 * 3600.0, T0 + 24 * 3600.0, 60.0)):  # night 1
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                          ranges=[0.3 if k % 2 else 0.7]))  # the same in both hours
+    for t in np.arange(T0 + 24 * 3600.0, T0 + 46 * 3600.0, 120.0):  # day 2: free
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0], ranges=[0.7]))
+    for k, t in enumerate(np.arange(T0 + 46 * 3600.0, T0 + 48 * 3600.0 + 600.0, 60.0)):
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                          ranges=[0.3 if k % 2 else 0.7]))  # night 2
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    r, c = m.row_col(0.35, 0.05)
+    bins = m.time_bins
+    assert bins is not None
+    assert bins.slot[r, c] >= 0
+    day = m.layer("stationary_occupied", time=T0 + 12.5 * 3600.0)[r, c]
+    night = m.layer("stationary_occupied", time=T0 + 22.5 * 3600.0)[r, c]
+    assert day < 0.05 and night > 0.3
+
+
+def test_a_night_pallets_face_keeps_its_bins_and_reads_occupied_at_night() -> None:
+    """The night-pallet case of the 3-day runs: a face seen free from 12 h (no event yet), a
+    pallet from 22 h to 06 h (its first events at 22 h), then free again. Before, its bins
+    held only hours 22-23 at the first midnight, looked alike and were dropped for good: the
+    whole-day chain (about a third occupied) answered at night."""
+    scans = []
+    t_end = T0 + 2 * 86400.0 + 12 * 3600.0
+    for t in np.arange(T0 + 12 * 3600.0, t_end, 90.0):
+        hour = int(bin_of(t, 24, 86400.0, 0.0))
+        pallet = hour >= 22 or hour < 6
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                          ranges=[0.3 if pallet else 0.7]))
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    r, c = m.row_col(0.35, 0.05)
+    assert m.time_bins is not None and m.time_bins.slot[r, c] >= 0
+    for h in (23, 2, 4):
+        assert m.layer("stationary_occupied", time=T0 + (h + 0.5) * 3600.0)[r, c] > 0.9
+    for h in (9, 15, 20):
+        assert m.layer("stationary_occupied", time=T0 + (h + 0.5) * 3600.0)[r, c] < 0.1
+
+
+def test_classes_and_whole_day_layers_at_a_time() -> None:
+    """``classes`` at a time are Table I's from the bin's counters (before: AttributeError);
+    layers that do not depend on the time (objects, localization_weight) are the whole day's;
+    ``observations`` keeps its dtype."""
+    from imac.classes import ClassThresholds, classify
+
+    m, _ = _scene_map(record_events=True)
+    t = T0 + 12.5 * 3600.0
+    bins = m.time_bins
+    assert bins is not None
+    c = bins.counters_at(m.state, m.time_bin(t), m.config.time_split_p)
+    want = classify(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit, c.observations,
+                    ClassThresholds.from_config(m.config))
+    np.testing.assert_array_equal(m.layer("classes", time=t), want)
+    for name in ("objects", "object_class", "localization_weight"):
+        np.testing.assert_array_equal(m.layer(name, time=t), m.layer(name))
+    assert m.layer("observations", time=t).dtype == m.layer("observations").dtype
+
+
+def test_a_time_stamp_stepping_back_over_a_bin_boundary_ends_no_period(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two scans at 09:00 arrive swapped (08:59:59.5 after 09:00:00.5): before, the bin going
+    down counted as the bins wrapping and dropped alike bins mid-day."""
+    from imac.timebins import TimeBins
+
+    calls: list[float] = []
+    real = TimeBins.prune
+
+    def spy(self: TimeBins) -> int:
+        calls.append(self.last_time)
+        return real(self)
+
+    monkeypatch.setattr(TimeBins, "prune", spy)
+    ts = list(np.arange(T0 + 8 * 3600.0, T0 + 9 * 3600.0 - 1.0, 60.0))
+    ts += [T0 + 9 * 3600.0 + 0.5, T0 + 9 * 3600.0 - 0.5]  # swapped
+    ts += list(np.arange(T0 + 9 * 3600.0 + 60.0, T0 + 10 * 3600.0, 60.0))
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    for k, t in enumerate(ts):
+        m.integrate(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                         ranges=[[0.3, 0.5, 0.7][k % 3]]))
+    assert calls == []
+    m.integrate(Scan(time=T0 + 86400.0 + 60.0, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                     ranges=[0.3]))  # the next day: one period ended
+    assert len(calls) == 1
+
+
+def _door_scans(days: float = 2.0, step: float = 90.0) -> list[Scan]:
+    """One beam along +x; the cell at 0.35 m is a door shut 07-19 h (the beam ends there) and
+    open otherwise (the beam ends at 0.7 m), from midnight."""
+    out = []
+    for t in np.arange(T0, T0 + days * 86400.0, step):
+        hour = int(bin_of(t, 24, 86400.0, 0.0))
+        out.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0],
+                        ranges=[0.3 if 7 <= hour < 19 else 0.7]))
+    return out
+
+
+def test_bins_under_every_update_forgetting_hold_counts_and_rates_stay_probabilities() -> None:
+    """The default recency forgets the inactive pair on every update, so a pair's change over
+    an interval is no count. Before, the door's opening hour got lambda_entry 2.96 and
+    predict_at diverged; now every bin's counters are observations and events of its hours:
+    equal to counting them where the hour saw one state, close in the hours the door moves."""
+    cfg = MapConfig(resolution=0.1, time_bins=24)  # recency on, forgetting every update
+    assert cfg.recency and cfg.forgetting == "every_update" and cfg.eta < 1.0
+    scans = _door_scans()
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    ref = _per_bin_reference(cfg, scans)
+    bins = m.time_bins
+    assert bins is not None
+    r, c = m.row_col(0.35, 0.05)
+    s = int(bins.slot[r, c])
+    assert s >= 0
+    got = bins.counts[s].astype(np.float64)
+    want = ref[(c + m.origin_cell[0], r + m.origin_cell[1])]
+    assert np.all(got[:, 0] <= got[:, 1] + 1e-6) and np.all(got[:, 2] <= got[:, 3] + 1e-6)
+    steady = [h for h in range(24) if h not in (7, 19)]
+    # (hours 0-6 of the first day come before the first event: equal shares, the first
+    # observation, which steps no pair, shared among them)
+    np.testing.assert_allclose(got[steady], want[steady], rtol=1e-4, atol=1.0)
+    # the hours the door moves: the observations add up, one event each way
+    moving = [7, 19]
+    np.testing.assert_allclose(got[moving, 1] + got[moving, 3],
+                               want[moving, 1] + want[moving, 3], rtol=1e-4)
+    np.testing.assert_allclose(got[moving][:, [0, 2]].sum(axis=1),
+                               want[moving][:, [0, 2]].sum(axis=1), atol=0.6)
+    for t in (T0 + 7.2 * 3600.0, T0 + 19.2 * 3600.0):
+        le = m.layer("lambda_entry", time=t)[r, c]
+        lx = m.layer("lambda_exit", time=t)[r, c]
+        assert 0.0 <= le <= 1.0 and 0.0 <= lx <= 1.0
+    p = m.cell(0.35, 0.05).predict_at(T0 + 86400.0 + 12 * 3600.0, start=[1.0, 0.0],
+                                      now=T0 + 86400.0 + 5 * 3600.0, scans_per_second=1 / 90)
+    assert np.all(np.isfinite(p)) and np.all(p >= -1e-9) and abs(p.sum() - 1.0) < 1e-9
+    assert p[1] > 0.9  # shut at noon
+
+
+def test_a_cell_whose_bins_are_alike_is_answered_by_the_whole_day() -> None:
+    """The per-cell G-test: a cell flickering the same way in hours 3 and 4 (bins kept: no
+    period ended) answers with the whole-day chain at both hours; one whose hours differ
+    answers with each bin's own chain."""
+    scans = []
+    for k, t in enumerate(np.arange(T0 + 3 * 3600.0, T0 + 5 * 3600.0, 30.0)):
+        hour = int(bin_of(t, 24, 86400.0, 0.0))
+        near = [0.3, 0.7][k % 2]  # the cell at 0.35 m: the same in both hours
+        far = 1.1 if hour == 3 else [0.9, 1.1][k % 2]  # at 0.95 m: free at 3 h, flicker at 4 h
+        scans.append(Scan(time=float(t), pose=(0.05, 0.05, 0.0), angles=[0.0, 0.0],
+                          ranges=[near, far]))
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    bins = m.time_bins
+    assert bins is not None
+    alike, apart = m.row_col(0.35, 0.05), m.row_col(0.95, 0.05)
+    assert bins.slot[alike] >= 0 and bins.slot[apart] >= 0
+    split = bins.split_cells(m.config.time_split_p)
+    assert not split[bins.slot[alike]] and split[bins.slot[apart]]
+    for h in (3, 4):
+        t = T0 + (h + 0.5) * 3600.0
+        assert m.layer("time_fallback", time=t)[alike]
+        assert not m.layer("time_fallback", time=t)[apart]
+        assert m.layer("stationary_occupied", time=t)[alike] == m.layer(
+            "stationary_occupied")[alike]
+    p3 = m.layer("stationary_occupied", time=T0 + 3.5 * 3600.0)[apart]
+    p4 = m.layer("stationary_occupied", time=T0 + 4.5 * 3600.0)[apart]
+    assert p3 < 0.1 and p4 > 0.3

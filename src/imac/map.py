@@ -50,7 +50,8 @@ at that time (the bin never observed the cell, or the cell's bins do not differ)
 
 #: layers that ``layer(name, time=t)`` answers from the bin of ``t`` (the others do not
 #: depend on the time of day and are the same at every time)
-TIME_LAYERS = ("lambda_entry", "lambda_exit", "stationary_occupied", "static_occupancy",
+TIME_LAYERS = ("lambda_entry", "lambda_exit", "stationary_occupied", "surface_occupied",
+               "static_occupancy",
                "static_map", "occupancy", "classes", "activity_<N>", "dynamics_cost",
                "observations", "alpha_entry", "beta_entry", "alpha_exit", "beta_exit",
                "revealed_free", "revealed_occupied", "time_fallback")
@@ -163,7 +164,8 @@ class IMacMap:
         self._has_record = True
         cfg = self.config
         self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
-                               cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit)
+                               cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit,
+                               eta=_every_update_eta(cfg))
                       if cfg.time_bins > 0 else None)
         self._params_of: tuple[MapConfig, kernel.Params] | None = None
 
@@ -338,7 +340,8 @@ class IMacMap:
             raise ValueError(f"batch of {k} scans needs {k} finite times, got {times.size}")
         for lo, hi, b in self._bins.runs(times):
             a, e = int(offsets[lo]), int(offsets[hi])
-            self._bins.begin(self.state, b)  # pending deferred work applied first
+            # pending deferred work applied first
+            self._bins.begin(self.state, b, float(times[lo]))
             self._integrate_checked(poses[lo:hi], offsets[lo:hi + 1] - a, angles[a:e],
                                     ranges[a:e], range_min[lo:hi], limit[lo:hi], most_beams)
             self._bins.count_scans(b, times[lo:hi])
@@ -600,12 +603,16 @@ class IMacMap:
         spec, n = resolve_layer(name) if name != TIME_FALLBACK else (None, 0)
         bins = self._need_bins()
         b = int(bins.bin_of(unix_time(time)))
+        if spec is not None and spec.name not in TIME_LAYERS:
+            # not time-dependent (objects, the baseline grid, ...): the whole-day layer
+            return spec.compute(self, n)
         c = bins.counters_at(self.state, b, self.config.time_split_p)
         if spec is None:
             return c.fallback.copy()
         st = self.state
         view = _StateView(c.alpha_entry, c.beta_entry, c.alpha_exit, c.beta_exit,
-                          st.last_state, c.observations, st.log_odds)
+                          st.last_state, c.observations.astype(st.observations.dtype),
+                          st.log_odds)
         return spec.compute(_MapAtBin(view, self.config), n)
 
     # ------------------------------------------------------------------- objects
@@ -792,6 +799,10 @@ class MapAtTime:
 class _MapAtBin:
     """What a layer's compute function reads, for one time bin."""
 
+    #: the object refinement of ``classes`` is of the whole log: at a time, ``classes`` are
+    #: Table I's from the bin's counters
+    has_events = False
+
     def __init__(self, state: _StateView, config: MapConfig) -> None:
         self.state = state
         self.config = config
@@ -812,6 +823,12 @@ class _StateView:
     last_state: np.ndarray
     observations: np.ndarray
     log_odds: np.ndarray
+
+
+def _every_update_eta(cfg: MapConfig) -> float:
+    """The forgetting factor the kernel applies to the inactive pair on every update (1.0:
+    none, as without recency or with ``forgetting="at_limit"``)."""
+    return float(cfg.eta) if cfg.recency and cfg.forgetting == "every_update" else 1.0
 
 
 def unix_time(t: TimeLike) -> float:

@@ -417,7 +417,9 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
         raise MapFileError(f"{p}: time_span must be two float64 times")
     bins = TimeBins(k, config.time_period, config.time_utc_offset, shape,
                     state.alpha_entry.dtype.name, recency=config.recency,
-                    n_limit=config.n_limit)
+                    n_limit=config.n_limit,
+                    eta=(float(config.eta) if config.recency
+                         and config.forgetting == "every_update" else 1.0))
     pruned = data["time_pruned"]
     if pruned.ndim != 1 or pruned.dtype != np.int64 or (pruned.size and (
             pruned.min() < 0 or pruned.max() >= shape[0] * shape[1])):
@@ -434,7 +436,7 @@ _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans
                "format_version", "config", *_TIME_KEYS, "events")
 #: optional keys beyond the map's: what checkpoints add
 _OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
-                  "time_obs0", "time_last0", "time_cells0", "time_cnt0")
+                  "time_obs0", "time_last0", "time_cells0", "time_cnt0", "time_seen")
 _MAX_CONFIG_BYTES = 1 << 20
 _MAX_SCANS = 2**32 - 1  # observations are uint32 and grow by at most one per scan
 _MAX_ORIGIN = 2**40

@@ -21,10 +21,18 @@ times only.
   that was only ever seen in one state cannot differ between bins, and the whole-day chain
   answers for it. A cell gets its slot when an interval ends in which it saw its first event;
   its counters before that interval follow from its observation count and last state (it was
-  seen in one state only), so that interval is counted exactly; observations of the cell in
-  earlier intervals (before it had a slot) are in no bin.
-- Exactness: a bin's counters equal what counting the bin's observations alone would give
-  while the cell's whole-day pairs are below ``n_limit``. Where a whole-day pair is at the
+  seen in one state only), so that interval is counted exactly. Its observations in earlier
+  intervals (before it had a slot: all in that one state) are attributed to the bins then:
+  every cell without a slot keeps one bit per bin (``seen``: the bin observed it), and the
+  slot's bins marked get those observations in equal shares (exact when the cell was seen in
+  one bin only or equally often in each; the whole-day chain has them exactly either way).
+- Exactness: without forgetting (``recency=False`` or ``forgetting="at_limit"``) a bin's
+  counters equal what counting the bin's observations alone would give while the cell's
+  whole-day pairs are below ``n_limit``. With the default forgetting of the inactive pair on
+  every update (``eta``) a pair's change is no count: the interval's observations of each
+  state and its events are solved from both pairs' forgetting (:meth:`TimeBins._unforget`:
+  exact where the interval saw the cell in one state, close where it changed; always counts
+  of the interval, so a bin's rates stay within 0..1). Where a whole-day pair is at the
   limit, its change is no count (recency rescales it): the bin then takes the observations
   of that pair as the cell's new observations minus those of the other pair, and the events as
   the change of ``alpha`` plus what the rescaling took (exact when the events come at the end
@@ -32,7 +40,8 @@ times only.
   rescaled to ``n_limit`` when its ``beta`` passes it (the inactive pair's forgetting is not
   replayed per bin).
 - Memory: once per period (when the bins wrap around) the slots of cells whose bins look
-  alike with plenty of evidence (:data:`PRUNE_MIN_OBS`, :data:`PRUNE_P`) are freed for good
+  alike with plenty of evidence over most of the period (:data:`PRUNE_MIN_OBS`,
+  :data:`PRUNE_MIN_BINS`, :data:`PRUNE_P`) are freed for good
   (marked -2: never slotted again; the whole-day chain answers for them at every time), so
   per-bin state stays where bins differ or may still turn out to.
 - Which answer a time gets (borrowing strength from the whole-day chain): per cell, a G-test
@@ -52,13 +61,17 @@ import numpy as np
 
 from .state import CellState
 
-__all__ = ["PRUNE_MIN_OBS", "PRUNE_P", "BinnedCounters", "TimeBins", "bin_of",
+__all__ = ["PRUNE_MIN_BINS", "PRUNE_MIN_OBS", "PRUNE_P", "BinnedCounters", "TimeBins", "bin_of",
            "chi2_quantile"]
 
 #: a cell's bins are dropped (its slot freed for good, the whole-day chain answers) once it has
-#: this many observations per observed bin and its bins look alike: the G statistic below the
-#: upper ``PRUNE_P`` quantile (0.5: below the median of what identical bins would give)
+#: this many observations per observed bin, at least ``PRUNE_MIN_BINS`` of the bins observed it
+#: (hours never seen cannot be judged alike: a pallet face slotted at 22 h and seen only in the
+#: night's bins before the first midnight looks alike there) and its bins look alike: the G
+#: statistic below the upper ``PRUNE_P`` quantile (0.5: below the median of what identical bins
+#: would give)
 PRUNE_MIN_OBS = 20.0
+PRUNE_MIN_BINS = 0.5
 PRUNE_P = 0.5
 
 
@@ -117,6 +130,9 @@ class TimeBins:
         bins, period, utc_offset: the binning (count, s, s).
         slot: ``(H, W)`` int32 per cell of the window: its row in ``counts``, -1 (no bins)
             or -2 (bins dropped: alike).
+        seen: ``(H, W, ceil(K / 8))`` uint8 bit ``b`` set where a cell without a slot was
+            observed in bin ``b`` (the bins its observations before its first event are
+            attributed to when it gets a slot; cleared then).
         counts: ``(S, K, 4)`` counters (``alpha_entry, beta_entry, alpha_exit, beta_exit``,
             prior 1) of the ``S`` slotted cells in each of the ``K`` bins.
         scans: ``(K,)`` int64 scans integrated per bin.
@@ -126,14 +142,16 @@ class TimeBins:
 
     def __init__(self, bins: int, period: float, utc_offset: float, shape: tuple[int, int],
                  count_dtype: str = "float32", *, recency: bool = True,
-                 n_limit: float = 10000.0) -> None:
+                 n_limit: float = 10000.0, eta: float = 1.0) -> None:
         self.bins = int(bins)
         self.period = float(period)
         self.utc_offset = float(utc_offset)
         self.dtype = np.dtype(count_dtype)
         self.recency = recency
         self.n_limit = float(n_limit)
+        self.eta = float(eta)
         self.slot = np.full(shape, -1, np.int32)
+        self.seen = np.zeros((*shape, (self.bins + 7) // 8), np.uint8)
         self.counts = np.ones((0, self.bins, 4), self.dtype)
         self.scans = np.zeros(self.bins, np.int64)
         self.first_time = math.nan
@@ -159,12 +177,21 @@ class TimeBins:
         edges = [0, *cut.tolist(), b.size]
         return [(edges[n], edges[n + 1], int(b[edges[n]])) for n in range(len(edges) - 1)]
 
-    def begin(self, state: CellState, b: int) -> None:
-        """Open an interval of bin ``b`` (closing the open one of another bin first)."""
+    def begin(self, state: CellState, b: int, t: float | None = None) -> None:
+        """Open an interval of bin ``b`` for scans from Unix time ``t`` (s) on (closing the
+        open one of another bin first). A period ended (the alike bins are dropped) when ``t``
+        lies in a later period than the last scan integrated; a time stamp that steps back over
+        a bin boundary ends none. Without ``t``, a bin below the last one ends a period."""
         if self._open == b:
             return
         self.close(state)
-        if 0 <= b < self._last_bin:  # the bins wrapped around: a period ended
+        if t is None:
+            wrapped = 0 <= b < self._last_bin
+        else:
+            wrapped = not math.isnan(self.last_time) and math.floor(
+                (t + self.utc_offset) / self.period) > math.floor(
+                (self.last_time + self.utc_offset) / self.period)
+        if wrapped:
             self.prune()
         self._last_bin = b
         self._open = b
@@ -201,8 +228,9 @@ class TimeBins:
         cells = np.concatenate([self._cells0, new])
         before = np.concatenate([self._cnt0, self._unslotted_before(new)])
         after = _gather(state, cells)
+        obs_flat = state.observations.reshape(-1)
         obs0 = self._obs0.reshape(-1)[cells].astype(np.float64)
-        d_obs = state.observations.reshape(-1)[cells].astype(np.float64) - obs0
+        d_obs = obs_flat[cells].astype(np.float64) - obs0
         # the first observation of a never-seen cell steps no pair
         d_obs -= (obs0 == 0) & (d_obs > 0)
         add = self._increments(before, after, d_obs)
@@ -214,8 +242,45 @@ class TimeBins:
                 cur[over, a] *= self.n_limit / cur[over, bb]
                 cur[over, bb] = self.n_limit
         self.counts[rows, b, :] = cur.astype(self.dtype)
+        if new.size:
+            self._attribute_before(new, flat_slot[new])
+        # the cells still without a slot that this interval observed: mark its bin
+        seen = self.seen.reshape(-1, self.seen.shape[-1])
+        marked = np.flatnonzero((flat_slot == -1) & (obs_flat != self._obs0.reshape(-1)))
+        if marked.size:
+            seen[marked, b >> 3] |= np.uint8(1 << (b & 7))
         self._open = -1
         self._obs0 = self._last0 = self._cnt0 = self._cells0 = None
+
+    def _attribute_before(self, cells: np.ndarray, rows: np.ndarray) -> None:
+        """Add the observations of newly slotted ``cells`` before the interval that gave them
+        their slot (``n - 1`` updates of the one state's pair for ``n`` observations: the first
+        steps no pair) to the bins their ``seen`` bits mark, in equal shares; clear the bits."""
+        assert self._obs0 is not None and self._last0 is not None
+        seen = self.seen.reshape(-1, self.seen.shape[-1])
+        bits = np.unpackbits(seen[cells], axis=1, bitorder="little")[:, :self.bins]
+        seen[cells] = 0
+        n = self._obs0.reshape(-1)[cells].astype(np.float64)
+        last = self._last0.reshape(-1)[cells]
+        k = bits.sum(axis=1)
+        upd = np.maximum(n - 1.0, 0.0)
+        if self.recency:
+            upd = np.minimum(upd, self.n_limit - 1.0)
+        ok = (k > 0) & (upd > 0) & (last >= 0)
+        if not ok.any():
+            return
+        share = np.where(ok, upd / np.maximum(k, 1), 0.0)
+        col = np.where(last == 1, 3, 1)
+        add = bits * share[:, None]
+        cur = self.counts[rows, :, :].astype(np.float64)
+        idx = np.arange(cells.size)
+        cur[idx, :, col] = cur[idx, :, col] + add
+        if self.recency:
+            for a, bb in ((0, 1), (2, 3)):
+                over = cur[:, :, bb] > self.n_limit
+                cur[:, :, a][over] *= self.n_limit / cur[:, :, bb][over]
+                cur[:, :, bb][over] = self.n_limit
+        self.counts[rows, :, :] = cur.astype(self.dtype)
 
     def _unslotted_before(self, cells: np.ndarray) -> np.ndarray:
         """Whole-day counters at the interval's start of cells that had no slot then: seen
@@ -246,6 +311,65 @@ class TimeBins:
         lim = self.n_limit * (1.0 - 1e-6)
         at_e = after[:, 1] >= lim
         at_x = after[:, 3] >= lim
+        if self.eta < 1.0:
+            out = np.zeros_like(before)
+            seen = d_obs > 0  # a cell the interval did not observe added nothing
+            out[seen] = self._unforget(before[seen], after[seen], d_obs[seen])
+            at = (at_e | at_x) & seen
+            if not at.any():
+                return out
+            out[at] = self._increments_at_limit(before[at], after[at], d_obs[at], d[at],
+                                                at_e[at], at_x[at])
+            return out
+        return self._increments_at_limit(before, after, d_obs, d, at_e, at_x)
+
+    def _unforget(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray
+                  ) -> np.ndarray:
+        """The interval's counts when the inactive pair forgets on every update
+        (``x <- 1 + (x - 1) eta``): the change of a pair is then no count. With ``k_e`` free-
+        and ``k_x`` occupied-state updates (``k_e + k_x`` the cell's new observations), a
+        pair's excess over the prior 1 is ``before eta^k_other + added g(k_other)``, ``g`` the
+        mean forgetting of an update spread evenly over the interval; ``k_e`` solves both
+        pairs' ``beta`` equations (bisection: the misfit grows with ``k_e``), and the events
+        follow from the ``alpha`` equations, kept within ``0..k``. Exact when the interval saw
+        the cell in one state; the counts are always observations and events of the interval
+        (so every bin's rates stay within 0..1)."""
+        lg = math.log(self.eta)
+        yb0, yb1 = before - 1.0, after - 1.0
+        n = np.maximum(d_obs, 0.0)
+
+        def shrink(k: np.ndarray) -> np.ndarray:
+            return np.exp(lg * k)
+
+        def mean_shrink(k: np.ndarray) -> np.ndarray:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                g = (1.0 - np.exp(lg * k)) / (-lg * k)
+            return np.where(k > 1e-9, g, 1.0)
+
+        lo = np.zeros_like(n)
+        hi = n.copy()
+        for _ in range(26):  # within n / 2**26 observations
+            k_e = 0.5 * (lo + hi)
+            k_x = n - k_e
+            r = ((yb0[:, 1] * shrink(k_x) + k_e * mean_shrink(k_x) - yb1[:, 1])
+                 - (yb0[:, 3] * shrink(k_e) + k_x * mean_shrink(k_e) - yb1[:, 3]))
+            up = r < 0
+            lo = np.where(up, k_e, lo)
+            hi = np.where(up, hi, k_e)
+        k_e = 0.5 * (lo + hi)
+        k_x = n - k_e
+        e_e = (yb1[:, 0] - yb0[:, 0] * shrink(k_x)) / mean_shrink(k_x)
+        e_x = (yb1[:, 2] - yb0[:, 2] * shrink(k_e)) / mean_shrink(k_e)
+        out = np.empty_like(before)
+        out[:, 0] = np.clip(e_e, 0.0, k_e)
+        out[:, 1] = k_e
+        out[:, 2] = np.clip(e_x, 0.0, k_x)
+        out[:, 3] = k_x
+        return out
+
+    def _increments_at_limit(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray,
+                             d: np.ndarray, at_e: np.ndarray, at_x: np.ndarray) -> np.ndarray:
+        """The interval's counts where a pair may be at ``n_limit`` (no forgetting between)."""
         k_e = np.maximum(d[:, 1], 0.0)
         k_x = np.maximum(d[:, 3], 0.0)
         k_e = np.where(at_e & ~at_x, np.maximum(d_obs - k_x, 0.0), k_e)
@@ -274,7 +398,8 @@ class TimeBins:
         n = f + o
         seen = (n > 0).sum(axis=1)
         g, df = _g_statistic(o, f)
-        alike = (seen >= 2) & (n.sum(axis=1) >= PRUNE_MIN_OBS * seen) & (
+        enough = max(2, math.ceil(PRUNE_MIN_BINS * self.bins))
+        alike = (seen >= enough) & (n.sum(axis=1) >= PRUNE_MIN_OBS * seen) & (
             g < chi2_quantile(df, PRUNE_P))
         if not alike.any():
             return 0
@@ -310,11 +435,15 @@ class TimeBins:
             rows, cols = np.divmod(self._cells0, max(o.width, 1))
             self._cells0 = (rows + dj) * w.width + cols + di
         slot = np.full(w.shape, -1, np.int32)
+        seen = np.zeros((*w.shape, self.seen.shape[-1]), np.uint8)
         i_lo, i_hi = max(o.i0, w.i0), min(o.i0 + o.width, w.i0 + w.width)
         j_lo, j_hi = max(o.j0, w.j0), min(o.j0 + o.height, w.j0 + w.height)
         if i_lo < i_hi and j_lo < j_hi:
             slot[j_lo - w.j0:j_hi - w.j0, i_lo - w.i0:i_hi - w.i0] = self.slot[
                 j_lo - o.j0:j_hi - o.j0, i_lo - o.i0:i_hi - o.i0]
+            seen[j_lo - w.j0:j_hi - w.j0, i_lo - w.i0:i_hi - w.i0] = self.seen[
+                j_lo - o.j0:j_hi - o.j0, i_lo - o.i0:i_hi - o.i0]
+        self.seen = seen
         keep = np.unique(slot[slot >= 0])
         if keep.size != self.counts.shape[0]:  # cropped: renumber the slots kept
             remap = np.full(self.counts.shape[0], -1, np.int32)
@@ -327,8 +456,10 @@ class TimeBins:
         """A deep copy (an open interval stays open in the copy, sharing its snapshot, which
         neither changes)."""
         out = TimeBins(self.bins, self.period, self.utc_offset, self.slot.shape,
-                       self.dtype.name, recency=self.recency, n_limit=self.n_limit)
+                       self.dtype.name, recency=self.recency, n_limit=self.n_limit,
+                       eta=self.eta)
         out.slot = self.slot.copy()
+        out.seen = self.seen.copy()
         out.counts = self.counts.copy()
         out.scans = self.scans.copy()
         out.first_time, out.last_time = self.first_time, self.last_time
@@ -349,12 +480,15 @@ class TimeBins:
         return out
 
     def interval_arrays(self) -> dict[str, np.ndarray]:
-        """The open interval (for a checkpoint: resuming continues it exactly)."""
+        """The open interval and the ``seen`` bits (for a checkpoint: resuming continues the
+        build exactly)."""
         if self._open < 0:
-            return {"time_open": np.int64(-1), "time_last_bin": np.int64(self._last_bin)}
+            return {"time_open": np.int64(-1), "time_last_bin": np.int64(self._last_bin),
+                    "time_seen": self.seen}
         assert self._obs0 is not None and self._last0 is not None
         assert self._cnt0 is not None and self._cells0 is not None
         return {"time_open": np.int64(self._open), "time_last_bin": np.int64(self._last_bin),
+                "time_seen": self.seen,
                 "time_obs0": self._obs0, "time_last0": self._last0,
                 "time_cells0": self._cells0.astype(np.int64), "time_cnt0": self._cnt0}
 
@@ -362,6 +496,12 @@ class TimeBins:
         """Reopen the interval :meth:`interval_arrays` saved."""
         if "time_last_bin" in data:
             self._last_bin = int(data["time_last_bin"])
+        seen = data.get("time_seen")
+        if seen is not None:
+            if seen.shape != self.seen.shape or seen.dtype != np.uint8:
+                raise ValueError(f"time_seen must be {self.seen.shape} uint8, got "
+                                 f"{seen.shape} {seen.dtype}")
+            self.seen = np.ascontiguousarray(seen)
         b = int(data["time_open"]) if "time_open" in data else -1
         if b < 0:
             return
@@ -379,7 +519,8 @@ class TimeBins:
 
     def nbytes(self) -> int:
         """Bytes of the per-bin state (slot map and counters)."""
-        return int(self.slot.nbytes + self.counts.nbytes + self.scans.nbytes)
+        return int(self.slot.nbytes + self.seen.nbytes + self.counts.nbytes
+                   + self.scans.nbytes)
 
     def split_cells(self, p: float) -> np.ndarray:
         """``(S,)`` bool per slot: its bins differ (G-test of homogeneity at level ``p``)."""
