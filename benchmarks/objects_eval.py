@@ -13,6 +13,7 @@ grouping parameters skips simulation and mapping::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import os
@@ -22,9 +23,11 @@ from typing import Any
 import numpy as np
 
 from imac import IMacMap, MapConfig
+from imac.classes import revealed_rates
 from imac.evaluate import align_to_truth, evaluate_layers
 from imac.objects import OBJECT_CLASS_NAMES, ObjectParams, group_objects
 from imac.sim import Truth, simulate, truth_for_window
+from imac.sim.truth import seen_classes
 
 
 def build(preset: str, seed: int, cfg: MapConfig, sim_over: dict[str, Any], cache: str
@@ -54,10 +57,19 @@ def score(m: IMacMap, truth: Truth, params: ObjectParams) -> dict[str, Any]:
     h, w = m.shape
     cells = (events[:, 1] - oc[1]) * w + (events[:, 0] - oc[0])
     t0 = time.perf_counter()
-    with np.errstate(invalid="ignore"):
-        floor = m.layer("stationary_occupied") < 0.5
-    objs = group_objects(cells, events[:, 2], (h, w), m.resolution, params, floor=floor)
-    m._objects = objs  # the refinement of m.layer("classes") uses these parameters
+    objs = m.grouped_objects() if params == ObjectParams() else None
+    if objs is None:
+        with np.errstate(invalid="ignore"):
+            floor = m.layer("stationary_occupied") < 0.5
+        st = m.state
+        gate = float(m.config.min_observations)
+        le, lx = revealed_rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
+                                gate)
+        known = st.observations >= max(gate, 1.0)
+        objs = group_objects(cells, events[:, 2], (h, w), m.resolution, params, floor=floor,
+                             rates=(np.where(known, le, np.nan), np.where(known, lx, np.nan)),
+                             structure=m.layer("static_map") == 100)
+        m._objects = objs  # the refinement of m.layer("classes") uses these parameters
     t_group = time.perf_counter() - t0
     base = m.layer("table_one")
     refined = m.layer("classes")
@@ -71,10 +83,19 @@ def score(m: IMacMap, truth: Truth, params: ObjectParams) -> dict[str, Any]:
         occupancy=align_to_truth(m.layer("occupancy"), oc, truth, np.nan),
         observations=align_to_truth(m.layer("observations"), oc, truth, 0),
         min_observations=m.config.min_observations)
+    # the seen truth with a dynamic cell needing one seen entry instead of two (a cell a
+    # moving object was seen crossing once is dynamic: issue 20; see docs/EVALUATION.md)
+    once = dataclasses.replace(truth, dynamic_min_events=1, classes_seen=seen_classes(
+        truth.classes, truth.entries_seen, truth.exits_seen, truth.hits_possible, 1))
     for name, cls in (("table_one", base), ("objects", refined)):
-        r = evaluate_layers(truth, classes=align_to_truth(cls, oc, truth, np.uint8(0)), **common)
+        aligned = align_to_truth(cls, oc, truth, np.uint8(0))
+        r = evaluate_layers(truth, classes=aligned, **common)
+        r1 = evaluate_layers(once, classes=aligned, **common)
         out[name] = {"macro_f1_seen": r.macro_f1_seen, "class_f1_seen": r.class_f1_seen,
-                     "static_f1_tol": r.static_f1_tol}
+                     "static_f1_tol": r.static_f1_tol, "confusion_seen": r.confusion_seen,
+                     "macro_f1_seen_once": r1.macro_f1_seen,
+                     "class_f1_seen_once": r1.class_f1_seen,
+                     "confusion_seen_once": r1.confusion_seen}
     return out
 
 
@@ -103,13 +124,15 @@ def main() -> None:
         m, truth, tb = build(preset, int(seed), cfg, sim_over, args.cache)
         r = {"run": spec, "build_s": tb, **score(m, truth, params)}
         report.append(r)
-        f = {k: {c: round(v, 3) if np.isfinite(v) else None
-                 for c, v in r[k]["class_f1_seen"].items()}
-             for k in ("table_one", "objects")}
         print(f"{spec}: events {r['events']}, grouping {r['group_s']:.1f} s, "
               f"{r['object_counts']}")
         for k in ("table_one", "objects"):
-            print(f"  {k:9s} macro-F1 {r[k]['macro_f1_seen']:.3f} {f[k]}")
+            for t in ("", "_once"):
+                f = [round(v, 3) if np.isfinite(v) else None
+                     for v in r[k][f"class_f1_seen{t}"].values()]
+                print(f"  {k:9s} {'2 entries' if not t else '1 entry  '} macro-F1 "
+                      f"{r[k][f'macro_f1_seen{t}']:.3f} (free, occupied, dynamic, semi, door) "
+                      f"{f}")
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(report, fh, indent=1)

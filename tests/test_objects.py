@@ -115,14 +115,128 @@ def test_refinement() -> None:
     crossed = objs.crossed.copy()
     assert crossed[40, 10:70].all()
     assert np.all(out[crossed] == CellClass.DYNAMIC)
-    # door, pallet and noise objects keep Table I's class; unknown stays unknown
-    assert np.all(out[50, 10:30] == CellClass.STATIC_OCCUPIED)
-    assert np.all(out[10:30, 50:74] == CellClass.STATIC_FREE)
+    # door objects are door-like, pallet objects semi-static; noise keeps Table I's class,
+    # unknown stays unknown
+    assert np.all(out[50, 10:30] == CellClass.SEMI_STATIC_OCCUPIED)
+    assert np.all(out[10:30, 50:74] == CellClass.SEMI_STATIC)
     assert out[5, 5] == CellClass.STATIC_FREE and out[0, 0] == CellClass.UNKNOWN
     untouched = (objs.labels == 0) & ~crossed
     assert np.array_equal(out[untouched], table[untouched])
     # without surface classes, flicker cells keep Table I's
     assert np.all(refine_classes(table, objs)[20, 10:50] == CellClass.SENSOR_NOISE)
+
+
+def _solid_scene() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A wall along row 50 with a 1 m leaf (cols 10..29) that opens and shuts as one, a
+    jittering wall face beside it (cols 40..69, a few cells at a time) and a 1 m pallet face
+    (row 20, cols 40..59) put down and taken away twice, alone on the floor. Returns
+    ``cells, scans, lambda_entry, lambda_exit, structure``."""
+    rng = np.random.default_rng(5)
+    cells: list[int] = []
+    scans: list[int] = []
+    for t0 in (100, 600, 1100):
+        for c in range(10, 30):
+            cells += [50 * W + c, 50 * W + c]
+            scans += [t0, t0 + 200]
+    for s in range(0, 3000, 3):
+        for c in np.flatnonzero(rng.random(30) < 0.15):
+            cells.append(50 * W + 40 + int(c))
+            scans.append(s)
+    for t0 in (300, 2000):
+        for c in range(40, 60):
+            cells += [20 * W + c, 20 * W + c]
+            scans += [t0, t0 + 800]
+    le = np.full((H, W), np.nan)
+    lx = np.full((H, W), np.nan)
+    le[50, :], lx[50, :] = 0.6, 0.12  # the wall face jitters: both rates a surface's
+    le[50, 10:30], lx[50, 10:30] = 0.15, 0.05  # the leaf: slower, mostly shut
+    le[20, 40:60], lx[20, 40:60] = 0.02, 0.01  # the pallet: slow, mostly there
+    structure = np.zeros((H, W), bool)
+    structure[50:53, :] = True
+    structure[50:53, 10:30] = False
+    return np.asarray(cells), np.asarray(scans), le, lx, structure
+
+
+def test_a_leaf_in_a_wall_is_a_door_and_a_face_on_the_floor_a_pallet() -> None:
+    cells, scans, le, lx, structure = _solid_scene()
+    floor = np.zeros((H, W), bool)
+    objs = group_objects(cells, scans, (H, W), RES, floor=floor, rates=(le, lx),
+                         structure=structure)
+    assert np.all(objs.classes[50, 10:30] == ObjectClass.DOOR)
+    assert np.all(objs.classes[20, 40:60] == ObjectClass.PALLET)
+    assert not np.isin(objs.classes[50, 40:70], (ObjectClass.DOOR, ObjectClass.PALLET)).any()
+    door = [o for o in objs.table if o.object_class == ObjectClass.DOOR]
+    assert len(door) == 1 and door[0].bbox[1] == 10 and door[0].bbox[3] == 29
+    assert door[0].changes == 6 and (door[0].first_scan, door[0].last_scan) == (100, 1300)
+    # without the wall line the leaf is a pallet; with a wall on one side only, too
+    objs = group_objects(cells, scans, (H, W), RES, floor=floor, rates=(le, lx),
+                         structure=np.zeros((H, W), bool))
+    assert np.all(objs.classes[50, 10:30] == ObjectClass.PALLET)
+    half = structure.copy()
+    half[:, :10] = False
+    objs = group_objects(cells, scans, (H, W), RES, floor=floor, rates=(le, lx),
+                         structure=half)
+    assert np.all(objs.classes[50, 10:30] == ObjectClass.PALLET)
+    # a leaf that jitters as fast as the wall is no solid: rates decide, not the bursts
+    fast = le.copy()
+    fast[50, 10:30] = 0.6
+    objs = group_objects(cells, scans, (H, W), RES, floor=floor, rates=(fast, lx),
+                         structure=structure)
+    assert not (objs.classes[50, 10:30] == ObjectClass.DOOR).any()
+    # the refinement: door-like and semi-static
+    table = np.full((H, W), CellClass.STATIC_OCCUPIED, np.uint8)
+    out = refine_classes(table, group_objects(cells, scans, (H, W), RES, floor=floor,
+                                              rates=(le, lx), structure=structure))
+    assert np.all(out[50, 10:30] == CellClass.SEMI_STATIC_OCCUPIED)
+    assert np.all(out[20, 40:60] == CellClass.SEMI_STATIC)
+
+
+def test_a_person_crossing_once_is_crossed_a_stray_hit_and_a_wall_foot_not() -> None:
+    # a person far from the laser: one cell a scan, 2 cells apart scan to scan (not
+    # 8-neighbours), walking along row 30 once; a stray hit at (5, 5); hits on the floor
+    # cell in front of a wall (row 49, the wall in rows 50..52) from range noise
+    cells: list[int] = []
+    scans: list[int] = []
+    for k in range(30):
+        c = 5 + 2 * k
+        cells += [30 * W + c, 30 * W + c]
+        scans += [1000 + k, 1001 + k]
+    cells += [5 * W + 5, 5 * W + 5]
+    scans += [50, 51]
+    for s in range(0, 600, 40):
+        cells += [49 * W + 20, 49 * W + 21, 49 * W + 20, 49 * W + 21]
+        scans += [s, s, s + 1, s + 1]
+    structure = np.zeros((H, W), bool)
+    structure[50:53, :] = True
+    floor = ~structure
+    objs = group_objects(np.asarray(cells), np.asarray(scans), (H, W), RES, floor=floor,
+                         structure=structure)
+    path = np.zeros((H, W), bool)
+    path[30, 5:65:2] = True
+    assert objs.crossed[path].all()
+    assert not objs.crossed[5, 5] and not objs.crossed[49, 20:22].any()
+    # with 8-neighbour links alone (crossing_link one cell) the far person is not crossed
+    near = group_objects(np.asarray(cells), np.asarray(scans), (H, W), RES,
+                         ObjectParams(crossing_link=RES), floor=floor, structure=structure)
+    assert not near.crossed[path].any()
+
+
+def test_a_pallet_put_on_the_floor_is_a_pallet_not_a_crossing() -> None:
+    # 1.2 m of floor cells (row 10, cols 20..43) become occupied in one scan and free again
+    # 900 scans later; the map saw the pallet too rarely to reveal its exit rate (prior 1)
+    cells = np.concatenate([10 * W + np.arange(20, 44)] * 2)
+    scans = np.repeat([400, 1300], 24)
+    le = np.full((H, W), 0.001)
+    lx = np.ones((H, W))
+    objs = group_objects(cells, scans, (H, W), RES, floor=np.ones((H, W), bool),
+                         rates=(le, lx), structure=np.zeros((H, W), bool))
+    assert not objs.crossed.any()
+    assert np.all(objs.classes[10, 20:44] == ObjectClass.PALLET)
+    # a burst shorter than placement_length is a crossing group (a person's face)
+    short = group_objects(cells, scans, (H, W), RES, ObjectParams(placement_length=2.0),
+                          floor=np.ones((H, W), bool), rates=(le, lx),
+                          structure=np.zeros((H, W), bool))
+    assert short.crossed[10, 20:44].all()
 
 
 def _episodes_brute(cells: np.ndarray, scans: np.ndarray, width: int, gap: int) -> np.ndarray:

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import kernel, queries
-from .classes import CLASS_NAMES
+from .classes import CLASS_NAMES, revealed_rates
 from .config import MapConfig
 from .errors import MapSizeError, ScanError
 from .geometry import GridWindow, grown_window, window_for_cells
@@ -634,8 +634,15 @@ class IMacMap:
             cells = (ev[:, 1].astype(np.int64) - j0) * w + (ev[:, 0].astype(np.int64) - i0)
             with np.errstate(invalid="ignore"):
                 floor = self.layer("stationary_occupied") < 0.5  # NaN (unobserved): False
+            st = self.state
+            gate = float(self.config.min_observations)
+            le, lx = revealed_rates(st.alpha_entry, st.beta_entry, st.alpha_exit,
+                                    st.beta_exit, gate)
+            known = st.observations >= max(gate, 1.0)
+            le, lx = np.where(known, le, np.nan), np.where(known, lx, np.nan)
             self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution,
-                                          floor=floor)
+                                          floor=floor, rates=(le, lx),
+                                          structure=self.layer("static_map") == 100)
         return self._objects
 
     def objects(self) -> list[ObjectInfo]:

@@ -42,6 +42,7 @@ Object class codes (the ``object_class`` layer; 0 where a cell is in no object):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -83,6 +84,21 @@ class ObjectParams:
     and along its principal axis. ``min_coherence``: the mean fraction of an object's cells
     its episodes change, below which it is flicker. ``min_changes``: episodes an object
     needs before it overrides a static-occupied cell's class.
+
+    Crossings (floor cells something passed over): floor events link over
+    ``crossing_link`` metres (a person moves 0.1 m a scan at 12.5 Hz, a vehicle 0.2 m: the
+    cells it changes in consecutive scans are not 8-neighbours) and the ``max_gap``; a
+    linked group that changed at least two cells crossed them. Solids (doors, pallets): a
+    *burst* is at least ``burst_length`` metres of cells (as a cell count) of one episode
+    changing in one scan (a leaf opening, a pallet placed or taken); a solid cell had a
+    burst and rates slower than a surface's jitter (revealed lambda_entry below
+    ``solid_entry``, lambda_exit below ``solid_exit``, stationary occupancy at least
+    ``solid_occupancy``); an 8-connected group of solid cells is a door when it is thin
+    (``door_thickness``), ``door_length`` to ``door_max_length`` long and a wall line of
+    static structure continues beyond both its ends (starting within ``door_wall_gap``: a
+    leaf in a wall), else a pallet. A floor group that changed at least ``placement_length``
+    metres of cells in one scan and did not travel ``min_travel`` is a pallet put down or
+    taken away: its cells are solid if their entry rate is below ``solid_entry``.
     """
 
     max_gap: int = 2
@@ -91,6 +107,14 @@ class ObjectParams:
     door_length: float = 0.6
     min_coherence: float = 0.35
     min_changes: int = 2
+    crossing_link: float = 0.15
+    burst_length: float = 0.5
+    solid_entry: float = 0.3
+    solid_exit: float = 0.1
+    solid_occupancy: float = 0.5
+    door_max_length: float = 2.5
+    door_wall_gap: float = 0.15
+    placement_length: float = 0.8
 
 
 @dataclass(frozen=True)
@@ -274,9 +298,210 @@ def _union_groups(group: np.ndarray, item: np.ndarray, parent: np.ndarray) -> No
         parent[i] = _find(parent, i)
 
 
+def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: tuple[int, int],
+               resolution: float, p: ObjectParams, structure: np.ndarray | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Flat bools ``(crossed, placed)``: floor cells changed by a group of floor events that
+    link over ``p.crossing_link`` metres and ``p.max_gap`` scans and changed at least two
+    cells (a person or vehicle passing, even once; a stray hit is one cell alone), except the
+    cells within one cell of ``structure``; and the cells of groups that changed a burst in
+    one scan without travelling (a pallet put down or taken away)."""
+    height, width = int(shape[0]), int(shape[1])
+    ncell = height * width
+    out = np.zeros(ncell, bool)
+    fl = floor[cells]
+    if not fl.any():
+        return out, out.copy()
+    fc, fs = cells[fl], scans[fl]
+    k = max(1, int(round(p.crossing_link / resolution)))
+    wc, hc = width // k + 1, height // k + 1
+    coarse = (fc // width // k) * wc + (fc % width) // k
+    ep = episodes(coarse, fs, (hc, wc), p.max_gap)
+    n_ep = int(ep.max()) + 1
+    pairs = np.unique(ep * np.int64(ncell) + fc)
+    n_cells = np.bincount(pairs // ncell, minlength=n_ep)
+    # a group that changed a burst of cells in one scan and did not travel is a thing put
+    # down or taken away (a pallet), not a crossing
+    _, inv, cnt = np.unique(ep * np.int64(int(fs.max()) + 1) + fs, return_inverse=True,
+                            return_counts=True)
+    widest = np.zeros(n_ep, np.int64)
+    np.maximum.at(widest, ep, cnt[inv.reshape(-1)])
+    first = np.full(n_ep, np.iinfo(np.int64).max)
+    last = np.full(n_ep, -1, np.int64)
+    np.minimum.at(first, ep, fs)
+    np.maximum.at(last, ep, fs)
+    q = 0.25 * (last - first)
+    head, tail = fs <= (first + q)[ep], fs >= (last - q)[ep]
+    r, c = (fc // width).astype(np.float64), (fc % width).astype(np.float64)
+
+    def mean_of(mask: np.ndarray, v: np.ndarray) -> np.ndarray:
+        n = np.bincount(ep[mask], minlength=n_ep)
+        return np.bincount(ep[mask], weights=v[mask], minlength=n_ep) / np.maximum(n, 1)
+
+    travel = np.hypot(mean_of(head, r) - mean_of(tail, r), mean_of(head, c) - mean_of(tail, c))
+    n_place = max(2, int(math.ceil(p.placement_length / resolution - 1e-9)))
+    placed_ep = (widest >= n_place) & (travel < p.min_travel / resolution)
+    placed = np.zeros(ncell, bool)
+    placed[fc[placed_ep[ep]]] = True
+    out[fc[(n_cells[ep] >= 2) & ~placed_ep[ep]]] = True
+    out &= ~placed
+    if structure is not None:
+        grown = _dilate8(structure.reshape(height, width)).reshape(-1)
+        out &= ~grown
+    return out, placed
+
+
+def _dilate8(mask: np.ndarray) -> np.ndarray:
+    """The boolean ``(rows, cols)`` mask grown by one cell (8-neighbourhood)."""
+    out = mask.copy()
+    out[1:, :] |= mask[:-1, :]
+    out[:-1, :] |= mask[1:, :]
+    grown = out.copy()
+    grown[:, 1:] |= out[:, :-1]
+    grown[:, :-1] |= out[:, 1:]
+    return grown
+
+
+def _shape_axes(r: np.ndarray, c: np.ndarray) -> tuple[float, float, np.ndarray, float, float]:
+    """Extent along and across the principal axis (cells, from the second moments: a uniform
+    segment of n cells has variance (n^2 - 1) / 12), the unit axis ``(dr, dc)`` and the
+    centroid of the cells ``r, c``."""
+    mr, mc = float(r.mean()), float(c.mean())
+    if r.size < 2:
+        return 1.0, 1.0, np.array([0.0, 1.0]), mr, mc
+    cov = np.cov(np.vstack([r, c]).astype(np.float64), bias=True)
+    val, vec = np.linalg.eigh(cov)
+    along = float(np.sqrt(12.0 * max(val[1], 0.0) + 1.0))
+    across = float(np.sqrt(12.0 * max(val[0], 0.0) + 1.0))
+    return along, across, vec[:, 1], mr, mc
+
+
+def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[int, int],
+            resolution: float, p: ObjectParams,
+            rates: tuple[npt.ArrayLike, npt.ArrayLike], structure: np.ndarray | None,
+            placed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Doors and pallets (:class:`ObjectParams`, "Solids"): flat int64 component label of
+    every cell (0 none) and the object class of each label (index 0 unused)."""
+    height, width = int(shape[0]), int(shape[1])
+    ncell = height * width
+    le = np.asarray(rates[0], np.float64).reshape(-1)
+    lx = np.asarray(rates[1], np.float64).reshape(-1)
+    n_burst = max(2, int(math.ceil(p.burst_length / resolution - 1e-9)))
+    key = ep * np.int64(int(scans.max()) + 1) + scans
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    burst = cnt[inv.reshape(-1)] >= n_burst
+    had = np.zeros(ncell, bool)
+    had[cells[burst]] = True
+    with np.errstate(invalid="ignore", divide="ignore"):
+        occ = le / (le + lx)
+        cand = had & (le < p.solid_entry) & (lx < p.solid_exit) & (occ >= p.solid_occupancy)
+        # floor put down on (a pallet whose stay the map saw too rarely to reveal its rate)
+        cand |= placed & (le < p.solid_entry)
+    lab = np.zeros(ncell, np.int64)
+    n = int(_label8(cand, width, height, lab))
+    kinds = np.zeros(n + 1, np.uint8)
+    if n == 0:
+        return lab, kinds
+    sel = np.flatnonzero(lab)
+    order = np.argsort(lab[sel], kind="stable")
+    sel = sel[order]
+    bounds = np.searchsorted(lab[sel], np.arange(1, n + 2))
+    struct2 = None if structure is None else structure.reshape(height, width)
+    with np.errstate(invalid="ignore"):
+        mostly_occ = (occ >= p.solid_occupancy).reshape(height, width)
+    for k in range(1, n + 1):
+        idx = sel[bounds[k - 1]:bounds[k]]
+        r, c = idx // width, idx % width
+        along, across, axis, mr, mc = _shape_axes(r, c)
+        kinds[k] = ObjectClass.PALLET
+        if not (across * resolution <= p.door_thickness
+                and p.door_length <= along * resolution <= p.door_max_length):
+            continue
+        if struct2 is None or not _walled(struct2, lab.reshape(height, width), k, axis, mr,
+                                           mc, 0.5 * along, p.door_wall_gap / resolution):
+            continue
+        kinds[k] = ObjectClass.DOOR
+        # the leaf: the cells of its line (one cell either side across it) that are
+        # mostly occupied and in no other solid
+        half = 0.5 * along
+        r0, r1 = max(0, int(r.min()) - 2), min(height, int(r.max()) + 3)
+        c0, c1 = max(0, int(c.min()) - 2), min(width, int(c.max()) + 3)
+        rr, cc = np.mgrid[r0:r1, c0:c1]
+        t = (rr - mr) * axis[0] + (cc - mc) * axis[1]
+        d = np.abs(-(rr - mr) * axis[1] + (cc - mc) * axis[0])
+        box = lab.reshape(height, width)[r0:r1, c0:c1]
+        add = (np.abs(t) <= half) & (d <= 0.5 * across + 1.0) & (box == 0) \
+            & mostly_occ[r0:r1, c0:c1]
+        box[add] = k
+    return lab, kinds
+
+
+def _walled(structure: np.ndarray, lab: np.ndarray, k: int, axis: np.ndarray, mr: float,
+            mc: float, half: float, gap: float) -> bool:
+    """Whether a wall line continues beyond both ends of the segment of half-length ``half``
+    (cells) along ``axis`` from ``(mr, mc)``: static structure (outside solid ``k``, within
+    one cell of the line) at half or more of the steps of one cell from the end out to
+    ``gap`` cells plus five (a pallet's corner cells in the static map do not pass)."""
+    height, width = structure.shape
+    n_steps = int(np.ceil(gap)) + 5
+    for sign in (-1.0, 1.0):
+        hits = 0
+        for step in range(1, n_steps + 1):
+            for off in (-1.0, 0.0, 1.0):
+                rr = int(round(mr + sign * (half + step) * axis[0] - off * axis[1]))
+                cc = int(round(mc + sign * (half + step) * axis[1] + off * axis[0]))
+                if 0 <= rr < height and 0 <= cc < width and structure[rr, cc] \
+                        and lab[rr, cc] != k:
+                    hits += 1
+                    break
+        if 2 * hits < n_steps:
+            return False
+    return True
+
+
+def _add_solids(solid_lab: np.ndarray, solid_kind: np.ndarray, cells: np.ndarray,
+                scans: np.ndarray, ep: np.ndarray, width: int, next_id: int,
+                labels: np.ndarray, oclass: np.ndarray, table: list[ObjectInfo]) -> int:
+    """Write the solids into ``labels`` / ``oclass`` / ``table`` with ids from ``next_id``;
+    returns the next free id."""
+    sel = np.flatnonzero(solid_lab)
+    comp = solid_lab[sel]
+    n = solid_kind.size - 1
+    present = np.unique(comp)
+    ids = np.zeros(n + 1, np.int32)
+    ids[present] = np.arange(next_id, next_id + present.size, dtype=np.int32)
+    labels[sel] = ids[comp]
+    oclass[sel] = solid_kind[comp]
+    ev_comp = solid_lab[cells]
+    has = ev_comp > 0
+    pair = np.unique(ev_comp[has] * np.int64(int(ep.max()) + 1) + ep[has])
+    changes = np.bincount(pair // (int(ep.max()) + 1), minlength=n + 1)
+    big = np.iinfo(np.int64).max
+    f = np.full(n + 1, big, np.int64)
+    g = np.full(n + 1, -1, np.int64)
+    np.minimum.at(f, ev_comp[has], scans[has])
+    np.maximum.at(g, ev_comp[has], scans[has])
+    rr, cc = sel // width, sel % width
+    bb = [np.full(n + 1, big, np.int64), np.full(n + 1, big, np.int64),
+          np.full(n + 1, -1, np.int64), np.full(n + 1, -1, np.int64)]
+    np.minimum.at(bb[0], comp, rr)
+    np.minimum.at(bb[1], comp, cc)
+    np.maximum.at(bb[2], comp, rr)
+    np.maximum.at(bb[3], comp, cc)
+    n_in = np.bincount(comp, minlength=n + 1)
+    for k in present.tolist():
+        table.append(ObjectInfo(int(ids[k]), int(solid_kind[k]), int(n_in[k]),
+                                (int(bb[0][k]), int(bb[1][k]), int(bb[2][k]), int(bb[3][k])),
+                                int(changes[k]), int(f[k]) if changes[k] else -1,
+                                int(g[k]) if changes[k] else -1))
+    return next_id + present.size
+
+
 def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
                   resolution: float, params: ObjectParams | None = None,
-                  floor: npt.ArrayLike | None = None) -> Objects:
+                  floor: npt.ArrayLike | None = None,
+                  rates: tuple[npt.ArrayLike, npt.ArrayLike] | None = None,
+                  structure: npt.ArrayLike | None = None) -> Objects:
     """Group the event log into objects and classify them (the module docstring's steps 1-3).
 
     Args:
@@ -288,7 +513,15 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
             (the map passes stationary P(occupied) < 0.5). Only their events can make a
             moving episode: a person or a vehicle crosses floor, while the face of a wall
             under pose noise, whose flicker travels along the wall as the robot drives, is
-            occupied most of the time. None: every cell.
+            occupied most of the time. None: every cell. With ``floor`` the floor events
+            also make crossings (:class:`ObjectParams`).
+        rates: optional ``(lambda_entry, lambda_exit)`` ``(rows, cols)`` as the classes read
+            them (:func:`imac.classes.revealed_rates`; NaN or the prior 1 where unknown):
+            with them, doors and pallets are found as solids (:class:`ObjectParams`).
+        structure: optional boolean ``(rows, cols)``: static structure (the map passes its
+            ``static_map`` occupied cells). A crossing stops one cell short of it (range
+            noise on a wall face lands hits on the floor cell in front) and a door leaf must
+            lie between structure.
     """
     p = params or ObjectParams()
     cells = np.asarray(cells, np.int64).reshape(-1)
@@ -329,6 +562,20 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
         moving &= frac >= 0.5
     ev_moving = moving[ep]
     crossed[cells[ev_moving]] = True
+    struct = None if structure is None else np.asarray(structure, bool).reshape(-1)
+    placed = np.zeros(ncell, bool)
+    if floor is not None:
+        more, placed = _crossings(cells, scans, np.asarray(floor, bool).reshape(-1), shape,
+                                  resolution, p, struct)
+        crossed |= more
+        crossed &= ~placed
+    solid_lab = np.zeros(ncell, np.int64)
+    solid_kind = np.zeros(1, np.uint8)
+    if rates is not None:
+        solid_lab, solid_kind = _solids(cells, scans, ep, shape, resolution, p, rates, struct,
+                                        placed)
+    in_solid = solid_lab > 0
+    crossed &= ~in_solid
     # stationary episodes: the cells of one episode are one object; episodes sharing a cell
     # join (union-find over the distinct cells)
     st_pairs = ep_cell[~moving[ep_cell // ncell]]
@@ -372,16 +619,20 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
         lam2 = np.maximum(0.5 * (vr + vc) - half, 0.0)
         along = np.sqrt(12.0 * lam1 + 1.0) * resolution
         across = np.sqrt(12.0 * lam2 + 1.0) * resolution
-        kind = np.full(n_obj, ObjectClass.PALLET, np.uint8)
-        kind[(across <= p.door_thickness) & (along >= p.door_length)] = ObjectClass.DOOR
+        # a stationary group of changes that is neither a flicker surface nor a solid (found
+        # below from bursts and rates) is noise: measured on the simulator, the groups the
+        # shape alone called doors or pallets were mostly edges of people's footprints
+        kind = np.full(n_obj, ObjectClass.NOISE, np.uint8)
+        if rates is None:
+            # without rates, no solids: the shape alone (a thin segment is a door, else a
+            # pallet), the first reading
+            kind[:] = ObjectClass.PALLET
+            kind[(across <= p.door_thickness) & (along >= p.door_length)] = ObjectClass.DOOR
         kind[coherence < p.min_coherence] = ObjectClass.FLICKER
         kind[widest < 2] = ObjectClass.NOISE
-        cell_kind = kind[obj_of_cell]
-        solid = (cell_kind == ObjectClass.DOOR) | (cell_kind == ObjectClass.PALLET)
-        oclass[ucells[solid]] = cell_kind[solid]
-        # a crossed cell outside doors and pallets belongs to the moving object, not to noise
-        # or flicker: those objects keep their other cells (and are dropped if none is left)
-        keep = solid | ~crossed[ucells]
+        # a crossed or solid cell belongs to the moving or solid object, not to noise or
+        # flicker: those objects keep their other cells (and are dropped if none is left)
+        keep = ~crossed[ucells] & ~in_solid[ucells]
         kept_cells, kept_obj = ucells[keep], obj_of_cell[keep]
         n_kept = np.bincount(kept_obj, minlength=n_obj)
         ids = np.zeros(n_obj, np.int32)
@@ -403,8 +654,11 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
                                      int(bb[3][o])),
                                     int(changes[o]), int(o_first[o]), int(o_last[o])))
         next_id = alive.size + 1
+    if in_solid.any():
+        next_id = _add_solids(solid_lab, solid_kind, cells, scans, ep, width, next_id, labels,
+                              oclass, table)
     # moving objects: 8-connected regions of crossed cells outside doors and pallets
-    free_cross = crossed & ~np.isin(oclass, (ObjectClass.DOOR, ObjectClass.PALLET))
+    free_cross = crossed & ~in_solid
     if free_cross.any():
         reg = np.zeros(ncell, np.int64)
         n_reg = int(_label8(free_cross, width, height, reg))
@@ -469,6 +723,8 @@ def refine_classes(classes: npt.ArrayLike, objects: Objects,
         out[flicker] = np.asarray(surface_classes, np.uint8)[flicker]
     crossed = objects.crossed & ~flicker & (out == CellClass.STATIC_FREE)
     out[crossed] = CellClass.DYNAMIC
+    out[(oc == ObjectClass.PALLET) & known] = CellClass.SEMI_STATIC
+    out[(oc == ObjectClass.DOOR) & known] = CellClass.SEMI_STATIC_OCCUPIED
     return out
 
 
