@@ -97,8 +97,10 @@ class ObjectParams:
     (``door_thickness``), ``door_length`` to ``door_max_length`` long and a wall line of
     static structure continues beyond both its ends (starting within ``door_wall_gap``: a
     leaf in a wall), else a pallet. A floor group that changed at least ``placement_length``
-    metres of cells in one scan and did not travel ``min_travel`` is a pallet put down or
-    taken away: its cells are solid if their entry rate is below ``solid_entry``.
+    metres of cells in one scan, did not travel ``min_travel``, changed at most twice as
+    many cells as in that scan and each of them at most four times on average is a pallet
+    put down or taken away: its cells are solid if their entry rate is below ``solid_entry``
+    and their exit rate below ``solid_exit`` or still the prior (a stay seen too rarely).
     """
 
     max_gap: int = 2
@@ -340,7 +342,13 @@ def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: t
 
     travel = np.hypot(mean_of(head, r) - mean_of(tail, r), mean_of(head, c) - mean_of(tail, c))
     n_place = max(2, int(math.ceil(p.placement_length / resolution - 1e-9)))
-    placed_ep = (widest >= n_place) & (travel < p.min_travel / resolution)
+    # (a person walking to and fro ends where it started: what tells it from a pallet is
+    # that it changed many more cells than its widest burst)
+    # and a thing put down stays: its cells change a few times in the group, not on every
+    # scan (a coin-flip fence, sensor noise)
+    n_events = np.bincount(ep, minlength=n_ep)
+    placed_ep = (widest >= n_place) & (travel < p.min_travel / resolution) \
+        & (n_cells <= 2 * widest) & (n_events <= 4 * n_cells)
     placed = np.zeros(ncell, bool)
     placed[fc[placed_ep[ep]]] = True
     out[fc[(n_cells[ep] >= 2) & ~placed_ep[ep]]] = True
@@ -396,7 +404,8 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
         occ = le / (le + lx)
         cand = had & (le < p.solid_entry) & (lx < p.solid_exit) & (occ >= p.solid_occupancy)
         # floor put down on (a pallet whose stay the map saw too rarely to reveal its rate)
-        cand |= placed & (le < p.solid_entry)
+        # (unless its occupied state, revealed, is left fast: not a thing that stays)
+        cand |= placed & (le < p.solid_entry) & ((lx < p.solid_exit) | (lx >= 1.0))
     lab = np.zeros(ncell, np.int64)
     n = int(_label8(cand, width, height, lab))
     kinds = np.zeros(n + 1, np.uint8)
