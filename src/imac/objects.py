@@ -117,6 +117,8 @@ class ObjectParams:
     door_max_length: float = 2.5
     door_wall_gap: float = 0.15
     placement_length: float = 0.8
+    placement_spread: float = 4.0
+    placement_repeats: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -348,7 +350,8 @@ def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: t
     # scan (a coin-flip fence, sensor noise)
     n_events = np.bincount(ep, minlength=n_ep)
     placed_ep = (widest >= n_place) & (travel < p.min_travel / resolution) \
-        & (n_cells <= 2 * widest) & (n_events <= 4 * n_cells)
+        & (n_cells <= p.placement_spread * widest) \
+        & (n_events <= p.placement_repeats * n_cells)
     placed = np.zeros(ncell, bool)
     placed[fc[placed_ep[ep]]] = True
     out[fc[(n_cells[ep] >= 2) & ~placed_ep[ep]]] = True
