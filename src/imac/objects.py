@@ -317,7 +317,7 @@ def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: t
     if not fl.any():
         return out, out.copy()
     fc, fs = cells[fl], scans[fl]
-    k = max(1, int(round(p.crossing_link / resolution)))
+    k = max(1, round(p.crossing_link / resolution))
     wc, hc = width // k + 1, height // k + 1
     coarse = (fc // width // k) * wc + (fc % width) // k
     ep = episodes(coarse, fs, (hc, wc), p.max_gap)
@@ -343,7 +343,7 @@ def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: t
         return np.bincount(ep[mask], weights=v[mask], minlength=n_ep) / np.maximum(n, 1)
 
     travel = np.hypot(mean_of(head, r) - mean_of(tail, r), mean_of(head, c) - mean_of(tail, c))
-    n_place = max(2, int(math.ceil(p.placement_length / resolution - 1e-9)))
+    n_place = max(2, math.ceil(p.placement_length / resolution - 1e-9))
     # (a person walking to and fro ends where it started: what tells it from a pallet is
     # that it changed many more cells than its widest burst)
     # and a thing put down stays: its cells change a few times in the group, not on every
@@ -397,7 +397,7 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
     ncell = height * width
     le = np.asarray(rates[0], np.float64).reshape(-1)
     lx = np.asarray(rates[1], np.float64).reshape(-1)
-    n_burst = max(2, int(math.ceil(p.burst_length / resolution - 1e-9)))
+    n_burst = max(2, math.ceil(p.burst_length / resolution - 1e-9))
     key = ep * np.int64(int(scans.max()) + 1) + scans
     _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
     burst = cnt[inv.reshape(-1)] >= n_burst
@@ -460,8 +460,8 @@ def _walled(structure: np.ndarray, lab: np.ndarray, k: int, axis: np.ndarray, mr
         hits = 0
         for step in range(1, n_steps + 1):
             for off in (-1.0, 0.0, 1.0):
-                rr = int(round(mr + sign * (half + step) * axis[0] - off * axis[1]))
-                cc = int(round(mc + sign * (half + step) * axis[1] + off * axis[0]))
+                rr = round(mr + sign * (half + step) * axis[0] - off * axis[1])
+                cc = round(mc + sign * (half + step) * axis[1] + off * axis[0])
                 if 0 <= rr < height and 0 <= cc < width and structure[rr, cc] \
                         and lab[rr, cc] != k:
                     hits += 1
