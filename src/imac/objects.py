@@ -17,23 +17,32 @@ index. A cell is observed at most once per scan, so it changes at most once per 
 2. **Moving episodes**: an episode whose footprint travels, the centroid of its first
    events and the centroid of its last events at least ``min_travel`` metres apart, is a
    person or a vehicle. Every cell it changed is crossed (:data:`ObjectClass.MOVING`).
-3. **Objects** (:func:`group_objects`): the cells of the stationary episodes are joined into
-   objects (cells of one episode are one object; episodes sharing a cell are one object),
-   and each object is classified from its episodes:
+3. **Crossings** (with ``floor``): the floor events are linked again over
+   ``crossing_link`` metres (a far person's hits in consecutive scans are not
+   8-neighbours); a linked group that changed two or more cells crossed them, even once,
+   except beside static structure; a group that changed a burst of cells in one scan and did
+   not travel is a thing put down or taken away (a pallet), not a crossing.
+4. **Objects** (:func:`group_objects`): with ``rates``, the *solids* first: cells that
+   changed in a burst (``burst_length`` metres of one episode in one scan: a leaf opening, a
+   pallet placed) with rates slower than a surface's jitter, and the cells put down on; an
+   8-connected group of them is a **door** when it is a thin 0.6-2.5 m segment with a wall
+   line continuing beyond both ends, else a **pallet** (semi-static). The cells of the other
+   stationary episodes are joined into objects (cells of one episode are one object;
+   episodes sharing a cell are one object), classified from their episodes:
 
-   - one cell in every episode (the cell changed with no partner): **noise**;
+   - one cell in every episode (the cell changed with no partner), or a group that is
+     neither flicker nor solid: **noise**;
    - the episodes change on average less than ``min_coherence`` of the object's cells (a
      surface whose cells change a few at a time: a wall face under pose noise): **flicker**;
-   - a thin segment, at most ``door_thickness`` metres across its main axis and at least
-     ``door_length`` along it, that opens and shuts as one: **door**;
-   - otherwise a compact blob that changes as one: **pallet** (semi-static).
+   - without ``rates`` (the shape alone, session 5's reading): a thin segment, at most
+     ``door_thickness`` metres across its main axis and at least ``door_length`` along it,
+     is a **door**, another compact blob a **pallet**.
 
-   The cells crossed by moving episodes and not in a door or pallet object form, per
-   8-connected region, **moving** objects (a path).
-4. **Refinement** (:func:`refine_classes`): door cells become door-like (class 5), pallet
-   cells semi-static (4), crossed cells dynamic (3) even if crossed once; noise and flicker
-   leave Table I's class. Static-occupied cells of a pallet or door object that changed
-   fewer than ``min_changes`` times keep their class.
+   The crossed cells not in a door or pallet form, per 8-connected region, **moving**
+   objects (a path).
+5. **Refinement** (:func:`refine_classes`): door cells become door-like (class 5), pallet
+   cells semi-static (4), crossed cells that Table I calls static free dynamic (3) even if
+   crossed once, flicker cells their surface class; noise leaves Table I's class.
 
 Object class codes (the ``object_class`` layer; 0 where a cell is in no object):
 0 none, 1 door, 2 pallet (semi-static object), 3 moving (person / vehicle path), 4 noise
@@ -724,8 +733,10 @@ def refine_classes(classes: npt.ArrayLike, objects: Objects,
     mostly the surface's jitter, which the single chain takes for changes. Cells that a
     moving episode crossed, outside flicker objects, and that Table I calls static free
     (a person who passed once or twice: a low entry rate) are dynamic. Unknown cells (0) stay
-    unknown; door, pallet and noise objects leave the class as it is (measured: overriding
-    the classes of door and pallet objects lowered the class F1 on simulated runs).
+    unknown; cells of door objects are door-like (5) and of pallet objects semi-static (4)
+    (since session 7, when doors and pallets are the solids of :func:`group_objects` with
+    rates; session 5's shape-only objects were mostly edges of people's footprints); noise
+    objects leave the class as it is.
     """
     out = np.array(classes, np.uint8, copy=True)
     oc = objects.classes
