@@ -54,7 +54,9 @@ Arrays (all ``(H, W)``):
   :func:`seen_classes`): a dynamic cell needs ``dynamic_min_events`` (2) seen entries, a slot
   or door cell at least one seen change; otherwise it takes the class of what was seen of it
   (static occupied if ever hit, else static free). ``class`` itself is unchanged and stays
-  the geometric truth; :mod:`imac.evaluate` scores both.
+  the geometric truth; :mod:`imac.evaluate` scores both. ``dynamic_min_events=1`` is the
+  reading issue 20 asks for (a cell a moving object was seen crossing once is dynamic);
+  ``benchmarks/objects_eval.py`` scores both readings (docs/EVALUATION.md, session 7).
 
 The inputs are the world, the scan times, the true laser poses and the beam geometry: the
 measured ranges and the logged (noisy) poses are never used.
