@@ -238,9 +238,11 @@ def _report(m, norec, result, result_norec, figs, exported, output: Path, second
         "fig8_activity": "Fig. 8: timescale activity for N = 8, 16, 32.",
         "classes": "Functional classes (Table I, refined by the objects).",
         "objects": "Objects from cells that change together (layer `object_class`; "
-                   "`m.objects()` lists them): doors, pallets, moving (paths of people and "
-                   "vehicles), noise (a change with no partner), flicker (surfaces whose "
-                   "cells change a few at a time).",
+                   "`m.objects()` lists them): doors (thin groups of slow cells that "
+                   "changed in bursts, in a wall line), pallets (the other such groups, and "
+                   "things put down on the floor), moving (floor people and vehicles "
+                   "crossed, even once), noise (changes that make none of these), flicker "
+                   "(surfaces whose cells change a few at a time).",
         "localization": "Localisation (`imac localize`): the last scans of the run tracked "
                         "against the map of its first part with drifting odometry "
                         "(`localization.tum`).",
