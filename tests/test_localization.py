@@ -12,10 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from imac import IMacMap, MapConfig
+from imac import IMacMap, MapConfig, Scan
 from imac.classes import CellClass
 from imac.cli import main
-from imac.errors import ConfigError
+from imac.errors import ConfigError, MapFileError
 from imac.localization import (
     LocalizationConfig,
     ParticleFilter,
@@ -23,6 +23,7 @@ from imac.localization import (
     distance_transform,
     localization_weight,
     localize,
+    model_inputs,
     pose_errors,
     read_tum,
     relative_motion,
@@ -234,6 +235,71 @@ def test_odometry_jump_is_survived(scene):
     assert err["max_m"] < 0.2
 
 
+def test_odometry_rotation_jump_is_detected(scene):
+    m, sim, odo = scene
+    # the odometry frame turns 2.5 rad (rigidly, about the pose of scan 100) between two
+    # scans (the simulator's own corners turn up to pi / 2 between two scans)
+    jumped = odo.copy()
+    c, s_ = math.cos(2.5), math.sin(2.5)
+    rel = odo[100:, :2] - odo[100, :2]
+    jumped[100:, 0] = odo[100, 0] + c * rel[:, 0] - s_ * rel[:, 1]
+    jumped[100:, 1] = odo[100, 1] + s_ * rel[:, 0] + c * rel[:, 1]
+    jumped[100:, 2] = odo[100:, 2] + 2.5
+    assert LocalizationConfig().jump_rotation < math.pi  # a wrapped turn can exceed it
+    cfg = LocalizationConfig(particles=200)
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(sim.true_poses[START]), cfg)
+    est = _run(pf, sim, jumped, n=200)
+    assert est[100].jumped, [i for i, e in enumerate(est) if e.jumped]
+    assert not any(e.jumped for e in est[101:]), [i for i, e in enumerate(est) if e.jumped]
+    err = pose_errors([e.pose for e in est[150:]], sim.true_poses[START + 150:START + 200])
+    assert err["max_m"] < 0.2 and err["heading_rmse_deg"] < 2.0
+
+
+def _flat_sensor(free: bool, cfg: LocalizationConfig | None = None) -> SensorModel:
+    structure = np.zeros((40, 40), np.bool_)
+    structure[5, 5:35] = True
+    inside = ~structure
+    inside[20:30, 20:30] = False  # a block a particle may not stand in
+    return SensorModel(structure, np.zeros(structure.shape, np.float32),
+                       np.full(structure.shape, free) & inside, (0.0, 0.0), 0.05, inside,
+                       cfg or LocalizationConfig(particles=2, global_particles=10))
+
+
+def test_a_particle_off_the_known_free_space_loses_the_penalty():
+    cfg = LocalizationConfig(particles=2, global_particles=10)
+    pf = ParticleFilter(_flat_sensor(True, cfg), (0.5, 0.5, 0.0), cfg)
+    pf.particles = np.array([[0.5, 0.5, 0.0], [1.25, 1.25, 0.0]])  # free, inside the block
+    pf.weights = np.full(2, 0.5)
+    pf.update(np.array([0.0, 0.5]), np.array([0.3, 0.3]))  # beams of weight 0: neutral
+    assert pf.weights[1] == pytest.approx(pf.weights[0] * math.exp(-cfg.off_map_penalty),
+                                          rel=1e-6)
+
+
+def test_no_free_space_searches_locally_or_refuses_a_global_start():
+    sensor = _flat_sensor(False)
+    with pytest.raises(MapFileError, match="initial pose"):
+        ParticleFilter(sensor, None)
+    pf = ParticleFilter(sensor, (0.5, 0.5, 0.0))
+    pf.reset_global()  # what a filter lost twice does: no free space, so a local search
+    assert not pf.converged and pf.particles.shape[0] == sensor.config.global_particles
+    e = pf.step((0.0, 0.0, 0.0), np.array([0.0]), np.array([0.3]))
+    assert np.all(np.isfinite(e.pose))
+
+
+def test_few_scans_weigh_seen_cells_and_mark_unknown(scene):
+    _, sim, _ = scene
+    few = IMacMap(MapConfig.robust())
+    few.integrate_arrays(*sim.packed(0, 40))  # every cell far below the evidence gate
+    sensor = SensorModel.from_map(few, "imac")
+    classes = few.layer("classes")
+    assert np.all(classes == CellClass.UNKNOWN)
+    # cells seen a few times count (no class can say otherwise), else nothing would
+    assert np.mean(sensor.weight[few.layer("observations") >= 3] > 0) > 0.9
+    # a hit where the map never saw anything occupied is unexplained (counts against fit)
+    never = (few.layer("beta_exit") < 2.0) & (sensor.weight <= 0)
+    assert never.any() and np.array_equal(sensor.unknown, never & (sensor.dist > 0.3))
+
+
 def test_localize_iterator_and_global_start(scene):
     m, sim, odo = scene
     logged = dataclasses.replace(sim, poses=np.vstack([sim.poses[:START], odo]))
@@ -281,18 +347,41 @@ def test_cli_localize(scene, tmp_path, capsys):
     e = pose_errors(p, sim.true_poses[START:START + 200])
     assert e["rmse_m"] < 0.1
     assert main(["localize", str(map_path), str(log), "-o", str(out), "--model", "x"]) == 2
+    assert main(["localize", str(map_path), str(log), "-o", str(out),
+                 "--jump-translation=-1"]) == 2
     assert main(["localize", str(map_path), str(tmp_path / "none.log"), "-o", str(out)]) == 1
     assert "none.log" in capsys.readouterr().err
 
 
-def test_localization_weight_layer_exports(scene, tmp_path):
+def test_localization_weight_layer_of_a_map_without_structure_is_zero():
+    empty = IMacMap(MapConfig.robust())
+    empty.integrate(Scan(time=0.0, pose=(0.0, 0.0, 0.0), angles=np.array([0.0, 0.5]),
+                         ranges=np.array([np.inf, np.inf])))  # free space seen, no hit
+    layer = empty.layer("localization_weight")
+    assert layer.size > 0 and np.all(layer == 0.0)
+    with pytest.raises(MapFileError, match="no occupied structure"):
+        SensorModel.from_map(empty, "imac")
+
+
+def test_localization_weight_layer_is_the_filters_weight(scene, tmp_path):
     m, _, _ = scene
     layer = m.layer("localization_weight")
-    seen = m.layer("observations") > 0
-    assert np.all(np.isnan(layer[~seen]))
-    assert np.nanmin(layer) >= 0.0 and np.nanmax(layer) == 1.0
-    dyn = m.layer("classes") == CellClass.DYNAMIC
-    assert np.all(layer[dyn] == 0.0)
+    sensor = SensorModel.from_map(m, "imac")
+    # exactly what the filter weighs an endpoint in each cell by, wall rule included
+    assert np.array_equal(layer, sensor.weight.astype(np.float64))
+    assert layer.min() >= 0.0 and layer.max() == 1.0
+    inp = model_inputs(m, "imac")
+    cls_w = localization_weight(m.layer("classes"), m.layer("observations"),
+                                m.config.min_observations)
+    st = np.nan_to_num(m.layer("stationary_occupied"))
+    # structure the classes underweight (a flickering face called semi-static or noise)
+    # weighs its stationary occupancy in the layer as in the filter
+    raised = inp.structure & (cls_w < st - 0.05)
+    assert raised.any()
+    assert np.all(layer[raised] >= st[raised] - 1e-6)
+    # a dynamic cell far from structure weighs nothing
+    dyn = (m.layer("classes") == CellClass.DYNAMIC) & (sensor.dist >= 0.35)
+    assert dyn.any() and np.all(layer[dyn] == 0.0)
     map_path = tmp_path / "m.npz"
     m.save(map_path)
     for fmt, out in (("npy", tmp_path / "w"), ("ros", tmp_path / "wr"),

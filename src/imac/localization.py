@@ -93,12 +93,16 @@ __all__ = [
     "MODELS",
     "Estimate",
     "LocalizationConfig",
+    "ModelInputs",
     "ParticleFilter",
     "SensorModel",
+    "associate_weights",
     "distance_transform",
     "localization_weight",
     "localize",
     "localize_file",
+    "map_localization_weight",
+    "model_inputs",
     "pose_errors",
     "read_tum",
     "relative_motion",
@@ -143,12 +147,19 @@ class LocalizationConfig:
     ``init_sigma_xy`` / ``init_sigma_theta`` the spread about an initial pose,
     ``converged_spread`` (m) at which a global start counts as converged (its estimate must
     also fit at least ``lost_fit``, a global start after at least ``global_min_scans``
-    scans), ``global_effective_beams`` the ``effective_beams`` of
-    a scan until then (softer: the cloud must not collapse early), ``global_sigma_hit`` (m)
-    the wider ``sigma_hit`` and ``global_jitter_xy`` (m) / ``global_jitter_theta`` (rad) the
-    noise per scan of the particles until then (they explore about their samples),
-    ``unsure_spread``
-    (m) / ``unsure_fit`` above / below which an estimate is flagged unsure, ``lost_fit`` and
+    scans and once the odometry has moved ``global_min_travel`` m since the global start;
+    until then the estimate is ``ambiguous``), ``global_candidates`` how many poses a global
+    start draws over the free space and scores on ``global_candidate_beams`` beams of its
+    first scan to keep the ``global_particles`` best (uniform samples alone rarely put a
+    particle within the basin of the true pose and heading), ``hypothesis_cell`` (m) the
+    squares an unsettled cloud is split into hypotheses by, each resampled within itself
+    with its total weight kept and at least ``hypothesis_min_particles`` particles (no
+    hypothesis dies by resampling chance, only by the scans), ``global_effective_beams``
+    the ``effective_beams`` of a scan until then (softer: the cloud must not collapse
+    early), ``global_sigma_hit`` (m) the wider ``sigma_hit`` and ``global_jitter_xy`` (m) /
+    ``global_jitter_theta`` (rad) the noise per scan of the particles until then (they
+    explore about their samples), ``unsure_spread`` (m) / ``unsure_fit`` above / below
+    which an estimate is flagged unsure, ``lost_fit`` and
     ``lost_scans`` when the filter declares itself lost, ``recover`` whether it then starts
     globally, ``jump_translation`` (m) / ``jump_rotation`` (rad) the increment beyond which
     odometry is taken as a jump, ``jump_sigma_xy`` / ``jump_sigma_theta`` the spread added
@@ -180,13 +191,18 @@ class LocalizationConfig:
     lost_fit: float = 0.35
     global_effective_beams: float = 10.0
     global_min_scans: int = 0
+    global_min_travel: float = 3.0
+    global_candidates: int = 200_000
+    global_candidate_beams: int = 60
+    hypothesis_cell: float = 1.0
+    hypothesis_min_particles: int = 20
     global_sigma_hit: float = 0.15
     global_jitter_xy: float = 0.05
     global_jitter_theta: float = 0.03
     lost_scans: int = 20
     recover: bool = True
     jump_translation: float = 1.0
-    jump_rotation: float = 3.2
+    jump_rotation: float = 2.0
     jump_sigma_xy: float = 0.3
     jump_sigma_theta: float = 0.3
     global_clearance: float = 0.2
@@ -341,6 +357,126 @@ def distance_transform(mask: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.
     return dist, r, c
 
 
+FILL_CLEARANCE = 0.2
+"""m: a cell below the evidence gate is structure only this far from gated structure."""
+
+
+@dataclass(frozen=True)
+class ModelInputs:
+    """What a :class:`SensorModel` is built from (all ``(H, W)``): ``structure`` (bool), the
+    per-cell beam ``weight`` (float32, before association), ``free`` (bool, where a global
+    start samples), ``inside`` (bool, where a particle may stand), ``unknown`` (bool or None,
+    where a weight-0 endpoint counts as unexplained) and ``w_outside`` (weight off the grid)."""
+
+    structure: np.ndarray
+    weight: np.ndarray
+    free: np.ndarray
+    inside: np.ndarray
+    unknown: np.ndarray | None
+    w_outside: float
+
+
+LOW_GATE = 3.0
+"""Observations a cell below the map's evidence gate needs to count as structure or weigh 1."""
+
+
+def _low_gate(seen_counts: np.ndarray, gate: float) -> float:
+    """The lower evidence gate: :data:`LOW_GATE`, at most ``gate``."""
+    return min(gate, LOW_GATE)
+
+
+def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
+    """The structure, cell weights and free space of ``imac_map`` for ``model``.
+
+    ``"imac"`` / ``"unweighted"``: structure = cells mostly occupied (``static_occupancy`` at
+    or above the map's static threshold, or ``stationary_occupied >= 0.5``) seen at least the
+    map's ``min_observations`` times; a cell seen fewer times (but at least the median count
+    of the observed cells, and at least once) is structure too when it is mostly occupied and
+    farther than :data:`FILL_CLEARANCE` from that gated structure: it fills in what only a few
+    scans saw (a log of keyframes, as Intel's) without thickening well-observed walls by the
+    rarely seen cells beside them (on the simulator, letting every cell past the median count
+    of 8 observations in doubled the structure and the error). ``"imac"`` weights: the class
+    weights times evidence (:func:`localization_weight`); on structure cells at least their
+    stationary occupancy (the class thresholds may call a flickering wall face semi-static or
+    noise), and 1 on every cell past the lower gate that has no class (too few observations
+    for one; a map of keyframes has few others).
+    ``"baseline"``: the log-odds grid's occupied cells, weight 1.
+    """
+    if model not in MODELS:
+        raise ConfigError(f"unknown localisation model {model!r} (known: "
+                          f"{', '.join(MODELS)})")
+    mc = imac_map.config
+    obs = imac_map.layer("observations")
+    gate = max(float(mc.min_observations), 1.0)
+    if model == "baseline":
+        base = imac_map.layer("baseline_map")
+        structure = base == 100
+        if not structure.any():
+            raise MapFileError("the map has no occupied structure to localise against")
+        free = base == 0
+        return ModelInputs(structure, np.ones(structure.shape, np.float32), free, free, None,
+                           1.0)
+    so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
+    st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
+    classes = imac_map.layer("classes")
+    seen = obs > 0
+    mostly = (so >= mc.static_threshold) | (st >= 0.5)
+    gated = (obs >= gate) & mostly
+    sgate = _low_gate(obs[seen], gate)
+    low = (obs >= sgate) & (obs < gate) & mostly
+    if low.any() and gated.any():
+        dg, _, _ = distance_transform(gated)
+        low &= dg * imac_map.resolution > FILL_CLEARANCE
+    structure = gated | low
+    if not structure.any():
+        raise MapFileError("the map has no occupied structure to localise against")
+    free = classes == int(CellClass.STATIC_FREE)
+    inside = (obs >= gate) & ~structure
+    if model == "unweighted":
+        return ModelInputs(structure, np.ones(structure.shape, np.float32), free, inside,
+                           None, 1.0)
+    weight = localization_weight(classes, obs, gate)
+    # structure counts by how much of the time it is occupied, whatever class the
+    # thresholds gave it (a wall face that flickers is still a wall)
+    weight[gated] = np.maximum(weight[gated], np.clip(st[gated], 0.0, 1.0)).astype(np.float32)
+    if sgate < gate:  # too few observations for classes: seen cells count fully
+        weight[(classes == int(CellClass.UNKNOWN)) & (obs >= sgate)] = 1.0
+    # never seen occupied: nothing there could explain a hit
+    unknown = imac_map.layer("beta_exit") < 2.0
+    return ModelInputs(structure, weight, free, inside, unknown, 0.0)
+
+
+def associate_weights(structure: np.ndarray, weight: npt.ArrayLike, resolution: float,
+                      assoc_dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The weight an endpoint in each cell gets: that of the nearest structure cell within
+    ``assoc_dist`` (m), else the cell's own. Returns ``(dist_cells, weight (float32),
+    near)``: the distance transform of ``structure`` in cells, the weights, the cells within
+    ``assoc_dist`` of structure."""
+    d, nr, nc = distance_transform(structure)
+    w = np.asarray(weight, np.float32)
+    near = (d * resolution <= assoc_dist) & (nr >= 0)
+    wn = w.copy()
+    wn[near] = w[nr[near], nc[near]]
+    return d, np.ascontiguousarray(wn, np.float32), near
+
+
+def map_localization_weight(imac_map: IMacMap,
+                            config: LocalizationConfig | None = None) -> np.ndarray:
+    """The beam weight ``--model imac`` gives an endpoint in each cell of ``imac_map``
+    (float32 ``(H, W)``, 0..1): exactly :attr:`SensorModel.weight` of
+    ``SensorModel.from_map(imac_map, "imac", config)`` (what the layer
+    ``localization_weight`` exports): :func:`model_inputs`' cell weights, associated to the
+    nearest structure within ``assoc_dist`` (:func:`associate_weights`); all 0 on a map
+    without structure (which the filter refuses)."""
+    cfg = config or LocalizationConfig()
+    try:
+        inp = model_inputs(imac_map, "imac")
+    except MapFileError:  # no structure (an empty map): nothing explains a hit
+        return np.zeros(imac_map.layer("observations").shape, np.float32)
+    return associate_weights(inp.structure, inp.weight, imac_map.resolution,
+                             cfg.assoc_dist)[1]
+
+
 # ------------------------------------------------------------------------------ kernels
 @nb.njit(**_JIT)
 def _scan_log_likelihoods(particles: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray,
@@ -444,14 +580,10 @@ class SensorModel:
         self.structure = np.ascontiguousarray(structure, np.bool_)
         self.origin = (float(origin[0]), float(origin[1]))
         self.resolution = float(resolution)
-        d, nr, nc = distance_transform(self.structure)
+        d, wn, near = associate_weights(self.structure, weight, self.resolution,
+                                        cfg.assoc_dist)
         self.dist = np.minimum(d * self.resolution, cfg.max_dist)
-        w = np.asarray(weight, np.float32)
-        # an endpoint near structure takes that structure's weight, else its own cell's
-        near = (d * self.resolution <= cfg.assoc_dist) & (nr >= 0)
-        wn = w.copy()
-        wn[near] = w[nr[near], nc[near]]
-        self.weight = np.ascontiguousarray(wn, np.float32)
+        self.weight = wn
         # an endpoint in never-observed space (and not near structure) is unexplained: it
         # scores neutral but counts against ``fit`` (else a wrong pose whose beams pass
         # through walls into unmapped space would look like a good one)
@@ -477,51 +609,10 @@ class SensorModel:
     def from_map(cls, imac_map: IMacMap, model: str = "imac",
                  config: LocalizationConfig | None = None) -> SensorModel:
         """The sensor model of ``imac_map`` for ``model`` (see :data:`MODELS`)."""
-        if model not in MODELS:
-            raise ConfigError(f"unknown localisation model {model!r} (known: "
-                              f"{', '.join(MODELS)})")
-        mc = imac_map.config
-        obs = imac_map.layer("observations")
-        gate = max(float(mc.min_observations), 1.0)
-        classes = imac_map.layer("classes")
-        unknown = None
-        if model == "baseline":
-            base = imac_map.layer("baseline_map")
-            structure = base == 100
-            weight = np.ones(structure.shape, np.float32)
-            free = base == 0
-            inside = free
-            w_out = 1.0
-        else:
-            so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
-            st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
-            # the evidence gate, or the median count of the observed cells where that is
-            # lower (a log of keyframes, as Intel's, has few cells past the gate)
-            seen = obs > 0
-            sgate = min(gate, float(np.median(obs[seen]))) if seen.any() else gate
-            structure = (obs >= sgate) & ((so >= mc.static_threshold) | (st >= 0.5))
-            free = classes == int(CellClass.STATIC_FREE)
-            inside = (obs >= gate) & ~structure
-            if model == "imac":
-                weight = localization_weight(classes, obs, gate)
-                # structure counts by how much of the time it is occupied, whatever class
-                # the thresholds gave it (a wall face that flickers is still a wall)
-                weight[structure] = np.maximum(weight[structure],
-                                               np.clip(st[structure], 0.0, 1.0))
-                if sgate < gate:  # too few observations for classes: seen cells count fully
-                    low = (classes == int(CellClass.UNKNOWN)) & (obs >= sgate)
-                    weight[low] = 1.0
-                # never seen occupied: nothing there could explain a hit
-                unknown = imac_map.layer("beta_exit") < 2.0
-                w_out = 0.0
-            else:
-                weight = np.ones(structure.shape, np.float32)
-                w_out = 1.0
-        if not structure.any():
-            raise MapFileError("the map has no occupied structure to localise against")
-        return cls(structure, weight, free, imac_map.origin, imac_map.resolution, inside,
-                   config, w_outside=w_out, model=model,
-                   unknown=unknown)
+        inp = model_inputs(imac_map, model)
+        return cls(inp.structure, inp.weight, inp.free, imac_map.origin, imac_map.resolution,
+                   inp.inside, config, w_outside=inp.w_outside, model=model,
+                   unknown=inp.unknown)
 
     def log_likelihoods(self, particles: npt.ArrayLike, angles: np.ndarray,
                         ranges: np.ndarray, *, coarse: bool = False
@@ -590,7 +681,9 @@ class Estimate:
     ``fit_dist`` of structure (a hit on space never seen occupied counts as a miss; see the
     module docstring), ``unsure`` spread or fit outside the limits, ``lost`` the filter
     has declared itself lost (this scan), ``jumped`` the odometry jumped before this scan,
-    ``n_particles``, ``time`` (s).
+    ``n_particles``, ``time`` (s), ``ambiguous`` the filter has not settled on one pose (a
+    global start or a search still weighing places apart; ``pose`` is then the mean of
+    several hypotheses and no answer).
     """
 
     time: float
@@ -601,6 +694,7 @@ class Estimate:
     lost: bool
     jumped: bool
     n_particles: int
+    ambiguous: bool = False
 
 
 def relative_motion(a: npt.ArrayLike, b: npt.ArrayLike) -> tuple[float, float, float]:
@@ -634,6 +728,8 @@ class ParticleFilter:
         self._searching = 0
         self._spread_next = False
         self._phase_scans = 0
+        self._travel = 0.0
+        self._fresh_global = False
         self.converged = False
         self.n_lost = 0
         if initial_pose is not None:
@@ -656,14 +752,24 @@ class ParticleFilter:
         self._searching = 0
 
     def reset_global(self) -> None:
-        """Start over the whole known free space (global localisation)."""
+        """Start over the whole known free space (global localisation). On a map without
+        known free space a filter that has a cloud searches about it instead (a start
+        without one is refused: :class:`MapFileError`)."""
+        if not self.sensor.free.any():
+            if getattr(self, "particles", None) is not None:
+                self.search_locally()
+                return
+            raise MapFileError("the map has no known free space (static free cells) to "
+                               "start globally in: give an initial pose")
         n = self.config.global_particles
         self.particles = self.sensor.sample_free(n, self.rng)
         self.weights = np.full(n, 1.0 / n)
+        self._fresh_global = True
         self.converged = False
         self._bad = 0
         self._searching = 0
         self._phase_scans = 0
+        self._travel = 0.0
 
     def search_locally(self) -> None:
         """Search about the current cloud like a global start: ten times ``particles`` (at
@@ -690,6 +796,8 @@ class ParticleFilter:
             dx, dy, dth = relative_motion(prev, cur)
             t = math.hypot(dx, dy)
             jumped = t > cfg.jump_translation or abs(dth) > cfg.jump_rotation
+            if not jumped:
+                self._travel += t
         if jumped and self.converged:
             self.search_locally()
         n = self.particles.shape[0]
@@ -715,6 +823,17 @@ class ParticleFilter:
         """Weigh the particles by a scan's valid hits (rad, m)."""
         if ranges.size == 0:
             return
+        cfg = self.config
+        if self._fresh_global:  # keep the best of many candidates for the first scan
+            self._fresh_global = False
+            n = cfg.global_particles
+            if cfg.global_candidates > n:
+                cand = self.sensor.sample_free(cfg.global_candidates, self.rng)
+                step = max(1, ranges.size // max(1, cfg.global_candidate_beams))
+                cl, _ = self.sensor.log_likelihoods(cand, angles[::step], ranges[::step],
+                                                    coarse=True)
+                self.particles = cand[np.argpartition(-cl, n - 1)[:n]]
+                self.weights = np.full(n, 1.0 / n)
         ll, _ = self.sensor.log_likelihoods(self.particles, angles, ranges,
                                             coarse=not self.converged)
         eff = (self.config.effective_beams if self.converged
@@ -752,6 +871,46 @@ class ParticleFilter:
         self.particles = self.particles[idx].copy()
         self.weights = np.full(n, 1.0 / n)
 
+    def resample_hypotheses(self, n: int | None = None) -> None:
+        """Resample a multi-modal cloud hypothesis by hypothesis: the particles are grouped
+        by ``hypothesis_cell`` (m) squares of position; each group keeps its total weight and
+        is resampled (systematic) within itself to a share of the ``n`` particles
+        proportional to that weight but at least ``hypothesis_min_particles`` (the heaviest
+        groups first when not every group fits). Plain resampling lets look-alike places
+        (the rack aisles of a warehouse) die by chance before the robot has moved far enough
+        to tell them apart; here only the scans' likelihoods remove them."""
+        cfg = self.config
+        n = self.particles.shape[0] if n is None else n
+        w = self.weights
+        cell = max(cfg.hypothesis_cell, 1e-3)
+        key = (np.floor(self.particles[:, 0] / cell).astype(np.int64) * 1_000_003
+               + np.floor(self.particles[:, 1] / cell).astype(np.int64))
+        _, inv = np.unique(key, return_inverse=True)
+        mass = np.bincount(inv, weights=w)
+        order = np.argsort(-mass)
+        floor_n = max(1, int(cfg.hypothesis_min_particles))
+        alive = order[mass[order] > 1e-9 * mass[order[0]]][: max(1, n // floor_n)]
+        m_alive = mass[alive] / mass[alive].sum()
+        counts = np.maximum(floor_n, np.floor(m_alive * n)).astype(np.int64)
+        while counts.sum() > n:  # trim the largest groups back to n in total
+            j = int(np.argmax(counts))
+            counts[j] -= min(counts[j] - floor_n, counts.sum() - n) or 1
+        by_group = np.argsort(inv, kind="stable")
+        bounds = np.searchsorted(inv[by_group], np.arange(mass.size + 1))
+        new_p = []
+        new_w = []
+        for g, c, mg in zip(alive, counts, m_alive, strict=True):
+            members = by_group[bounds[g]:bounds[g + 1]]
+            cw = np.cumsum(w[members])
+            cw /= cw[-1]
+            u = (self.rng.random() + np.arange(c)) / c
+            new_p.append(self.particles[members[np.minimum(np.searchsorted(cw, u),
+                                                           members.size - 1)]])
+            new_w.append(np.full(c, mg / c))
+        self.particles = np.concatenate(new_p)
+        wt = np.concatenate(new_w)
+        self.weights = wt / wt.sum()
+
     def step(self, odom_pose: Sequence[float], angles: np.ndarray, ranges: np.ndarray,
              time: float = 0.0) -> Estimate:
         """One scan: predict with the odometry pose (only its increment is used), weigh by
@@ -767,14 +926,18 @@ class ParticleFilter:
         self._phase_scans += 1
         need = cfg.lost_fit
         if (not self.converged and spread <= cfg.converged_spread and fit >= need
-                and (self._searching or self._phase_scans >= cfg.global_min_scans)):
+                and (self._searching or (self._phase_scans >= cfg.global_min_scans
+                                         and self._travel >= cfg.global_min_travel))):
             self.resample(cfg.particles)
             self.converged = True
             self._searching = 0
         else:
             ess = 1.0 / float(np.sum(self.weights**2))
             if ess < 0.5 * self.particles.shape[0]:
-                self.resample()
+                if self.converged:
+                    self.resample()
+                else:
+                    self.resample_hypotheses()
         lost = False
         if fit >= cfg.unsure_fit:
             self._strikes = 0
@@ -799,7 +962,8 @@ class ParticleFilter:
                   or fit < cfg.unsure_fit)
         return Estimate(float(time), (float(mean[0]), float(mean[1]), float(mean[2])),
                         (float(std[0]), float(std[1]), float(std[2])), fit, bool(unsure),
-                        lost, bool(jumped), int(self.particles.shape[0]))
+                        lost, bool(jumped), int(self.particles.shape[0]),
+                        not self.converged)
 
 
 def localize(imac_map: IMacMap | SensorModel, scans: Iterable[Scan], *,
@@ -869,7 +1033,8 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
     done. Returns a summary: ``scans``, ``seconds`` (wall time of the filter), ``log_seconds``
     (span of the scans' stamps), ``realtime`` (their ratio), ``unsure`` (share of scans
     flagged unsure), ``lost`` (times the filter declared itself lost), ``jumps`` (odometry
-    jumps), ``model``, ``particles``, ``output``.
+    jumps), ``ambiguous`` (share of scans before the filter settled on one pose),
+    ``model``, ``particles``, ``output``.
     """
     import time as _time
 
@@ -878,11 +1043,17 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
 
     cfg = config or LocalizationConfig()
     m = IMacMap.load(map_path)
-    sensor = SensorModel.from_map(m, model, cfg)
+    try:
+        sensor = SensorModel.from_map(m, model, cfg)
+        if initial_pose is None and not sensor.free.any():
+            raise MapFileError("the map has no known free space (static free cells) to "
+                               "start globally in: give --initial-pose")
+    except MapFileError as exc:
+        raise MapFileError(f"{map_path}: {exc}") from None
     source = open_scans(log_path, format=fmt, **(reader_options or {}))
     times: list[float] = []
     poses: list[tuple[float, float, float]] = []
-    unsure = lost = jumps = 0
+    unsure = lost = jumps = ambiguous = 0
     t0 = _time.perf_counter()
     for est in localize(sensor, source, initial_pose=initial_pose, config=cfg):
         times.append(est.time)
@@ -890,6 +1061,7 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
         unsure += est.unsure
         lost += est.lost
         jumps += est.jumped
+        ambiguous += est.ambiguous
         if progress is not None and len(times) % 50 == 0:
             progress(len(times))
     seconds = _time.perf_counter() - t0
@@ -899,5 +1071,6 @@ def localize_file(map_path: str | os.PathLike[str], log_path: str | os.PathLike[
     span = (times[-1] - times[0]) if len(times) > 1 else 0.0
     return {"scans": len(times), "seconds": seconds, "log_seconds": span,
             "realtime": span / seconds if seconds > 0 else float("inf"),
-            "unsure": unsure / len(times), "lost": lost, "jumps": jumps, "model": model,
+            "unsure": unsure / len(times), "lost": lost, "jumps": jumps,
+            "ambiguous": ambiguous / len(times), "model": model,
             "particles": cfg.particles, "global": initial_pose is None, "output": str(out)}
