@@ -34,6 +34,13 @@ def build(preset: str, seed: int, cfg: MapConfig, sim_over: dict[str, Any], cach
           ) -> tuple[IMacMap, Truth, float]:
     key = json.dumps([cfg.to_json(), sim_over], sort_keys=True)
     tag = f"{preset}_{seed}_{hashlib.sha1(key.encode()).hexdigest()[:10]}"
+    return cached_run(preset, seed, cfg, sim_over, cache, tag)
+
+
+def cached_run(preset: str, seed: int, cfg: MapConfig, sim_over: dict[str, Any], cache: str,
+               tag: str) -> tuple[IMacMap, Truth, float]:
+    """Simulate ``preset:seed``, build its map with ``cfg`` and its overlap truth; kept in
+    ``cache`` under ``tag`` (and read from there when present, build time 0)."""
     mp = os.path.join(cache, f"{tag}_map.npz") if cache else ""
     tp = os.path.join(cache, f"{tag}_truth.npz") if cache else ""
     if mp and os.path.exists(mp) and os.path.exists(tp):

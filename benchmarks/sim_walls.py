@@ -20,15 +20,15 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import time
 from typing import Any
 
 import numpy as np
+from objects_eval import cached_run  # the same cached build (benchmarks/ is on the path)
 
 from imac import IMacMap, MapConfig
 from imac.evaluate import align_to_truth, evaluate_layers
-from imac.sim import Truth, simulate, truth_for_window
+from imac.sim import Truth
 
 #: the static-map fields a cached build can be rescored with (queries on the counters/events)
 QUERY_FIELDS = ("static_threshold", "flicker_occupancy", "flicker_exit", "wall_length",
@@ -51,20 +51,7 @@ def build(spec: str, cfg: MapConfig, scans: int, beams: int, cache: str
     key = {k: v for k, v in build_cfg.to_dict().items() if not k.startswith("wall_")}
     digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]
     tag = f"{preset}_{seed}_{'noise' if noise else 'exact'}_{scans}_{beams}_{digest}"
-    mp = os.path.join(cache, f"{tag}_map.npz") if cache else ""
-    tp = os.path.join(cache, f"{tag}_truth.npz") if cache else ""
-    if mp and os.path.exists(mp) and os.path.exists(tp):
-        return _reconfig(IMacMap.load(mp), cfg), Truth.load(tp), 0.0
-    sim = simulate(preset, int(seed), **sim_over)
-    m = IMacMap(build_cfg)
-    t0 = time.perf_counter()
-    sim.integrate_into(m)
-    t_build = time.perf_counter() - t0
-    truth = truth_for_window(sim, m.window, stride=1, occupancy="overlap")
-    if cache:
-        os.makedirs(cache, exist_ok=True)
-        m.save(mp)
-        truth.save(tp)
+    m, truth, t_build = cached_run(preset, int(seed), build_cfg, sim_over, cache, tag)
     return _reconfig(m, cfg), truth, t_build
 
 
