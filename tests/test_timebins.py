@@ -536,3 +536,56 @@ def test_a_cell_whose_bins_are_alike_is_answered_by_the_whole_day() -> None:
     p3 = m.layer("stationary_occupied", time=T0 + 3.5 * 3600.0)[apart]
     p4 = m.layer("stationary_occupied", time=T0 + 4.5 * 3600.0)[apart]
     assert p3 < 0.1 and p4 > 0.3
+
+
+def _limit_scans(seed: int, step: float = 20.0, days: float = 1.0) -> tuple[list[Scan], np.ndarray,
+                                                                            np.ndarray]:
+    """One beam whose end cell (2.05, 0.05) is occupied with probability 0.95 in hours 7-18
+    and 0.6 otherwise, a scan every ``step`` s for ``days``: both of its whole-day pairs pass
+    a small ``n_limit`` while each bin's stay below it. Returns the scans, the cell's state
+    per scan (1 occupied) and the bin of each scan."""
+    rng = np.random.default_rng(seed)
+    t = T0 + np.arange(int(days * 86400.0 / step)) * step
+    b = bin_of(t, 24, 86400.0, 0.0)
+    occ = rng.random(t.size) < np.where((b >= 7) & (b < 19), 0.95, 0.6)
+    scans = [Scan(time=float(tt), pose=(0.0, 0.0, 0.0), angles=[0.0],
+                  ranges=[2.0 if o else float("inf")], range_max=5.0)
+             for tt, o in zip(t, occ, strict=True)]
+    return scans, occ.astype(int), b
+
+
+@pytest.mark.parametrize("over", [{}, {"forgetting": "at_limit"}, {"eta": 0.999, "n_limit": 200.0}],
+                         ids=["every_update", "at_limit", "eta0.999"])
+def test_bins_of_a_cell_at_n_limit_count_each_bins_observations(over: dict) -> None:
+    """A cell whose whole-day pairs reached ``n_limit`` (so their change over an interval is
+    no count): every bin's counters are the bin's observations and events (``alpha <= beta``),
+    close to counting them; the bins hold the cell's observations; predict_at is a
+    distribution."""
+    scans, occ, b = _limit_scans(3)
+    cfg = MapConfig(**{"time_bins": 24, "resolution": 0.1, "n_limit": 300.0, **over})
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    r, c = m.row_col(2.05, 0.05)
+    st_ = m.state
+    assert max(st_.beta_exit[r, c], st_.beta_entry[r, c]) >= cfg.n_limit - 1.0  # at the limit
+    tb = m.time_bins
+    s = int(tb.slot[r, c])
+    assert s >= 0
+    cnt = tb.counts[s].astype(np.float64) - 1.0
+    assert np.all(cnt[:, 0] <= cnt[:, 1] + 1e-3) and np.all(cnt[:, 2] <= cnt[:, 3] + 1e-3)
+    assert np.all(cnt >= -1e-6)
+    prev, cur, hb = occ[:-1], occ[1:], b[1:]
+    want = np.zeros((24, 4))
+    for k in range(24):
+        sel = hb == k
+        want[k] = [((prev == 0) & (cur == 1) & sel).sum(), ((prev == 0) & sel).sum(),
+                   ((prev == 1) & (cur == 0) & sel).sum(), ((prev == 1) & sel).sum()]
+    # observations of each state: within 7 % of the bin's (and the whole day's in total)
+    np.testing.assert_allclose(cnt[:, [1, 3]], want[:, [1, 3]], rtol=0.07, atol=3.0)
+    assert abs(cnt[:, [1, 3]].sum() - (occ.size - 1)) <= 0.01 * occ.size
+    # events: within 10 % of the bin's count
+    np.testing.assert_allclose(cnt[:, [0, 2]], want[:, [0, 2]], rtol=0.1, atol=4.0)
+    ch = m.cell(2.05, 0.05)
+    for dt_s in (3600.0, 6 * 3600.0, 3 * 86400.0):
+        p = np.asarray(ch.predict_at(ch.last_time + dt_s))
+        assert np.all(p >= 0.0) and np.all(p <= 1.0) and abs(p.sum() - 1.0) < 1e-9

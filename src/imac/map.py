@@ -165,7 +165,7 @@ class IMacMap:
         cfg = self.config
         self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
                                cfg.count_dtype, recency=cfg.recency, n_limit=cfg.n_limit,
-                               eta=_every_update_eta(cfg))
+                               eta=_every_update_eta(cfg), limit_eta=float(cfg.eta))
                       if cfg.time_bins > 0 else None)
         self._params_of: tuple[MapConfig, kernel.Params] | None = None
 

@@ -419,7 +419,8 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
                     state.alpha_entry.dtype.name, recency=config.recency,
                     n_limit=config.n_limit,
                     eta=(float(config.eta) if config.recency
-                         and config.forgetting == "every_update" else 1.0))
+                         and config.forgetting == "every_update" else 1.0),
+                    limit_eta=float(config.eta))
     pruned = data["time_pruned"]
     if pruned.ndim != 1 or pruned.dtype != np.int64 or (pruned.size and (
             pruned.min() < 0 or pruned.max() >= shape[0] * shape[1])):

@@ -32,13 +32,17 @@ times only.
   every update (``eta``) a pair's change is no count: the interval's observations of each
   state and its events are solved from both pairs' forgetting (:meth:`TimeBins._unforget`:
   exact where the interval saw the cell in one state, close where it changed; always counts
-  of the interval, so a bin's rates stay within 0..1). Where a whole-day pair is at the
-  limit, its change is no count (recency rescales it): the bin then takes the observations
-  of that pair as the cell's new observations minus those of the other pair, and the events as
-  the change of ``alpha`` plus what the rescaling took (exact when the events come at the end
-  of the interval, close otherwise). Recency then applies per bin: a bin's active pair is
-  rescaled to ``n_limit`` when its ``beta`` passes it (the inactive pair's forgetting is not
-  replayed per bin).
+  of the interval). Where a whole-day pair is at (or within a forgetting step of) the
+  limit, its ``beta`` stays there and is no count: the interval's observations of each state
+  solve the ``beta`` equation of the other pair (with its forgetting), or, where both pairs
+  are at the limit, agree with the chain's alternation (entries minus exits follow from the
+  last states); the events follow from each pair's ``alpha``, which forgetting and rescaling
+  shrink as they shrink ``beta`` (:meth:`TimeBins._increments_at_limit`; close to counting
+  the bin's observations, measured in tests/test_timebins.py at a small ``n_limit``). Every
+  path keeps events within 0..observations, so in every bin, under every config,
+  ``alpha <= beta`` and the rates stay within 0..1. Recency then applies per bin: a bin's
+  active pair is rescaled to ``n_limit`` when its ``beta`` passes it (the inactive pair's
+  forgetting is not replayed per bin).
 - Memory: once per period (when the bins wrap around) the slots of cells whose bins look
   alike with plenty of evidence over most of the period (:data:`PRUNE_MIN_OBS`,
   :data:`PRUNE_MIN_BINS`, :data:`PRUNE_P`) are freed for good
@@ -142,7 +146,8 @@ class TimeBins:
 
     def __init__(self, bins: int, period: float, utc_offset: float, shape: tuple[int, int],
                  count_dtype: str = "float32", *, recency: bool = True,
-                 n_limit: float = 10000.0, eta: float = 1.0) -> None:
+                 n_limit: float = 10000.0, eta: float = 1.0,
+                 limit_eta: float | None = None) -> None:
         self.bins = int(bins)
         self.period = float(period)
         self.utc_offset = float(utc_offset)
@@ -150,6 +155,9 @@ class TimeBins:
         self.recency = recency
         self.n_limit = float(n_limit)
         self.eta = float(eta)
+        #: forgetting of the inactive pair on updates where the active pair is at ``n_limit``
+        #: (``eta`` under ``every_update``; the config's ``eta`` under ``at_limit``)
+        self.limit_eta = float(eta if limit_eta is None else limit_eta)
         self.slot = np.full(shape, -1, np.int32)
         self.seen = np.zeros((*shape, (self.bins + 7) // 8), np.uint8)
         self.counts = np.ones((0, self.bins, 4), self.dtype)
@@ -233,7 +241,11 @@ class TimeBins:
         d_obs = obs_flat[cells].astype(np.float64) - obs0
         # the first observation of a never-seen cell steps no pair
         d_obs -= (obs0 == 0) & (d_obs > 0)
-        add = self._increments(before, after, d_obs)
+        last0 = self._last0.reshape(-1)[cells].astype(np.int64)
+        last1 = state.last_state.reshape(-1)[cells].astype(np.int64)
+        # entries minus exits over the interval: +1 free -> occupied, -1 back, else 0
+        turn = np.where((last0 >= 0) & (last1 >= 0), last1 - last0, 0).astype(np.float64)
+        add = self._increments(before, after, d_obs, turn)
         rows = flat_slot[cells]
         cur = self.counts[rows, b, :].astype(np.float64) + add
         if self.recency:
@@ -302,15 +314,21 @@ class TimeBins:
         out[occ, 2], out[occ, 3] = alpha[occ], beta[occ]
         return out
 
-    def _increments(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray
-                    ) -> np.ndarray:
-        """What the interval's observations added to each pair (see the module docstring)."""
+    def _increments(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray,
+                    turn: np.ndarray | None = None) -> np.ndarray:
+        """What the interval's observations added to each pair (see the module docstring;
+        ``turn``: entries minus exits over the interval, from the last states)."""
+        if turn is None:
+            turn = np.zeros(d_obs.shape)
         d = after - before
         if not self.recency:
             return np.maximum(d, 0.0)
-        lim = self.n_limit * (1.0 - 1e-6)
-        at_e = after[:, 1] >= lim
-        at_x = after[:, 3] >= lim
+        # a pair at the limit at the interval's start or end (or within the few observations
+        # one forgetting step takes off it) had updates that a rescale, not a count, shows
+        slack = 2.0 * (1.0 + (self.n_limit - 1.0) * (1.0 - min(self.eta, self.limit_eta)))
+        lim = self.n_limit * (1.0 - 1e-6) - slack
+        at_e = np.maximum(before[:, 1], after[:, 1]) >= lim
+        at_x = np.maximum(before[:, 3], after[:, 3]) >= lim
         if self.eta < 1.0:
             out = np.zeros_like(before)
             seen = d_obs > 0  # a cell the interval did not observe added nothing
@@ -318,10 +336,15 @@ class TimeBins:
             at = (at_e | at_x) & seen
             if not at.any():
                 return out
-            out[at] = self._increments_at_limit(before[at], after[at], d_obs[at], d[at],
+            out[at] = self._increments_at_limit(before[at], after[at], d_obs[at], turn[at],
                                                 at_e[at], at_x[at])
             return out
-        return self._increments_at_limit(before, after, d_obs, d, at_e, at_x)
+        out = np.maximum(d, 0.0)  # no forgetting below the limit: the change is the count
+        at = (at_e | at_x) & (d_obs > 0)
+        if at.any():
+            out[at] = self._increments_at_limit(before[at], after[at], d_obs[at], turn[at],
+                                                at_e[at], at_x[at])
+        return out
 
     def _unforget(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray
                   ) -> np.ndarray:
@@ -368,24 +391,53 @@ class TimeBins:
         return out
 
     def _increments_at_limit(self, before: np.ndarray, after: np.ndarray, d_obs: np.ndarray,
-                             d: np.ndarray, at_e: np.ndarray, at_x: np.ndarray) -> np.ndarray:
-        """The interval's counts where a pair may be at ``n_limit`` (no forgetting between)."""
-        k_e = np.maximum(d[:, 1], 0.0)
-        k_x = np.maximum(d[:, 3], 0.0)
-        k_e = np.where(at_e & ~at_x, np.maximum(d_obs - k_x, 0.0), k_e)
-        k_x = np.where(at_x & ~at_e, np.maximum(d_obs - k_e, 0.0), k_x)
+                             turn: np.ndarray, at_e: np.ndarray, at_x: np.ndarray
+                             ) -> np.ndarray:
+        """The interval's counts where a whole-day pair is at ``n_limit`` (its ``beta`` then
+        stays near the limit and is no count). Per pair, an update of the other state
+        forgets it by ``f`` (``eta``; under ``at_limit`` forgetting ``limit_eta`` while the
+        other pair is at the limit, else 1) and an update of its own state at the limit
+        rescales it; forgetting and rescaling shrink ``alpha`` as they shrink ``beta``. The
+        interval's free-state updates ``k_e`` (``k_x = n - k_e``, ``n`` its new observations)
+        solve the ``beta`` equation of the pair not at the limit; each pair's events follow
+        from its ``alpha`` equation, with the shrink its ``beta`` equation gives at the limit.
+        Where both pairs are at the limit, ``k_e`` is the one whose events agree with the
+        chain's alternation (entries minus exits = ``turn``). Events are kept within
+        ``0..k``: the counts are always observations and events of the interval, so
+        ``alpha <= beta`` in every bin."""
+        n = np.maximum(d_obs, 0.0)
+        lg_lim = math.log(self.limit_eta) if self.limit_eta < 1.0 else 0.0
+        lg_eta = math.log(self.eta) if self.eta < 1.0 else 0.0
+        # log forgetting per other-state update: of the free pair, of the occupied pair
+        lf_e = np.where(at_x, lg_lim, lg_eta)
+        lf_x = np.where(at_e, lg_lim, lg_eta)
+        y0, y1 = before - 1.0, after - 1.0
+        k_e = np.zeros_like(n)
+        one = at_e ^ at_x
+        if one.any():  # the beta equation of the pair below the limit
+            k_e[one] = _solve_k_free(y0[one], y1[one], n[one], lf_e[one], lf_x[one],
+                                     ~at_e[one], ~at_x[one])
         both = at_e & at_x
-        share = after[:, 0] / np.maximum(after[:, 0] + after[:, 2], 1e-12)
-        k_e = np.where(both, d_obs * (1.0 - share), k_e)
-        k_x = np.where(both, d_obs * share, k_x)
-        r = self.n_limit / (self.n_limit + 1.0)
-        out = np.empty_like(d)
-        # beyond the limit alpha shrinks by r per update: add back what the rescaling took
-        out[:, 0] = np.where(at_e, d[:, 0] + before[:, 0] * (1.0 - r ** k_e), d[:, 0])
-        out[:, 2] = np.where(at_x, d[:, 2] + before[:, 2] * (1.0 - r ** k_x), d[:, 2])
+        if both.any():  # entries - exits grows with k_e
+            nb, tb = n[both], turn[both]
+            args = (y0[both], y1[both], at_e[both], at_x[both], lf_e[both], lf_x[both])
+            lo = np.zeros_like(nb)
+            hi = nb.copy()
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                ee, ex = _limit_events(*args, mid, nb - mid)
+                up = np.clip(ee, 0.0, mid) - np.clip(ex, 0.0, nb - mid) < tb
+                lo = np.where(up, mid, lo)
+                hi = np.where(up, hi, mid)
+            k_e[both] = 0.5 * (lo + hi)
+        k_x = n - k_e
+        e_e, e_x = _limit_events(y0, y1, at_e, at_x, lf_e, lf_x, k_e, k_x)
+        out = np.empty_like(before)
+        out[:, 0] = np.clip(e_e, 0.0, k_e)
         out[:, 1] = k_e
+        out[:, 2] = np.clip(e_x, 0.0, k_x)
         out[:, 3] = k_x
-        return np.maximum(out, 0.0)
+        return out
 
     def prune(self) -> int:
         """Free the slots of cells whose bins look alike with plenty of evidence (see the
@@ -457,7 +509,7 @@ class TimeBins:
         neither changes)."""
         out = TimeBins(self.bins, self.period, self.utc_offset, self.slot.shape,
                        self.dtype.name, recency=self.recency, n_limit=self.n_limit,
-                       eta=self.eta)
+                       eta=self.eta, limit_eta=self.limit_eta)
         out.slot = self.slot.copy()
         out.seen = self.seen.copy()
         out.counts = self.counts.copy()
@@ -608,3 +660,55 @@ def bin_segments(t_now: float, t_future: float, bins: int, period: float, utc_of
             out.append((b, step))
         t += step
     return out
+
+
+def _mean_shrink(lg_total: np.ndarray) -> np.ndarray:
+    """Mean of ``exp`` over an even spread of ``lg_total..0`` (1 at 0)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        g = (1.0 - np.exp(lg_total)) / (-lg_total)
+    return np.where(lg_total < -1e-12, g, 1.0)
+
+
+def _solve_k_free(y0: np.ndarray, y1: np.ndarray, n: np.ndarray, lf_e: np.ndarray,
+                  lf_x: np.ndarray, use_e: np.ndarray, use_x: np.ndarray) -> np.ndarray:
+    """Free-state updates ``k_e`` of ``n`` solving the ``beta`` equations of the pairs marked
+    ``use_e`` / ``use_x`` (excesses ``y0 -> y1`` over the prior; ``lf_*`` log forgetting per
+    other-state update): bisection, the free one's misfit grows with ``k_e``, the occupied
+    one's falls."""
+    lo = np.zeros_like(n)
+    hi = n.copy()
+    for _ in range(30):  # within n / 2**30 observations
+        k_e = 0.5 * (lo + hi)
+        k_x = n - k_e
+        r_e = y0[:, 1] * np.exp(lf_e * k_x) + k_e * _mean_shrink(lf_e * k_x) - y1[:, 1]
+        r_x = y0[:, 3] * np.exp(lf_x * k_e) + k_x * _mean_shrink(lf_x * k_e) - y1[:, 3]
+        up = np.where(use_e, r_e, 0.0) - np.where(use_x, r_x, 0.0) < 0
+        lo = np.where(up, k_e, lo)
+        hi = np.where(up, hi, k_e)
+    return 0.5 * (lo + hi)
+
+
+def _limit_shrink(yb0: np.ndarray, yb1: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Log shrink ``L`` of a pair at the limit over ``k`` own updates: solves
+    ``yb1 = yb0 e^L + k mean(e^(L..0))`` (increasing in ``L``; the rescales' offsets of
+    ``1 / n_limit`` per update are left out)."""
+    lo = np.full_like(k, -60.0)
+    hi = np.zeros_like(k)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        up = yb0 * np.exp(mid) + k * _mean_shrink(mid) - yb1 < 0
+        lo = np.where(up, mid, lo)
+        hi = np.where(up, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _limit_events(y0: np.ndarray, y1: np.ndarray, at_e: np.ndarray, at_x: np.ndarray,
+                  lf_e: np.ndarray, lf_x: np.ndarray, k_e: np.ndarray, k_x: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Entries and exits of an interval with ``k_e`` / ``k_x`` updates per state: ``alpha``
+    shrinks as ``beta`` does (by the other state's forgetting below the limit; at the limit
+    by what keeps ``beta`` there, :func:`_limit_shrink`), events spread evenly."""
+    l_e = np.where(at_e, _limit_shrink(y0[:, 1], y1[:, 1], k_e), lf_e * k_x)
+    l_x = np.where(at_x, _limit_shrink(y0[:, 3], y1[:, 3], k_x), lf_x * k_e)
+    return ((y1[:, 0] - y0[:, 0] * np.exp(l_e)) / _mean_shrink(l_e),
+            (y1[:, 2] - y0[:, 2] * np.exp(l_x)) / _mean_shrink(l_x))
