@@ -19,7 +19,7 @@ def _flicker_scans(n: int = 600, seed: int = 0) -> list[Scan]:
 
 
 def _reference(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
-    """Plain Python: where a cell passes the flicker rule 1, else le / (le + lx)."""
+    """Plain Python: where a cell passes the bare flicker rule 1, else le / (le + lx)."""
     cfg = m.config
     out = np.full(le.shape, np.nan)
     for (r, c), a in np.ndenumerate(le):
@@ -34,7 +34,8 @@ def _reference(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
 
 
 def test_a_flickering_face_reads_occupied_and_other_cells_their_stationary_occupancy() -> None:
-    m = IMacMap(MapConfig.robust(resolution=0.1))
+    """The bare flicker rule (``wall_length = 0``): every cell it passes reads 1."""
+    m = IMacMap(MapConfig.robust(resolution=0.1, wall_length=0.0))
     m.integrate_many(_flicker_scans())
     le, lx = m.rates()
     got = m.layer("surface_occupied")
@@ -64,7 +65,7 @@ def test_at_a_time_it_follows_the_bin() -> None:
     rng = np.random.default_rng(1)
     scans += [Scan(time=T0 + 8 * 3600.0 + 30.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
                    ranges=[0.3 if rng.random() < 0.8 else 0.4]) for k in range(600)]
-    m = IMacMap(MapConfig.robust(resolution=0.1, time_bins=24))
+    m = IMacMap(MapConfig.robust(resolution=0.1, time_bins=24, wall_length=0.0))
     m.integrate_many(scans)
     night, day = T0 + 2.5 * 3600.0, T0 + 9.5 * 3600.0
     cell = m.row_col(0.35, 0.05)
@@ -76,3 +77,74 @@ def test_at_a_time_it_follows_the_bin() -> None:
         c = bins.counters_at(m.state, m.time_bin(t), m.config.time_split_p)
         ref = _reference(m, c.alpha_entry / c.beta_entry, c.alpha_exit / c.beta_exit)
         np.testing.assert_allclose(m.layer("surface_occupied", time=t), ref, equal_nan=True)
+
+
+def _markov(rng: np.random.Generator, cells: int, n: int, enter: float = 0.42,
+            leave: float = 0.25) -> np.ndarray:
+    """``(n, cells)`` occupied states of flickering faces: P(free -> occupied) ``enter``,
+    P(occupied -> free) ``leave`` per scan (by default occupied 63 % of the time, Eq. 11's
+    static occupancy 0.585)."""
+    out = np.zeros((n, cells), bool)
+    cur = rng.random(cells) < enter / (enter + leave)
+    for k in range(n):
+        u = rng.random(cells)
+        cur = np.where(cur, u >= leave, u < enter)
+        out[k] = cur
+    return out
+
+
+def _wall_scans(n: int = 400, seed: int = 0) -> list[Scan]:
+    """A fan of beams from the origin: a 2.5 m wall of such faces at x = 1 m (a beam ends on
+    its cell when the face is there, else on a wall at x = 2 m)."""
+    rng = np.random.default_rng(seed)
+    ang = np.linspace(-0.9, 0.9, 61)
+    seg = np.floor(np.tan(ang) / 0.1).astype(int) + 20  # the wall cell each beam meets
+    hit = _markov(rng, 41, n)
+    return [Scan(time=T0 + 30.0 * k, pose=(0.0, 0.0, 0.0), angles=ang,
+                 ranges=np.where(hit[k][seg], 1.0, 2.0) / np.cos(ang) - 1e-3)
+            for k in range(n)]
+
+
+def _lone_scans(n: int = 1500, seed: int = 1) -> list[Scan]:
+    """One beam ending on one such face at 0.5-0.6 m (occupied 61 % of the time, static
+    occupancy 0.59: below robust's static_threshold, so only a flicker rule marks it), else at
+    0.7-0.8 m."""
+    hit = _markov(np.random.default_rng(seed), 1, n, 0.5, 0.32)[:, 0]
+    return [Scan(time=T0 + 30.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                 ranges=[0.5 if hit[k] else 0.7]) for k in range(n)]
+
+
+def _flickering(m: IMacMap) -> np.ndarray:
+    le, lx = m.rates()
+    cfg = m.config
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = le / (le + lx)
+    return (p >= cfg.flicker_occupancy) & (lx >= cfg.flicker_exit) & (m.state.observations > 0)
+
+
+def test_under_the_wall_line_rule_only_flicker_on_long_structure_reads_occupied() -> None:
+    """With ``wall_length > 0`` (``robust``) surface_occupied applies static_map's rule: a
+    flickering face along a 2.5 m wall reads 1, an isolated flickering face (one beam) its
+    stationary occupancy, exactly where static_map leaves it free."""
+    cfg = MapConfig.robust(resolution=0.1)
+    assert cfg.wall_length > 0 and cfg.flicker_occupancy < 1.0
+    wall = IMacMap(cfg)
+    wall.integrate_many(_wall_scans())
+    lone = IMacMap(cfg)
+    lone.integrate_many(_lone_scans())
+    for m in (wall, lone):
+        got = m.layer("surface_occupied")
+        stat = m.layer("stationary_occupied")
+        smap = m.layer("static_map")
+        flick = _flickering(m)
+        assert flick.any()
+        # a flickering cell reads 1 exactly where static_map marks it occupied
+        np.testing.assert_array_equal(got[flick] == 1.0, smap[flick] == 100)
+        np.testing.assert_array_equal(got[~flick], stat[~flick])
+    face = wall.row_col(0.95, 0.05)
+    assert _flickering(wall)[face] and wall.layer("surface_occupied")[face] == 1.0
+    lone_face = lone.row_col(0.55, 0.05)
+    assert _flickering(lone)[lone_face]
+    assert lone.layer("static_map")[lone_face] == 0
+    assert lone.layer("surface_occupied")[lone_face] == lone.layer(
+        "stationary_occupied")[lone_face] < 0.95

@@ -111,34 +111,43 @@ def _log_odds_probability(m: IMacMap) -> np.ndarray:
     return queries.log_odds_to_probability(m.state.log_odds / LOG_ODDS_SCALE)
 
 
-def _static_map(m: IMacMap, n: int) -> np.ndarray:
+def _static_occupied(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
+    """The occupied cells of ``static_map`` (bool): Eq. 11 and, with ``wall_length > 0``, the
+    wall-line rule (imac.structure), else the bare flicker rule."""
     cfg = m.config
-    le, lx = m.rates()
     if cfg.wall_length > 0:
-        occ = wall_line_occupied(
+        return wall_line_occupied(
             le, lx, m.state.beta_exit - 1.0, _seen(m), cfg.resolution,
             static_threshold=cfg.static_threshold, flicker_occupancy=cfg.flicker_occupancy,
             flicker_exit=cfg.flicker_exit, occupancy=cfg.wall_occupancy,
             exit_rate=cfg.wall_exit, min_occupied=cfg.wall_min_occupied,
             support=cfg.wall_support, bridge=cfg.wall_bridge, length=cfg.wall_length)
-    else:
-        occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
-        if cfg.flicker_occupancy < 1.0:
-            occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
-    out = np.where(occ, 100, 0).astype(np.int8)
+    occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
+    if cfg.flicker_occupancy < 1.0:
+        occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
+    return occ
+
+
+def _static_map(m: IMacMap, n: int) -> np.ndarray:
+    le, lx = m.rates()
+    out = np.where(_static_occupied(m, le, lx), 100, 0).astype(np.int8)
     out[~_seen(m)] = -1
     return out
 
 
 def _surface_occupied(m: IMacMap, n: int) -> np.ndarray:
-    """Stationary P(occupied), with a flickering surface (the flicker rule of ``static_map``)
-    read as occupied: 1."""
+    """Stationary P(occupied), with a flickering surface read as occupied: 1 where a cell
+    passes the flicker rule and ``static_map`` marks it occupied (so with ``wall_length > 0``
+    only the wall-line rule's flicker cells, on structure at least ``wall_length`` long;
+    else every cell the bare flicker rule passes)."""
     cfg = m.config
     le, lx = m.rates()
     p = queries.stationary_distribution(le, lx)[..., 1]
     if cfg.flicker_occupancy < 1.0:
-        p = np.where(queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit),
-                     1.0, p)
+        flick = queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
+        if cfg.wall_length > 0:
+            flick &= _static_occupied(m, le, lx)
+        p = np.where(flick, 1.0, p)
     return _masked(p, _seen(m))
 
 
@@ -212,9 +221,11 @@ LAYERS: tuple[Layer, ...] = (
           "stationary P(occupied), Eq. 10; NaN unobserved",
           lambda m, n: _masked(queries.stationary_distribution(*m.rates())[..., 1], _seen(m))),
     Layer("surface_occupied", "float64", _P, "probability", "trinary", _T,
-          "stationary P(occupied), a surface that flickers (static_map's flicker rule, "
-          "flicker_occupancy < 1) read as occupied (1); stationary_occupied where the rule is "
-          "off; NaN unobserved", _surface_occupied),
+          "stationary P(occupied), a surface that flickers read as occupied (1): a cell "
+          "passing the flicker rule (flicker_occupancy < 1) that static_map marks occupied "
+          "(with wall_length > 0: on structure at least wall_length long; else every cell "
+          "the rule passes); stationary_occupied where the rule is off; NaN unobserved",
+          _surface_occupied),
     Layer("static_occupancy", "float64", _P, "probability", "trinary", _T,
           "0.5 (1 + lambda_entry - lambda_exit), Eq. 11; NaN unobserved",
           lambda m, n: _masked(queries.static_occupancy(*m.rates()), _seen(m))),
