@@ -589,3 +589,34 @@ def test_bins_of_a_cell_at_n_limit_count_each_bins_observations(over: dict) -> N
     for dt_s in (3600.0, 6 * 3600.0, 3 * 86400.0):
         p = np.asarray(ch.predict_at(ch.last_time + dt_s))
         assert np.all(p >= 0.0) and np.all(p <= 1.0) and abs(p.sum() - 1.0) < 1e-9
+
+
+def test_a_pruned_cell_gets_bins_again_when_a_pallet_starts_standing_there_at_night() -> None:
+    """Day 1 the robot passes the cell only 06-20 h and it flickers 50/50 in every hour: its
+    bins look alike and are pruned at the first midnight. Days 2-4 a pallet stands there
+    22-06 h: the cell gets bins again and reads occupied by night, half by day."""
+    rng = np.random.default_rng(3)
+    first, rest = [], []
+    for day in range(4):
+        for k in range(1440):
+            t = T0 + day * 86400.0 + k * 60.0
+            h = (t - T0) % 86400.0 / 3600.0
+            if day == 0 and not 6 <= h < 20:
+                continue
+            night = h >= 22 or h < 6
+            occ = (night and day >= 1) or rng.random() < 0.5
+            (first if day == 0 else rest).append(Scan(
+                time=t, pose=(0.0, 0.0, 0.0), angles=[0.0], ranges=[2.0 if occ else float("inf")],
+                range_max=5.0))
+    m = IMacMap(MapConfig(time_bins=24, resolution=0.1))
+    m.integrate_many(first)
+    r, c = m.row_col(2.05, 0.05)
+    m.integrate_many(rest[:1])  # past the first midnight: the period ended
+    tb = m.time_bins
+    assert tb is not None and tb.slot[r, c] == -2  # pruned: its bins looked alike
+    m.integrate_many(rest[1:])
+    assert m.time_bins.slot[r, c] >= 0
+    at = [float(m.layer("stationary_occupied", time=T0 + h * 3600.0 + 1800.0)[r, c])
+          for h in range(24)]
+    assert min(at[22:] + at[:6]) > 0.9
+    assert all(0.35 < v < 0.65 for v in at[7:21])

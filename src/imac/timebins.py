@@ -45,9 +45,12 @@ times only.
   forgetting is not replayed per bin).
 - Memory: once per period (when the bins wrap around) the slots of cells whose bins look
   alike with plenty of evidence over most of the period (:data:`PRUNE_MIN_OBS`,
-  :data:`PRUNE_MIN_BINS`, :data:`PRUNE_P`) are freed for good
-  (marked -2: never slotted again; the whole-day chain answers for them at every time), so
-  per-bin state stays where bins differ or may still turn out to.
+  :data:`PRUNE_MIN_BINS`, :data:`PRUNE_P`) are freed (marked -2: the whole-day chain answers
+  for them at every time), so per-bin state stays where bins differ or may still turn out to.
+  A pruned cell gets a fresh slot when an interval's observations of it differ from what its
+  whole-day chain expects (:data:`REVIVE_Z`: a pallet that starts standing there at night);
+  its bins then fill again from that interval on (a bin not yet observed falls back to the
+  whole-day chain), and the next period end may prune it again.
 - Which answer a time gets (borrowing strength from the whole-day chain): per cell, a G-test
   of homogeneity of the occupied fraction ``o_b / (o_b + f_b)`` over the observed bins
   (``o_b``, ``f_b``: the bin's observations from the occupied / free state); if the bins do
@@ -65,7 +68,8 @@ import numpy as np
 
 from .state import CellState
 
-__all__ = ["PRUNE_MIN_BINS", "PRUNE_MIN_OBS", "PRUNE_P", "BinnedCounters", "TimeBins", "bin_of",
+__all__ = ["PRUNE_MIN_BINS", "PRUNE_MIN_OBS", "PRUNE_P", "REVIVE_MIN_OBS", "REVIVE_Z",
+           "BinnedCounters", "TimeBins", "bin_of",
            "chi2_quantile"]
 
 #: a cell's bins are dropped (its slot freed for good, the whole-day chain answers) once it has
@@ -77,6 +81,12 @@ __all__ = ["PRUNE_MIN_BINS", "PRUNE_MIN_OBS", "PRUNE_P", "BinnedCounters", "Time
 PRUNE_MIN_OBS = 20.0
 PRUNE_MIN_BINS = 0.5
 PRUNE_P = 0.5
+#: a pruned cell gets bins again when one interval's observations (at least
+#: ``REVIVE_MIN_OBS``) differ from what its whole-day chain expects: the occupied count off
+#: its stationary share by more than ``REVIVE_Z`` standard deviations (of a Markov chain with
+#: those rates: ``n p (1 - p) (2 - s) / s``, ``s = lambda_entry + lambda_exit``)
+REVIVE_MIN_OBS = 20.0
+REVIVE_Z = 4.0
 
 
 def bin_of(times: np.ndarray | float, bins: int, period: float, utc_offset: float
@@ -133,7 +143,7 @@ class TimeBins:
     Attributes:
         bins, period, utc_offset: the binning (count, s, s).
         slot: ``(H, W)`` int32 per cell of the window: its row in ``counts``, -1 (no bins)
-            or -2 (bins dropped: alike).
+            or -2 (bins dropped: alike; revived when later evidence differs).
         seen: ``(H, W, ceil(K / 8))`` uint8 bit ``b`` set where a cell without a slot was
             observed in bin ``b`` (the bins its observations before its first event are
             attributed to when it gets a slot; cleared then).
@@ -205,7 +215,8 @@ class TimeBins:
         self._open = b
         self._obs0 = state.observations.copy()
         self._last0 = state.last_state.copy()
-        cells = np.flatnonzero(self.slot.reshape(-1) >= 0)
+        # the slotted cells and the pruned ones (whose interval may revive their bins)
+        cells = np.flatnonzero(self.slot.reshape(-1) != -1)
         self._cells0 = cells
         self._cnt0 = _gather(state, cells)
 
@@ -246,7 +257,10 @@ class TimeBins:
         # entries minus exits over the interval: +1 free -> occupied, -1 back, else 0
         turn = np.where((last0 >= 0) & (last1 >= 0), last1 - last0, 0).astype(np.float64)
         add = self._increments(before, after, d_obs, turn)
+        self._revive(cells, before, add)
         rows = flat_slot[cells]
+        live = rows >= 0
+        rows, add = rows[live], add[live]
         cur = self.counts[rows, b, :].astype(np.float64) + add
         if self.recency:
             for a, bb in ((0, 1), (2, 3)):
@@ -263,6 +277,30 @@ class TimeBins:
             seen[marked, b >> 3] |= np.uint8(1 << (b & 7))
         self._open = -1
         self._obs0 = self._last0 = self._cnt0 = self._cells0 = None
+
+    def _revive(self, cells: np.ndarray, before: np.ndarray, add: np.ndarray) -> None:
+        """Give the pruned ``cells`` whose interval counts ``add`` differ from their whole-day
+        chain at the interval's start (``before``) a fresh slot (see :data:`REVIVE_Z`): its
+        bins start at the prior, so until a bin observes the cell again the whole-day chain
+        answers there."""
+        flat_slot = self.slot.reshape(-1)
+        pr = flat_slot[cells] == -2
+        if not pr.any():
+            return
+        b0 = before[pr]
+        le = b0[:, 0] / np.maximum(b0[:, 1], 1e-12)
+        lx = b0[:, 2] / np.maximum(b0[:, 3], 1e-12)
+        ssum = np.clip(le + lx, 1e-3, 1.0)
+        p = np.clip(le / np.maximum(le + lx, 1e-12), 0.01, 0.99)
+        o, n = add[pr, 3], add[pr, 1] + add[pr, 3]
+        var = n * p * (1.0 - p) * (2.0 - ssum) / ssum
+        back = (n >= REVIVE_MIN_OBS) & (np.abs(o - n * p) > REVIVE_Z * np.sqrt(var))
+        if not back.any():
+            return
+        idx = cells[pr][back]
+        start = self.counts.shape[0]
+        flat_slot[idx] = np.arange(start, start + idx.size, dtype=np.int32)
+        self.counts = np.concatenate([self.counts, np.ones((idx.size, self.bins, 4), self.dtype)])
 
     def _attribute_before(self, cells: np.ndarray, rows: np.ndarray) -> None:
         """Add the observations of newly slotted ``cells`` before the interval that gave them
