@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from . import queries
-from .classes import ClassThresholds, classify
+from .classes import CellClass, ClassThresholds, classify
 from .errors import UnknownLayerError
 from .objects import SURFACE_THRESHOLDS, refine_classes
 from .state import LOG_ODDS_SCALE
@@ -157,7 +157,16 @@ def _classes(m: IMacMap, n: int) -> np.ndarray:
                        st.observations, dataclasses.replace(
                            SURFACE_THRESHOLDS, min_observations=m.config.min_observations,
                            door_occupancy=m.config.door_occupancy))
-    return refine_classes(table, m.grouped_objects(), surface)
+    out = refine_classes(table, m.grouped_objects(), surface)
+    if m.config.wall_length > 0:
+        # a cell whose chain says "sensor noise" (fast in and out) that the static map's
+        # wall-line rule keeps (a flickering face on structure at least wall_length across)
+        # is a wall face under pose / range noise: static occupied. The neighbourhood decides
+        # what one chain cannot (issue #20); without the wall-line rule the classes are the
+        # objects' refinement alone.
+        out[(out == CellClass.SENSOR_NOISE) & (_static_map(m, n) == 100)] = \
+            CellClass.STATIC_OCCUPIED
+    return out
 
 
 def _occupancy(m: IMacMap, n: int) -> np.ndarray:
@@ -231,7 +240,9 @@ LAYERS: tuple[Layer, ...] = (
           "ClassThresholds (MapConfig)",
           "0 unknown, 1 static free, 2 static occupied, 3 dynamic, 4 semi-static, "
           "5 semi-static occupied (door-like), 6 sensor noise; Table I refined by the "
-          "objects where the map recorded its events", _classes),
+          "objects where the map recorded its events; a sensor-noise cell that the static "
+          "map's wall-line rule keeps (a wall face under pose noise) is static occupied",
+          _classes),
     Layer("table_one", "uint8", "class code", "classes", None,
           "ClassThresholds (MapConfig)",
           "the classes by the rates alone (Table I), before the object refinement", _table_one),
