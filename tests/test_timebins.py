@@ -620,3 +620,24 @@ def test_a_pruned_cell_gets_bins_again_when_a_pallet_starts_standing_there_at_ni
           for h in range(24)]
     assert min(at[22:] + at[:6]) > 0.9
     assert all(0.35 < v < 0.65 for v in at[7:21])
+
+
+def test_a_cell_seen_past_n_limit_before_its_first_event_keeps_all_its_observations() -> None:
+    """Hours 0-2 the cell is only ever occupied (180 observations, past ``n_limit`` = 100),
+    hour 3 it flickers: its bins hold every observation (60 in each of hours 0-2: below each
+    bin's own limit), not the whole-day pair's capped 100."""
+    rng = np.random.default_rng(0)
+    scans = [Scan(time=T0 + 60.0 * k, pose=(0.0, 0.0, 0.0), angles=[0.0],
+                  ranges=[2.0 if (k < 180 or rng.random() < 0.5) else float("inf")],
+                  range_max=5.0) for k in range(240)]
+    m = IMacMap(MapConfig(time_bins=24, resolution=0.1, n_limit=100.0))
+    m.integrate_many(scans)
+    r, c = m.row_col(2.05, 0.05)
+    m.integrate_many([Scan(time=T0 + 4 * 3600.0 + 1.0, pose=(0.0, 0.0, 0.0), angles=[0.0],
+                           ranges=[2.0], range_max=5.0)])  # closes hour 3's interval
+    tb = m.time_bins
+    s = int(tb.slot[r, c])
+    assert s >= 0
+    cnt = tb.counts[s].astype(np.float64) - 1.0
+    np.testing.assert_allclose(cnt[:3, 3], 60.0, atol=1.5)
+    assert abs(cnt[:, [1, 3]].sum() - 239.0) <= 2.5

@@ -313,9 +313,8 @@ class TimeBins:
         n = self._obs0.reshape(-1)[cells].astype(np.float64)
         last = self._last0.reshape(-1)[cells]
         k = bits.sum(axis=1)
+        # all of them, also past n_limit: each bin's own recency caps what it holds
         upd = np.maximum(n - 1.0, 0.0)
-        if self.recency:
-            upd = np.minimum(upd, self.n_limit - 1.0)
         ok = (k > 0) & (upd > 0) & (last >= 0)
         if not ok.any():
             return
