@@ -17,6 +17,8 @@ from imac.classes import CellClass
 from imac.cli import main
 from imac.errors import ConfigError, MapFileError
 from imac.localization import (
+    FILL_CLEARANCE,
+    LOW_GATE,
     LocalizationConfig,
     ParticleFilter,
     SensorModel,
@@ -235,16 +237,18 @@ def test_odometry_jump_is_survived(scene):
     assert err["max_m"] < 0.2
 
 
-def test_odometry_rotation_jump_is_detected(scene):
+@pytest.mark.parametrize("turn", [2.5, -1.0])
+def test_odometry_rotation_jump_is_detected(scene, turn):
     m, sim, odo = scene
-    # the odometry frame turns 2.5 rad (rigidly, about the pose of scan 100) between two
-    # scans (the simulator's own corners turn up to pi / 2 between two scans)
+    # the odometry frame turns (rigidly, about the pose of scan 100) between two scans: 2.5
+    # rad is beyond jump_rotation, 1 rad below it (the simulator's own corners turn up to
+    # pi / 2 between two scans), where only the scan can tell
     jumped = odo.copy()
-    c, s_ = math.cos(2.5), math.sin(2.5)
+    c, s_ = math.cos(turn), math.sin(turn)
     rel = odo[100:, :2] - odo[100, :2]
     jumped[100:, 0] = odo[100, 0] + c * rel[:, 0] - s_ * rel[:, 1]
     jumped[100:, 1] = odo[100, 1] + s_ * rel[:, 0] + c * rel[:, 1]
-    jumped[100:, 2] = odo[100:, 2] + 2.5
+    jumped[100:, 2] = odo[100:, 2] + turn
     assert LocalizationConfig().jump_rotation < math.pi  # a wrapped turn can exceed it
     cfg = LocalizationConfig(particles=200)
     pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(sim.true_poses[START]), cfg)
@@ -253,6 +257,122 @@ def test_odometry_rotation_jump_is_detected(scene):
     assert not any(e.jumped for e in est[101:]), [i for i, e in enumerate(est) if e.jumped]
     err = pose_errors([e.pose for e in est[150:]], sim.true_poses[START + 150:START + 200])
     assert err["max_m"] < 0.2 and err["heading_rmse_deg"] < 2.0
+
+
+def test_odometry_gap_is_a_new_reference(scene):
+    m, sim, odo = scene
+    gap = odo.copy()
+    gap[100:105] = np.nan  # five unreadable poses while the robot moves
+    cfg = LocalizationConfig(particles=200)
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(sim.true_poses[START]), cfg)
+    est = _run(pf, sim, gap, n=200)
+    moved = np.hypot(*(sim.true_poses[START + 105, :2] - sim.true_poses[START + 99, :2]))
+    assert moved > 0.2  # the gap spans real motion, which the first pose after it must not add
+    assert all(e.jumped for e in est[100:106]) and not any(e.jumped for e in est[106:])
+    truth = sim.true_poses[START:START + 200]
+    err = np.hypot(*(np.array([e.pose[:2] for e in est]) - truth[:, :2]).T)
+    assert err[105:].max() < 0.2, (err[104:112], err[105:].max())
+    assert not any(e.ambiguous for e in est[:100])  # tracking from a given pose
+
+
+def test_jump_rotation_of_pi_or_more_is_refused():
+    with pytest.raises(ConfigError, match="jump_rotation"):
+        LocalizationConfig(jump_rotation=math.pi)
+    LocalizationConfig(jump_rotation=3.1)
+
+
+def test_unsettled_cloud_keeps_a_light_hypothesis():
+    cfg = LocalizationConfig(particles=50, global_particles=1000, hypothesis_min_particles=20)
+    pf = ParticleFilter(_flat_sensor(True, cfg), (0.5, 0.5, 0.0), cfg)
+    pf.converged = False  # a global start that has not settled yet
+    heavy = np.tile([0.5, 0.5, 0.0], (990, 1))
+    light = np.tile([1.6, 0.4, 0.0], (10, 1))  # another place, 2 m^2 away
+    pf.particles = np.vstack([heavy, light])
+    w = np.concatenate([np.full(990, 0.999 / 990), np.full(10, 0.001 / 10)])
+    w[0] += 0.5  # skewed: the effective sample size is below half, so this step resamples
+    pf.weights = w / w.sum()
+    e = pf.step((0.0, 0.0, 0.0), np.array([]), np.array([]))
+    assert e.ambiguous and e.n_particles == 1000
+    near_light = np.hypot(pf.particles[:, 0] - 1.6, pf.particles[:, 1] - 0.4) < 0.5
+    # hypothesis by hypothesis: the light place keeps its floor of particles (plain
+    # resampling would leave it about one)
+    assert near_light.sum() >= cfg.hypothesis_min_particles
+    assert pf.weights[near_light].sum() == pytest.approx(0.001 / (1.5), rel=0.05)
+
+
+def test_rarely_seen_cells_beside_walls_do_not_thicken_them(scene):
+    m, _, _ = scene
+    inp = model_inputs(m, "imac")
+    obs = m.layer("observations")
+    so = np.nan_to_num(m.layer("static_occupancy"))
+    st_ = np.nan_to_num(m.layer("stationary_occupied"))
+    mostly = (so >= m.config.static_threshold) | (st_ >= 0.5)
+    gate = max(float(m.config.min_observations), 1.0)
+    gated = (obs >= gate) & mostly
+    low = (obs >= min(gate, LOW_GATE)) & (obs < gate) & mostly
+    dg, _, _ = distance_transform(gated)
+    beside = low & (dg * m.resolution <= FILL_CLEARANCE)
+    assert beside.any()  # the map has such cells, so the rule is exercised
+    assert not np.any(inp.structure & beside)
+    assert np.array_equal(inp.structure, gated | (low & ~beside))
+
+
+def test_a_real_fast_turn_is_not_a_jump():
+    """The hospital's robot turns pi in place between two scans (beyond ``jump_rotation``):
+    scored by the scan, the turn fits and is kept; dropping it left the heading 180 deg off."""
+    start, n = 6250, 120
+    sim = simulate("hospital", seed=4, n_scans=start + n, laser_rate=10.0,
+                   laser_range_noise=0.02)
+    truth = sim.true_poses[start:start + n]
+    turn = np.abs(np.angle(np.exp(1j * np.diff(truth[:, 2]))))
+    k = int(np.argmax(turn)) + 1
+    assert turn[k - 1] > LocalizationConfig().jump_rotation and 10 < k < n - 40
+    m = IMacMap(MapConfig.robust())
+    for s in range(0, 4000, 2000):
+        m.integrate_arrays(*sim.packed(s, s + 2000))
+    odo = compose(drifting_odometry(sim.true_robot_poses[start:start + n], seed=77),
+                  sim.laser.offset)
+    cfg = LocalizationConfig(particles=200)
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(truth[0]), cfg)
+    est = []
+    for i in range(n):
+        a, r = valid_hits(sim.angles, sim.ranges[start + i], sim.laser.range_min,
+                          sim.laser.max_range)
+        est.append(pf.step(odo[i], a, r))
+    assert not any(e.jumped for e in est), [i for i, e in enumerate(est) if e.jumped]
+    err = pose_errors([e.pose for e in est[k:]], truth[k:])
+    assert err["max_m"] < 0.3 and err["heading_max_deg"] < 5.0, err
+
+
+def test_global_start_standing_still_settles(scene):
+    m, sim, _ = scene
+    cfg = LocalizationConfig(particles=200, global_particles=4000, global_candidates=40_000)
+    assert cfg.global_settle_scans < 100
+    pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), None, cfg)
+    k = START + 10
+    a, r = valid_hits(sim.angles, sim.ranges[k], sim.laser.range_min, sim.laser.max_range)
+    est = [pf.step((0.0, 0.0, 0.0), a, r) for _ in range(cfg.global_settle_scans + 40)]
+    assert est[0].ambiguous  # it cannot know at first
+    # it never moves, yet the hypotheses collapse to one place and it settles there
+    assert not est[-1].ambiguous and est[-1].n_particles == cfg.particles
+    d = math.hypot(est[-1].pose[0] - sim.true_poses[k, 0], est[-1].pose[1] - sim.true_poses[k, 1])
+    assert d < 0.15 or est[-1].unsure
+
+
+def test_no_free_space_tracks_no_worse_than_without_recovery(scene):
+    _, sim, odo = scene
+    few = IMacMap(MapConfig.robust())
+    few.integrate_arrays(*sim.packed(0, 30))  # too few scans for any cell to be known free
+    errs = {}
+    for recover in (True, False):
+        cfg = LocalizationConfig(particles=200, recover=recover, lost_scans=10)
+        sensor = SensorModel.from_map(few, "imac", cfg)
+        assert not sensor.free.any()
+        est = _run(ParticleFilter(sensor, tuple(sim.true_poses[START]), cfg), sim, odo, n=200)
+        errs[recover] = pose_errors([e.pose for e in est], sim.true_poses[START:START + 200])
+        lost = sum(e.lost for e in est)
+    assert lost > 0  # its fit is low on such a map: it says lost (and searching drifted)
+    assert errs[True]["rmse_m"] <= 1.1 * errs[False]["rmse_m"] + 0.01, errs
 
 
 def _flat_sensor(free: bool, cfg: LocalizationConfig | None = None) -> SensorModel:
@@ -341,7 +461,7 @@ def test_cli_localize(scene, tmp_path, capsys):
                  f"--initial-pose={x},{y},{th}"])
     err = capsys.readouterr().err
     assert code == 0, err
-    assert "200 scans localised" in err and "1 odometry jump" in err
+    assert "200 scans localised" in err and "1 odometry jump" in err and "wall time" in err
     t, p = read_tum(out)
     assert t.size == 200
     e = pose_errors(p, sim.true_poses[START:START + 200])
@@ -349,6 +469,14 @@ def test_cli_localize(scene, tmp_path, capsys):
     assert main(["localize", str(map_path), str(log), "-o", str(out), "--model", "x"]) == 2
     assert main(["localize", str(map_path), str(log), "-o", str(out),
                  "--jump-translation=-1"]) == 2
+    capsys.readouterr()
+    # a heading change is at most pi: a threshold of pi or more could never detect a jump
+    assert main(["localize", str(map_path), str(log), "-o", str(out),
+                 "--jump-rotation=3.2"]) == 2
+    assert "--jump-rotation" in capsys.readouterr().err
+    assert main(["localize", str(map_path), str(log), "-o", str(out),
+                 "--scan-topic=/scan"]) == 2
+    assert "--scan-topic" in capsys.readouterr().err
     assert main(["localize", str(map_path), str(tmp_path / "none.log"), "-o", str(out)]) == 1
     assert "none.log" in capsys.readouterr().err
 

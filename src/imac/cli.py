@@ -256,6 +256,16 @@ def _reader_options(pose: str | None, scan_topic: str | None, fixed_frame: str |
     return opts
 
 
+_OPTION_FLAGS = {"pose": "--pose", "topic": "--scan-topic", "fixed_frame": "--fixed-frame",
+                 "odom_topic": "--odom-topic", "nohit_range": "--nohit-range",
+                 "strict": "--strict"}
+"""The command-line flag of each reader option (for error messages)."""
+
+
+def _flags(names: Sequence[str]) -> str:
+    return ", ".join(_OPTION_FLAGS.get(n, n) for n in names)
+
+
 def _split_for_bag_options(paths: Sequence[Path], fmt: str | None, opts: dict[str, Any]
                            ) -> dict[str, Any]:
     """Drop options that the chosen reader does not take, refusing ones given in error."""
@@ -268,11 +278,11 @@ def _split_for_bag_options(paths: Sequence[Path], fmt: str | None, opts: dict[st
     if kinds == {"carmen"}:
         bad = sorted(bag_only & set(opts))
         if bad:
-            raise CliError(f"option(s) {', '.join(bad)} apply to ROS bags, not CARMEN logs")
+            raise CliError(f"option(s) {_flags(bad)} apply to ROS bags, not CARMEN logs")
     if kinds == {"rosbag"}:
         bad = sorted(log_only & set(opts))
         if bad:
-            raise CliError(f"option(s) {', '.join(bad)} apply to CARMEN logs, not ROS bags")
+            raise CliError(f"option(s) {_flags(bad)} apply to CARMEN logs, not ROS bags")
     if len(kinds) > 1 and set(opts) & (bag_only | log_only):
         raise CliError("reader options cannot be combined with a mix of logs and bags")
     return opts
@@ -690,7 +700,8 @@ def _localize_command(
                                            "e.g. 5 for Intel)"),
     jump_rotation: float = typer.Option(2.0, "--jump-rotation",
                                         help="odometry turns larger than this between two "
-                                        "scans are jumps [rad], below pi"),
+                                        "scans are suspected jumps, scored by the scan "
+                                        "[rad], below pi"),
 ) -> None:
     """Track the laser's pose in a map: Monte Carlo localisation, TUM trajectory out.
 
@@ -713,6 +724,9 @@ def _localize_command(
         _refuse_collisions([("trajectory output", output)], [map_path, log])
         _check_number(jump_translation, "--jump-translation", low=0, above=True, unit="m")
         _check_number(jump_rotation, "--jump-rotation", low=0, above=True, unit="rad")
+        if jump_rotation >= math.pi:
+            raise CliError(f"--jump-rotation must be below pi (an increment's heading change is "
+                           f"at most pi, so it could never detect a jump), got {jump_rotation!r}")
         opts = _split_for_bag_options([log], fmt, _reader_options(
             pose, scan_topic, None, None, None, False, fmt))
         cfg = LocalizationConfig(particles=particles, seed=seed,
@@ -725,7 +739,7 @@ def _localize_command(
             bar.close()
         typer.echo(f"{s['scans']:,} scans localised ({s['model']} model, "
                    f"{'global start' if s['global'] else 'initial pose given'}) in "
-                   f"{s['seconds']:.1f} s: {s['realtime']:.1f}x real time; unsure on "
+                   f"{s['seconds']:.1f} s wall time: {s['realtime']:.1f}x real time; unsure on "
                    f"{100 * s['unsure']:.1f} % of scans (ambiguous on "
                    f"{100 * s['ambiguous']:.1f} %), lost {s['lost']} time(s), "
                    f"{s['jumps']} odometry jump(s); wrote {s['output']}", err=True)

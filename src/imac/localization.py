@@ -32,9 +32,11 @@ independent; without this the posterior collapses onto one particle).
 Models (``model=``):
 
 - ``"imac"``: structure = cells whose chain is mostly occupied (``static_occupancy`` at or
-  above the map's static threshold, or ``stationary_occupied >= 0.5``) with enough evidence
-  (the map's ``min_observations``, or the median count of observed cells where lower; then
-  cells past that lower gate but still unclassified weigh 1);
+  above the map's static threshold, or ``stationary_occupied >= 0.5``) seen at least the
+  map's ``min_observations`` times, plus mostly occupied cells seen at least ``LOW_GATE``
+  (3) times that lie farther than ``FILL_CLEARANCE`` (0.2 m) from that gated structure (they
+  fill in what few scans saw, a log of keyframes); cells past the lower gate but still
+  unclassified weigh 1;
   weights from the classes (:func:`localization_weight`), and on structure cells at least
   their stationary occupancy ``le / (le + lx)`` (the class thresholds may call a flickering
   wall face semi-static or noise; with ``robust``'s session-5 thresholds, class weights
@@ -50,15 +52,25 @@ scan and resampled (systematic) when the effective sample size drops below half.
 initial pose the filter starts *globally*: ``global_particles`` poses drawn uniformly over the
 map's known free space (cells at least ``global_clearance`` from structure) with uniform
 heading, reduced to ``particles`` once their spread is below ``converged_spread``, the
-estimate explains at least ``lost_fit`` of the beams and ``global_min_scans`` scans have
-been weighed. A filter whose estimate explains too
+estimate explains at least ``lost_fit`` of the beams, ``global_min_scans`` scans have
+been weighed and either the odometry has moved ``global_min_travel`` or the cloud has stayed
+so for ``global_settle_scans`` scans in a row (a sensor standing still). A filter whose
+estimate explains too
 few beams (``fit`` below ``lost_fit``) for ``lost_scans`` scans in a row says it is lost and,
 with ``recover``, first searches locally (the cloud resampled to ten times ``particles``, at
 most ``global_particles``, spread by ``jump_sigma_*`` and weighed like a global start until it
-converges again); lost a second time without a scan fitting ``unsure_fit`` in between, or not
-converged within ``5 lost_scans`` scans of searching, it starts globally. An odometry
-increment beyond ``jump_translation`` / ``jump_rotation`` (a jump in the log) is not applied;
-the filter searches locally instead.
+converges again; not on a map without known free space, where nothing anchors a search:
+there it only says lost and tracks on); lost a second time without a scan fitting
+``unsure_fit`` in between, or not converged within ``5 lost_scans`` scans of searching, it
+starts globally. An odometry increment beyond ``jump_translation`` / ``jump_rotation`` (a
+jump in the log) is not applied; the filter searches locally instead, unless the scan fits
+the estimate moved by the increment clearly better than the estimate left where it is (a
+real fast turn, as the hospital robot's in-place turn of pi between two scans); a turn of
+more than 0.5 rad below the limit is a jump when the scan fits the estimate left where it
+is clearly better. An
+unreadable (non-finite) odometry pose and the first readable one after it are jumps too:
+the first pose after a gap is a new reference (the increment from the last readable pose
+would span the whole gap, which the particles already followed on the scans).
 
 Kernels are numba, serial, ``cache=True`` (as :mod:`imac.kernel`); the rest is numpy.
 
@@ -112,6 +124,9 @@ __all__ = [
 
 MODELS = ("imac", "baseline", "unweighted")
 _JIT = {"cache": True, "nogil": True, "fastmath": False}
+_MOTION_MARGIN = 0.1  # share of beams: a suspected jump's motion is kept if it fits this much
+# better than no motion (the hospital's in-place pi turn: 0.32 against 0.03)
+_SUSPECT_ROTATION = 0.5  # rad: a turn between two scans beyond this is scored both ways
 _TABLE_STEP = 0.0005  # m: the beam likelihood is tabulated over the distance at this step
 
 CLASS_WEIGHTS: dict[int, float] = {
@@ -147,7 +162,9 @@ class LocalizationConfig:
     ``init_sigma_xy`` / ``init_sigma_theta`` the spread about an initial pose,
     ``converged_spread`` (m) at which a global start counts as converged (its estimate must
     also fit at least ``lost_fit``, a global start after at least ``global_min_scans``
-    scans and once the odometry has moved ``global_min_travel`` m since the global start;
+    scans and once the odometry has moved ``global_min_travel`` m since the global start,
+    or, whatever the motion, once the cloud has stayed within ``converged_spread`` with such
+    a fit for ``global_settle_scans`` scans in a row (a sensor standing still);
     until then the estimate is ``ambiguous``), ``global_candidates`` how many poses a global
     start draws over the free space and scores on ``global_candidate_beams`` beams of its
     first scan to keep the ``global_particles`` best (uniform samples alone rarely put a
@@ -161,11 +178,11 @@ class LocalizationConfig:
     explore about their samples), ``unsure_spread`` (m) / ``unsure_fit`` above / below
     which an estimate is flagged unsure, ``lost_fit`` and
     ``lost_scans`` when the filter declares itself lost, ``recover`` whether it then starts
-    globally, ``jump_translation`` (m) / ``jump_rotation`` (rad) the increment beyond which
-    odometry is taken as a jump, ``jump_sigma_xy`` / ``jump_sigma_theta`` the spread added
-    instead, ``global_clearance`` (m) how far from structure global samples lie, ``off_map_penalty``
-    (nats per scan) what a particle outside known free space loses, ``seed`` of
-    the random generator.
+    globally, ``jump_translation`` (m) / ``jump_rotation`` (rad, below pi) the increment
+    beyond which odometry is taken as a jump, ``jump_sigma_xy`` / ``jump_sigma_theta`` the
+    spread added instead, ``global_clearance`` (m) how far from structure global samples
+    lie, ``off_map_penalty`` (nats per scan) what a particle outside known free space
+    loses, ``seed`` of the random generator.
     """
 
     particles: int = 400
@@ -192,6 +209,7 @@ class LocalizationConfig:
     global_effective_beams: float = 10.0
     global_min_scans: int = 0
     global_min_travel: float = 3.0
+    global_settle_scans: int = 50
     global_candidates: int = 200_000
     global_candidate_beams: int = 60
     hypothesis_cell: float = 1.0
@@ -225,6 +243,10 @@ class LocalizationConfig:
             raise ConfigError("sigma_hit and z_rand must be positive")
         if self.effective_beams <= 0 or self.max_dist <= 0:
             raise ConfigError("effective_beams and max_dist must be positive")
+        if self.jump_rotation >= math.pi:
+            raise ConfigError("LocalizationConfig.jump_rotation must be below pi (an "
+                              "increment's heading change is at most pi, so it could never "
+                              f"detect a jump), got {self.jump_rotation!r}")
 
     def replace(self, **changes: Any) -> LocalizationConfig:
         """A copy with fields changed (validated)."""
@@ -380,7 +402,7 @@ LOW_GATE = 3.0
 """Observations a cell below the map's evidence gate needs to count as structure or weigh 1."""
 
 
-def _low_gate(seen_counts: np.ndarray, gate: float) -> float:
+def _low_gate(gate: float) -> float:
     """The lower evidence gate: :data:`LOW_GATE`, at most ``gate``."""
     return min(gate, LOW_GATE)
 
@@ -390,12 +412,12 @@ def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
 
     ``"imac"`` / ``"unweighted"``: structure = cells mostly occupied (``static_occupancy`` at
     or above the map's static threshold, or ``stationary_occupied >= 0.5``) seen at least the
-    map's ``min_observations`` times; a cell seen fewer times (but at least the median count
-    of the observed cells, and at least once) is structure too when it is mostly occupied and
-    farther than :data:`FILL_CLEARANCE` from that gated structure: it fills in what only a few
-    scans saw (a log of keyframes, as Intel's) without thickening well-observed walls by the
-    rarely seen cells beside them (on the simulator, letting every cell past the median count
-    of 8 observations in doubled the structure and the error). ``"imac"`` weights: the class
+    map's ``min_observations`` times; a cell seen fewer times (but at least :data:`LOW_GATE`
+    times, at most the map's gate) is structure too when it is mostly occupied and farther
+    than :data:`FILL_CLEARANCE` from that gated structure: it fills in what only a few scans
+    saw (a log of keyframes, as Intel's) without thickening well-observed walls by the rarely
+    seen cells beside them (on the simulator, letting every cell past the median count of 8
+    observations in doubled the structure and the error). ``"imac"`` weights: the class
     weights times evidence (:func:`localization_weight`); on structure cells at least their
     stationary occupancy (the class thresholds may call a flickering wall face semi-static or
     noise), and 1 on every cell past the lower gate that has no class (too few observations
@@ -419,10 +441,9 @@ def model_inputs(imac_map: IMacMap, model: str = "imac") -> ModelInputs:
     so = np.nan_to_num(imac_map.layer("static_occupancy"), nan=0.0)
     st = np.nan_to_num(imac_map.layer("stationary_occupied"), nan=0.0)
     classes = imac_map.layer("classes")
-    seen = obs > 0
     mostly = (so >= mc.static_threshold) | (st >= 0.5)
     gated = (obs >= gate) & mostly
-    sgate = _low_gate(obs[seen], gate)
+    sgate = _low_gate(gate)
     low = (obs >= sgate) & (obs < gate) & mostly
     if low.any() and gated.any():
         dg, _, _ = distance_transform(gated)
@@ -723,13 +744,16 @@ class ParticleFilter:
         self.config = config or sensor.config
         self.rng = np.random.default_rng(self.config.seed)
         self._last_odom: np.ndarray | None = None
+        self._odom_gap = False
         self._bad = 0
         self._strikes = 0
         self._searching = 0
         self._spread_next = False
         self._phase_scans = 0
         self._travel = 0.0
+        self._collapsed = 0
         self._fresh_global = False
+        self._has_free = bool(sensor.free.any())
         self.converged = False
         self.n_lost = 0
         if initial_pose is not None:
@@ -770,6 +794,7 @@ class ParticleFilter:
         self._searching = 0
         self._phase_scans = 0
         self._travel = 0.0
+        self._collapsed = 0
 
     def search_locally(self) -> None:
         """Search about the current cloud like a global start: ten times ``particles`` (at
@@ -779,23 +804,41 @@ class ParticleFilter:
         self._searching = 1
         self._spread_next = True
 
-    def predict(self, odom_pose: Sequence[float]) -> bool:
-        """Move the particles by the odometry increment to ``odom_pose``; True if it jumped."""
+    def predict(self, odom_pose: Sequence[float], angles: np.ndarray | None = None,
+                ranges: np.ndarray | None = None) -> bool:
+        """Move the particles by the odometry increment to ``odom_pose``; True if it jumped.
+
+        With the scan at ``odom_pose`` (``angles`` / ``ranges``, rad / m), an increment beyond
+        the jump limits of a tracking filter is scored both ways: the estimate moved by it and
+        left where it was are weighed by the scan's fit; the motion is kept (a real fast turn
+        or move, not a jump) when the moved pose explains clearly more of the beams
+        (:data:`_MOTION_MARGIN`)."""
         cfg = self.config
         cur = np.asarray(odom_pose, np.float64)
         prev = self._last_odom
         finite = bool(np.all(np.isfinite(cur)))
         if finite:
             self._last_odom = cur.copy()
+        gap, self._odom_gap = self._odom_gap, not finite
         if prev is None:
             return not finite
-        if not finite:
+        if not finite or gap:
+            # an unreadable pose, or the first readable one after it: the increment from the
+            # last readable pose spans the whole gap, which the particles already followed
+            # on the scans; a new reference, searched about like a jump
             dx = dy = dth = 0.0
             jumped = True
         else:
             dx, dy, dth = relative_motion(prev, cur)
             t = math.hypot(dx, dy)
             jumped = t > cfg.jump_translation or abs(dth) > cfg.jump_rotation
+            if (self.converged and angles is not None and ranges is not None
+                    and ranges.size):
+                if jumped:
+                    jumped = self._motion_fit_gain(dx, dy, dth, angles, ranges) < _MOTION_MARGIN
+                elif abs(dth) > _SUSPECT_ROTATION:  # a turn below the limit is motion
+                    # unless the scan says clearly it was not (a smaller jump of the frame)
+                    jumped = self._motion_fit_gain(dx, dy, dth, angles, ranges) <= -_MOTION_MARGIN
             if not jumped:
                 self._travel += t
         if jumped and self.converged:
@@ -818,6 +861,18 @@ class ParticleFilter:
             s_th = cfg.alpha_rr * r + cfg.alpha_rt * t + cfg.sigma_theta_min
         _apply_motion(self.particles, dx, dy, dth, noise, s_xy, s_th)
         return jumped
+
+    def _motion_fit_gain(self, dx: float, dy: float, dth: float, angles: np.ndarray,
+                         ranges: np.ndarray) -> float:
+        """How much more of the scan's beams the estimate moved by the increment ``(dx, dy,
+        dth)`` (m, m, rad, in the estimate's frame) explains than the estimate left where it
+        is (the difference of their fits, -1..1)."""
+        mean, _ = self.estimate()
+        c, s = math.cos(mean[2]), math.sin(mean[2])
+        moved = np.array([mean[0] + c * dx - s * dy, mean[1] + s * dx + c * dy,
+                          math.atan2(math.sin(mean[2] + dth), math.cos(mean[2] + dth))])
+        _, fit = self.sensor.log_likelihoods(np.vstack([moved, mean]), angles, ranges)
+        return float(fit[0] - fit[1])
 
     def update(self, angles: np.ndarray, ranges: np.ndarray) -> None:
         """Weigh the particles by a scan's valid hits (rad, m)."""
@@ -917,7 +972,7 @@ class ParticleFilter:
         the valid hits ``angles`` / ``ranges`` (rad, m; see :func:`valid_hits`), resample,
         estimate."""
         cfg = self.config
-        jumped = self.predict(odom_pose)
+        jumped = self.predict(odom_pose, angles, ranges)
         self.update(angles, ranges)
         mean, std = self.estimate()
         spread = math.hypot(std[0], std[1])
@@ -925,9 +980,13 @@ class ParticleFilter:
         fit = float(fit_a[0]) if ranges.size else 0.0
         self._phase_scans += 1
         need = cfg.lost_fit
-        if (not self.converged and spread <= cfg.converged_spread and fit >= need
+        one_place = spread <= cfg.converged_spread and fit >= need
+        self._collapsed = self._collapsed + 1 if one_place and not self.converged else 0
+        if (not self.converged and one_place
                 and (self._searching or (self._phase_scans >= cfg.global_min_scans
-                                         and self._travel >= cfg.global_min_travel))):
+                                         and (self._travel >= cfg.global_min_travel
+                                              or self._collapsed
+                                              >= cfg.global_settle_scans)))):
             self.resample(cfg.particles)
             self.converged = True
             self._searching = 0
@@ -948,7 +1007,12 @@ class ParticleFilter:
                 self.n_lost += 1
                 self._strikes += 1
                 self._bad = 0
-                if cfg.recover and self._strikes >= 2:
+                # on a map without known free space nothing anchors a search (no place is
+                # known to be open, so none is held against a particle) and the likelihood is
+                # weak everywhere: a search drifts, tracking on does not; it only says lost
+                if not self._has_free:
+                    pass
+                elif cfg.recover and self._strikes >= 2:
                     self.reset_global()
                 elif cfg.recover:
                     self.search_locally()
