@@ -317,11 +317,16 @@ def test_rarely_seen_cells_beside_walls_do_not_thicken_them(scene):
     assert np.array_equal(inp.structure, gated | (low & ~beside))
 
 
-def test_a_real_fast_turn_is_not_a_jump():
+@pytest.mark.parametrize(("seed", "start", "length", "drift_seed"),
+                         [(4, 6250, 6370, 77), (6, 6189, 6700, 91)])
+def test_a_real_fast_turn_is_not_a_jump(seed: int, start: int, length: int, drift_seed: int):
     """The hospital's robot turns pi in place between two scans (beyond ``jump_rotation``):
-    scored by the scan, the turn fits and is kept; dropping it left the heading 180 deg off."""
-    start, n = 6250, 120
-    sim = simulate("hospital", seed=4, n_scans=start + n, laser_rate=10.0,
+    scored by the scan, the turn fits and is kept; dropping it left the heading 180 deg off.
+    Seed 6's odometry turns 0.07 rad short: scored at a single point, the turn looked like a
+    jump (a reviewer's case); each hypothesis is scored at its best within the odometry's
+    error."""
+    n = 120
+    sim = simulate("hospital", seed=seed, n_scans=length, laser_rate=10.0,
                    laser_range_noise=0.02)
     truth = sim.true_poses[start:start + n]
     turn = np.abs(np.angle(np.exp(1j * np.diff(truth[:, 2]))))
@@ -330,7 +335,7 @@ def test_a_real_fast_turn_is_not_a_jump():
     m = IMacMap(MapConfig.robust())
     for s in range(0, 4000, 2000):
         m.integrate_arrays(*sim.packed(s, s + 2000))
-    odo = compose(drifting_odometry(sim.true_robot_poses[start:start + n], seed=77),
+    odo = compose(drifting_odometry(sim.true_robot_poses[start:start + n], seed=drift_seed),
                   sim.laser.offset)
     cfg = LocalizationConfig(particles=200)
     pf = ParticleFilter(SensorModel.from_map(m, "imac", cfg), tuple(truth[0]), cfg)

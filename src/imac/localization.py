@@ -125,6 +125,11 @@ __all__ = [
 MODELS = ("imac", "baseline", "unweighted")
 _JIT = {"cache": True, "nogil": True, "fastmath": False}
 _MOTION_MARGIN = 0.1  # share of beams: a suspected jump's motion is kept if it fits this much
+#: the offsets (m, m, rad) within which a suspected jump's two hypotheses are scored: the
+#: odometry's error over one increment (heading +-0.1 rad, position +-0.1 m)
+_JUMP_SPREAD = np.array([[x, y, t] for t in np.linspace(-0.1, 0.1, 9)
+                         for x, y in ((0.0, 0.0), (0.1, 0.0), (-0.1, 0.0), (0.0, 0.1),
+                                      (0.0, -0.1))])
 # better than no motion (the hospital's in-place pi turn: 0.32 against 0.03)
 _SUSPECT_ROTATION = 0.5  # rad: a turn between two scans beyond this is scored both ways
 _TABLE_STEP = 0.0005  # m: the beam likelihood is tabulated over the distance at this step
@@ -871,8 +876,14 @@ class ParticleFilter:
         c, s = math.cos(mean[2]), math.sin(mean[2])
         moved = np.array([mean[0] + c * dx - s * dy, mean[1] + s * dx + c * dy,
                           math.atan2(math.sin(mean[2] + dth), math.cos(mean[2] + dth))])
-        _, fit = self.sensor.log_likelihoods(np.vstack([moved, mean]), angles, ranges)
-        return float(fit[0] - fit[1])
+        # each hypothesis is scored at its best within the odometry's own error over one
+        # increment (a turn of pi drifts by a few hundredths of a radian): a single point
+        # would take a real fast turn whose heading is 0.07 rad off for a jump
+        grid = _JUMP_SPREAD
+        poses = np.vstack([moved + grid, mean + grid])
+        _, fit = self.sensor.log_likelihoods(poses, angles, ranges)
+        k = grid.shape[0]
+        return float(fit[:k].max() - fit[k:].max())
 
     def update(self, angles: np.ndarray, ranges: np.ndarray) -> None:
         """Weigh the particles by a scan's valid hits (rad, m)."""
