@@ -60,6 +60,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .classes import CellClass, ClassThresholds
+from .structure import label8
 
 __all__ = ["OBJECT_CLASS_NAMES", "SURFACE_THRESHOLDS", "ObjectClass", "ObjectInfo",
            "ObjectParams", "Objects", "episodes", "group_objects", "record_events_by_scan",
@@ -219,41 +220,6 @@ def _link_events(keys: np.ndarray, rows: np.ndarray, cols: np.ndarray, scans: np
                                 parent[a] = b
     for i in range(n):
         parent[i] = _find(parent, i)
-
-
-@nb.njit(**_JIT)
-def _label8(mask: np.ndarray, width: int, height: int, out: np.ndarray) -> int:
-    """8-connected components of the flat boolean ``mask``: labels 1..n into ``out`` (0
-    outside), in order of first cell; returns n."""
-    stack = np.empty(mask.size, np.int64)
-    n = 0
-    for start in range(mask.size):
-        if not mask[start] or out[start] != 0:
-            continue
-        n += 1
-        out[start] = n
-        top = 0
-        stack[0] = start
-        top = 1
-        while top > 0:
-            top -= 1
-            i = stack[top]
-            r = i // width
-            c = i - r * width
-            for dr in range(-1, 2):
-                rr = r + dr
-                if rr < 0 or rr >= height:
-                    continue
-                for dc in range(-1, 2):
-                    cc = c + dc
-                    if cc < 0 or cc >= width:
-                        continue
-                    j = rr * width + cc
-                    if mask[j] and out[j] == 0:
-                        out[j] = n
-                        stack[top] = j
-                        top += 1
-    return n
 
 
 def episodes(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
@@ -419,7 +385,7 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
         # (unless its occupied state, revealed, is left fast: not a thing that stays)
         cand |= placed & (le < p.solid_entry) & ((lx < p.solid_exit) | (lx >= 1.0))
     lab = np.zeros(ncell, np.int64)
-    n = int(_label8(cand, width, height, lab))
+    n = int(label8(cand, width, height, lab))
     kinds = np.zeros(n + 1, np.uint8)
     if n == 0:
         return lab, kinds
@@ -682,7 +648,7 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
     free_cross = crossed & ~in_solid
     if free_cross.any():
         reg = np.zeros(ncell, np.int64)
-        n_reg = int(_label8(free_cross, width, height, reg))
+        n_reg = int(label8(free_cross, width, height, reg))
         sel = np.flatnonzero(reg)
         rk = reg[sel]
         labels[sel] = (next_id - 1 + rk).astype(np.int32)

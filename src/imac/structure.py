@@ -21,38 +21,43 @@ import numpy.typing as npt
 
 from .queries import flicker_occupied, static_occupancy
 
-__all__ = ["component_extent", "wall_line_occupied"]
+__all__ = ["component_extent", "label8", "wall_line_occupied"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
 @nb.njit(**_JIT)
-def _components(mask: np.ndarray, labels: np.ndarray) -> int:
-    """8-connected components of the 2-D boolean ``mask``: labels 1..n into ``labels`` (0
-    outside), numbered in raster order of their first cell; returns n."""
-    h, w = mask.shape
-    queue = np.empty(h * w, np.int64)
+def label8(mask: np.ndarray, width: int, height: int, out: np.ndarray) -> int:
+    """8-connected components of the flat boolean ``mask``: labels 1..n into ``out`` (0
+    outside), in order of first cell; returns n."""
+    stack = np.empty(mask.size, np.int64)
     n = 0
-    for r0 in range(h):
-        for c0 in range(w):
-            if not mask[r0, c0] or labels[r0, c0] != 0:
-                continue
-            n += 1
-            labels[r0, c0] = n
-            head = 0
-            tail = 1
-            queue[0] = r0 * w + c0
-            while head < tail:  # breadth first
-                k = queue[head]
-                head += 1
-                r = k // w
-                c = k - r * w
-                for rr in range(max(r - 1, 0), min(r + 2, h)):
-                    for cc in range(max(c - 1, 0), min(c + 2, w)):
-                        if mask[rr, cc] and labels[rr, cc] == 0:
-                            labels[rr, cc] = n
-                            queue[tail] = rr * w + cc
-                            tail += 1
+    for start in range(mask.size):
+        if not mask[start] or out[start] != 0:
+            continue
+        n += 1
+        out[start] = n
+        top = 0
+        stack[0] = start
+        top = 1
+        while top > 0:
+            top -= 1
+            i = stack[top]
+            r = i // width
+            c = i - r * width
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= height:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if cc < 0 or cc >= width:
+                        continue
+                    j = rr * width + cc
+                    if mask[j] and out[j] == 0:
+                        out[j] = n
+                        stack[top] = j
+                        top += 1
     return n
 
 
@@ -74,8 +79,11 @@ def component_extent(cells: npt.ArrayLike, bridge_cells: int) -> np.ndarray:
     ``cells`` of its component; components are 8-connected after dilating ``cells`` by
     ``bridge_cells`` (so gaps of up to ``2 bridge_cells`` cells join). 0 outside ``cells``."""
     cells = np.asarray(cells, dtype=bool)
-    labels = np.zeros(cells.shape, np.int64)
-    n = _components(np.ascontiguousarray(_grow(cells, max(int(bridge_cells), 0))), labels)
+    h, w = cells.shape
+    flat = np.zeros(h * w, np.int64)
+    n = label8(np.ascontiguousarray(_grow(cells, max(int(bridge_cells), 0))).ravel(), w, h,
+               flat)
+    labels = flat.reshape(h, w)
     rr, cc = np.nonzero(cells)
     lab = labels[rr, cc]
     big = np.iinfo(np.int64).max
