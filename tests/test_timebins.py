@@ -68,18 +68,35 @@ def test_bin_counters_equal_counting_each_bins_observations(seed: int) -> None:
     ref = _per_bin_reference(cfg, scans)
     bins = m.time_bins
     assert bins is not None
+    assert _check_against_reference(m, ref) >= 2
+    assert bins.scans.sum() == len(scans)
+
+
+def _check_against_reference(m: IMacMap, ref: dict[tuple[int, int], np.ndarray]) -> int:
+    """Every cell of ``ref``: without events no per-bin state; with events and bins, its bins
+    equal the reference; with events and no bins, one bin observed it and that bin's
+    reference is its whole-day counters. Returns how many have bins."""
+    bins = m.time_bins
+    assert bins is not None
+    st_ = m.state
     slotted = 0
     for (i, j), counts in ref.items():
         r, c = j - m.origin_cell[1], i - m.origin_cell[0]
         s = int(bins.slot[r, c])
-        events = counts[:, (0, 2)].sum() - 2 * cfg.time_bins
+        events = counts[:, (0, 2)].sum() - 2 * bins.bins
         if events == 0:
             assert s == -1  # never changed: no per-bin state
             continue
+        if s == -1:  # one bin saw it: that bin is its whole day
+            observed = np.flatnonzero(counts[:, (1, 3)].sum(axis=1) > 2.0)
+            assert observed.size == 1
+            whole = [a[r, c] for a in (st_.alpha_entry, st_.beta_entry, st_.alpha_exit,
+                                       st_.beta_exit)]
+            np.testing.assert_array_equal(np.array(whole, np.float64), counts[observed[0]])
+            continue
         slotted += 1
         np.testing.assert_array_equal(bins.counts[s].astype(np.float64), counts)
-    assert slotted >= 2
-    assert bins.scans.sum() == len(scans)
+    return slotted
 
 
 def test_whole_day_chain_is_the_same_with_and_without_bins() -> None:
@@ -290,27 +307,20 @@ def test_queries_and_checkpoints_mid_bin_do_not_change_the_bins(tmp_path: Path) 
 
 
 def test_window_growth_inside_a_bin_keeps_its_counts() -> None:
-    """Scans far apart grow the window in the middle of a bin's interval."""
+    """Scans far apart grow the window in the middle of a bin's interval (hour 1's: the near
+    cells, seen in hours 0 and 1, have bins then; the far ones get theirs in hour 2)."""
     rng = np.random.default_rng(3)
     scans = []
     for k in range(300):
         x = 0.05 + (20.0 if k > 150 else 0.0)  # the second half far away: the window grows
-        scans.append(Scan(time=T0 + 10.0 * k, pose=(x, 0.05, 0.0), angles=[0.0],
+        scans.append(Scan(time=T0 + 2400.0 + 20.0 * k, pose=(x, 0.05, 0.0), angles=[0.0],
                           ranges=[float(rng.choice([0.3, 0.5, 0.7]))]))
     cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
     m = IMacMap(cfg)
     for s in scans:  # one by one: growth within the interval
         m.integrate(s)
     ref = _per_bin_reference(cfg, scans)
-    bins = m.time_bins
-    assert bins is not None
-    n = 0
-    for (i, j), counts in ref.items():
-        s = int(bins.slot[j - m.origin_cell[1], i - m.origin_cell[0]])
-        if counts[:, (0, 2)].sum() - 2 * cfg.time_bins > 0:
-            n += 1
-            np.testing.assert_array_equal(bins.counts[s].astype(np.float64), counts)
-    assert n >= 4
+    assert _check_against_reference(m, ref) >= 4
 
 
 def _pre_event_scans(free_hours: dict[int, int], event_hour: int) -> list[Scan]:
@@ -359,7 +369,8 @@ def test_bins_hold_every_observation_of_the_whole_day(free: dict[int, int], even
     assert bins is not None
     st_ = m.state
     cells = np.flatnonzero(bins.slot.reshape(-1) >= 0)
-    assert cells.size >= 1
+    # one bin saw the cell: it has no bins (that bin is its whole day); else it has them
+    assert (cells.size == 0) if set(free) <= {event} else (cells.size >= 1)
     whole = np.stack([a.reshape(-1)[cells] for a in (st_.alpha_entry, st_.beta_entry,
                                                      st_.alpha_exit, st_.beta_exit)], axis=1)
     per_bin = bins.counts[bins.slot.reshape(-1)[cells]].astype(np.float64) - 1.0
@@ -641,3 +652,68 @@ def test_a_cell_seen_past_n_limit_before_its_first_event_keeps_all_its_observati
     cnt = tb.counts[s].astype(np.float64) - 1.0
     np.testing.assert_allclose(cnt[:3, 3], 60.0, atol=1.5)
     assert abs(cnt[:, [1, 3]].sum() - 239.0) <= 2.5
+
+
+def _toggle_scans(hour: float, n: int, day: int = 0) -> list[Scan]:
+    """``n`` scans a minute apart from ``hour`` of day ``day``: one beam whose range toggles
+    between 0.35 and 0.7 (the cell at 0.35 m sees events)."""
+    t0 = T0 + day * 86400.0 + hour * 3600.0
+    return [Scan(time=t0 + 60.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                 ranges=[[0.35, 0.7][k % 2]]) for k in range(n)]
+
+
+def test_a_short_log_in_one_bin_gives_no_cell_bins() -> None:
+    """A 2-minute log (one bin) of cells that see events: no cell gets per-bin counters
+    (their one bin is their whole day), so the map costs little more than without bins and
+    every time answers with the whole-day chain, which is the bin's own. Before, each cell
+    with an event got all 24 bins' counters (5.8x the bytes per cell on a real log)."""
+    rng = np.random.default_rng(0)
+    ang = np.linspace(-1.0, 1.0, 41)
+    scans = [Scan(time=T0 + 14 * 3600.0 + 0.5 * k, pose=(0.0, 0.0, 0.0), angles=ang,
+                  ranges=np.where(rng.random(41) < 0.5, 1.0, 2.0)) for k in range(240)]
+    plain = IMacMap(MapConfig(resolution=0.1))
+    plain.integrate_many(scans)
+    m = IMacMap(MapConfig(resolution=0.1, time_bins=24))
+    m.integrate_many(scans)
+    bins = m.time_bins
+    assert bins is not None and bins.n_slots == 0
+    cells = m.shape[0] * m.shape[1]
+    assert m.nbytes() / cells <= 1.5 * plain.nbytes() / cells
+    assert m.summary()["bytes_per_cell"] == m.nbytes() / cells
+    for h in (14, 3):
+        np.testing.assert_array_equal(m.layer("stationary_occupied", time=T0 + h * 3600.0),
+                                      m.layer("stationary_occupied"))
+
+
+@pytest.mark.parametrize("second", ["free", "events", "same_bin_next_day"])
+def test_a_cell_gets_bins_when_a_second_bin_observes_it(second: str) -> None:
+    """Events in hour 3 only: no bins (hour 3's counters are the whole day's). A second bin
+    observing it (seen free only in hour 5, or seeing events there) gives it bins, hour 3's
+    exactly what counting its observations gives, events included; the same bin on the next
+    day gives none."""
+    scans = _toggle_scans(3, 9)
+    tail = {"free": [Scan(time=T0 + 5 * 3600.0 + 60.0 * k, pose=(0.05, 0.05, 0.0),
+                          angles=[0.0], ranges=[0.7]) for k in range(6)],
+            "events": _toggle_scans(5, 7),
+            "same_bin_next_day": _toggle_scans(3, 7, day=1)}[second]
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    r, c = m.row_col(0.35, 0.05)
+    assert m.time_bins is not None and m.time_bins.slot[r, c] == -1
+    m.integrate_many(tail)
+    ref = _per_bin_reference(cfg, scans + tail)
+    bins = m.time_bins
+    assert bins is not None
+    s = int(bins.slot[r, c])
+    if second == "same_bin_next_day":
+        assert s == -1
+        want = ref[(c + m.origin_cell[0], r + m.origin_cell[1])][3]
+        st_ = m.state
+        got = [st_.alpha_entry[r, c], st_.beta_entry[r, c], st_.alpha_exit[r, c],
+               st_.beta_exit[r, c]]
+        np.testing.assert_array_equal(np.array(got, np.float64), want)
+        return
+    assert s >= 0
+    np.testing.assert_array_equal(bins.counts[s].astype(np.float64),
+                                  ref[(c + m.origin_cell[0], r + m.origin_cell[1])])

@@ -17,15 +17,22 @@ added to the bin's counters. Queries and saves count the open interval in a copy
 save it (:meth:`TimeBins.interval_arrays`), so an interval's boundary depends on the scan
 times only.
 
-- Only cells that saw an event (both states observed) get per-bin state ("slots"): a cell
-  that was only ever seen in one state cannot differ between bins, and the whole-day chain
-  answers for it. A cell gets its slot when an interval ends in which it saw its first event;
-  its counters before that interval follow from its observation count and last state (it was
-  seen in one state only), so that interval is counted exactly. Its observations in earlier
-  intervals (before it had a slot: all in that one state) are attributed to the bins then:
-  every cell without a slot keeps one bit per bin (``seen``: the bin observed it), and the
-  slot's bins marked get those observations in equal shares (exact when the cell was seen in
-  one bin only or equally often in each; the whole-day chain has them exactly either way).
+- Only cells that saw an event (both states observed) in a day that at least two bins
+  observed get per-bin state ("slots"): a cell that was only ever seen in one state cannot
+  differ between bins, and one that only one bin ever observed has that bin's counters as
+  its whole-day counters, so in both cases the whole-day chain answers for it at every time
+  (for the one-bin cell that is exactly its bin's own chain; a 2-minute log gives no slots).
+  Every cell without a slot keeps one bit per bin (``seen``: the bin observed it). A cell gets
+  its slot when an interval ends that observed it, after which it has events and at least two
+  bins marked (the interval's included). If its first event fell in that interval, its
+  counters before it follow from its observation count and last state (it was seen in one
+  state only), so that interval is counted exactly, and its observations in earlier
+  intervals (all in that one state) go to the bins marked in equal shares (exact when one bin
+  saw them or each equally often; the whole-day chain has them exactly either way). If it saw
+  events before, one bin observed it all along: that bin gets the whole-day counters at the
+  interval's start, events included (exact without forgetting; under the forgetting of the
+  inactive pair on every update they are the forgotten counters, as the whole-day chain
+  holds them), and the interval's bin what the interval added.
 - Exactness: without forgetting (``recency=False`` or ``forgetting="at_limit"``) a bin's
   counters equal what counting the bin's observations alone would give while the cell's
   whole-day pairs are below ``n_limit``. With the default forgetting of the inactive pair on
@@ -215,8 +222,9 @@ class TimeBins:
         self._open = b
         self._obs0 = state.observations.copy()
         self._last0 = state.last_state.copy()
-        # the slotted cells and the pruned ones (whose interval may revive their bins)
-        cells = np.flatnonzero(self.slot.reshape(-1) != -1)
+        # the slotted cells, the pruned ones (whose interval may revive their bins) and the
+        # cells that saw events in one bin only (a second bin's interval gives them a slot)
+        cells = np.flatnonzero((self.slot.reshape(-1) != -1) | _eventful(state))
         self._cells0 = cells
         self._cnt0 = _gather(state, cells)
 
@@ -229,27 +237,27 @@ class TimeBins:
             self.last_time = float(times[-1])
 
     def close(self, state: CellState) -> None:
-        """Close the open interval: add the whole-day counters' change to its bin."""
+        """Close the open interval: add the whole-day counters' change to its bin. A cell
+        without a slot that saw events gets one here once a second bin observed it (until
+        then its one bin's counters are its whole-day counters)."""
         if self._open < 0:
             return
         b = self._open
         assert self._obs0 is not None and self._last0 is not None
         assert self._cnt0 is not None and self._cells0 is not None
         flat_slot = self.slot.reshape(-1)
-        be = state.beta_entry.reshape(-1)
-        bx = state.beta_exit.reshape(-1)
-        new = np.flatnonzero((flat_slot == -1) & (be > 1.0) & (bx > 1.0))
-        if new.size:
-            start = self.counts.shape[0]
-            flat_slot[new] = np.arange(start, start + new.size, dtype=np.int32)
-            self.counts = np.concatenate(
-                [self.counts, np.ones((new.size, self.bins, 4), self.dtype)])
+        known = np.zeros(flat_slot.size, bool)
+        known[self._cells0] = True
+        # cells whose first event fell in this interval
+        new = np.flatnonzero((flat_slot == -1) & _eventful(state) & ~known)
         cells = np.concatenate([self._cells0, new])
+        n0 = self._cells0.size
         before = np.concatenate([self._cnt0, self._unslotted_before(new)])
         after = _gather(state, cells)
         obs_flat = state.observations.reshape(-1)
         obs0 = self._obs0.reshape(-1)[cells].astype(np.float64)
         d_obs = obs_flat[cells].astype(np.float64) - obs0
+        observed = d_obs > 0
         # the first observation of a never-seen cell steps no pair
         d_obs -= (obs0 == 0) & (d_obs > 0)
         last0 = self._last0.reshape(-1)[cells].astype(np.int64)
@@ -258,6 +266,21 @@ class TimeBins:
         turn = np.where((last0 >= 0) & (last1 >= 0), last1 - last0, 0).astype(np.float64)
         add = self._increments(before, after, d_obs, turn)
         self._revive(cells, before, add)
+        seen = self.seen.reshape(-1, self.seen.shape[-1])
+        # a cell with events and no slot gets one once a second bin observed it
+        waiting = np.flatnonzero((flat_slot[cells] == -1) & observed)
+        bits = np.unpackbits(seen[cells[waiting]], axis=1, bitorder="little")[:, :self.bins]
+        others = bits.sum(axis=1) - bits[:, b]
+        slot_now = waiting[others >= 1]
+        if slot_now.size:
+            start = self.counts.shape[0]
+            flat_slot[cells[slot_now]] = np.arange(start, start + slot_now.size,
+                                                   dtype=np.int32)
+            self.counts = np.concatenate(
+                [self.counts, np.ones((slot_now.size, self.bins, 4), self.dtype)])
+            old = slot_now[slot_now < n0]  # events before this interval, in one bin
+            if old.size:
+                self._attribute_counters(cells[old], before[old])
         rows = flat_slot[cells]
         live = rows >= 0
         rows, add = rows[live], add[live]
@@ -268,15 +291,32 @@ class TimeBins:
                 cur[over, a] *= self.n_limit / cur[over, bb]
                 cur[over, bb] = self.n_limit
         self.counts[rows, b, :] = cur.astype(self.dtype)
-        if new.size:
-            self._attribute_before(new, flat_slot[new])
+        first = slot_now[slot_now >= n0]  # first events in this interval
+        if first.size:
+            self._attribute_before(cells[first], flat_slot[cells[first]])
         # the cells still without a slot that this interval observed: mark its bin
-        seen = self.seen.reshape(-1, self.seen.shape[-1])
         marked = np.flatnonzero((flat_slot == -1) & (obs_flat != self._obs0.reshape(-1)))
         if marked.size:
             seen[marked, b >> 3] |= np.uint8(1 << (b & 7))
         self._open = -1
         self._obs0 = self._last0 = self._cnt0 = self._cells0 = None
+
+    def _attribute_counters(self, cells: np.ndarray, before: np.ndarray) -> None:
+        """Give newly slotted ``cells`` that saw events before this interval their whole-day
+        counters at its start (``before``, prior included) as the counters of the bins their
+        ``seen`` bits mark: one bin saw them all along (else they would have had a slot), so
+        that bin's counters are the whole day's, events included (exact without forgetting;
+        several bits, which only a map of another rule can hold, share them equally).
+        Clears the bits."""
+        seen = self.seen.reshape(-1, self.seen.shape[-1])
+        bits = np.unpackbits(seen[cells], axis=1, bitorder="little")[:, :self.bins]
+        seen[cells] = 0
+        k = bits.sum(axis=1)
+        ok = k > 0
+        rows = self.slot.reshape(-1)[cells[ok]]
+        share = (before[ok] - 1.0) / k[ok, None]
+        cur = 1.0 + bits[ok][:, :, None] * share[:, None, :]
+        self.counts[rows, :, :] = cur.astype(self.dtype)
 
     def _revive(self, cells: np.ndarray, before: np.ndarray, add: np.ndarray) -> None:
         """Give the pruned ``cells`` whose interval counts ``add`` differ from their whole-day
@@ -668,6 +708,11 @@ def _g_statistic(o: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g_o = np.where(o > 0, o * np.log(o / (n * p_occ)), 0.0)
         g_f = np.where(f > 0, f * np.log(f / (n * (1.0 - p_occ))), 0.0)
     return 2.0 * (g_o + g_f).sum(axis=1), (n > 0).sum(axis=1) - 1
+
+
+def _eventful(state: CellState) -> np.ndarray:
+    """Flat bool per cell: it saw an event (both states' pairs were updated)."""
+    return (state.beta_entry.reshape(-1) > 1.0) & (state.beta_exit.reshape(-1) > 1.0)
 
 
 def _gather(state: CellState, cells: np.ndarray) -> np.ndarray:
