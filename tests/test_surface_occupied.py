@@ -122,10 +122,12 @@ def _flickering(m: IMacMap) -> np.ndarray:
     return (p >= cfg.flicker_occupancy) & (lx >= cfg.flicker_exit) & (m.state.observations > 0)
 
 
-def test_under_the_wall_line_rule_only_flicker_on_long_structure_reads_occupied() -> None:
-    """With ``wall_length > 0`` (``robust``) surface_occupied applies static_map's rule: a
-    flickering face along a 2.5 m wall reads 1, an isolated flickering face (one beam) its
-    stationary occupancy, exactly where static_map leaves it free."""
+def test_under_the_wall_line_rule_a_flickering_face_of_any_length_reads_occupied() -> None:
+    """With ``wall_length > 0`` (``robust``) ``static_map`` keeps only flicker on structure at
+    least 2 m long, but surface_occupied ("does something stand here") reads every cell the
+    bare flicker rule passes as 1: a face along a 2.5 m wall and an isolated face (one beam,
+    a pallet's face) alike, while static_map still leaves the isolated one free. Before, the
+    isolated face read its stationary occupancy (about 0.6): the night pallets' miss."""
     cfg = MapConfig.robust(resolution=0.1)
     assert cfg.wall_length > 0 and cfg.flicker_occupancy < 1.0
     wall = IMacMap(cfg)
@@ -135,16 +137,37 @@ def test_under_the_wall_line_rule_only_flicker_on_long_structure_reads_occupied(
     for m in (wall, lone):
         got = m.layer("surface_occupied")
         stat = m.layer("stationary_occupied")
-        smap = m.layer("static_map")
         flick = _flickering(m)
         assert flick.any()
-        # a flickering cell reads 1 exactly where static_map marks it occupied
-        np.testing.assert_array_equal(got[flick] == 1.0, smap[flick] == 100)
+        assert np.all(got[flick] == 1.0)
         np.testing.assert_array_equal(got[~flick], stat[~flick])
     face = wall.row_col(0.95, 0.05)
     assert _flickering(wall)[face] and wall.layer("surface_occupied")[face] == 1.0
+    assert wall.layer("static_map")[face] == 100
     lone_face = lone.row_col(0.55, 0.05)
     assert _flickering(lone)[lone_face]
-    assert lone.layer("static_map")[lone_face] == 0
-    assert lone.layer("surface_occupied")[lone_face] == lone.layer(
-        "stationary_occupied")[lone_face] < 0.95
+    assert lone.layer("static_map")[lone_face] == 0  # static_map's rule is unchanged
+    assert lone.layer("stationary_occupied")[lone_face] < 0.95
+    assert lone.layer("surface_occupied")[lone_face] == 1.0
+
+
+def test_at_a_time_under_robust_a_short_face_reads_occupied_in_its_bin() -> None:
+    """A pallet's face (one beam, short structure) flickering at night (hours 0-4, occupied
+    about 65 % of the time, static occupancy below 0.6), the beam crossing it free by day,
+    under ``robust`` with bins: at night surface_occupied reads 1 there while the night bins'
+    static_map leaves it free; by day it reads its free stationary occupancy."""
+    hit = _markov(np.random.default_rng(2), 1, 1800, 0.3, 0.16)[:, 0]
+    night = [Scan(time=T0 + 10.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                  ranges=[0.5 if hit[k] else 0.7]) for k in range(1800)]
+    day = [Scan(time=T0 + 8 * 3600.0 + 30.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                ranges=[0.7]) for k in range(600)]
+    m = IMacMap(MapConfig.robust(resolution=0.1, time_bins=24))
+    m.integrate_many(night + day)
+    face = m.row_col(0.55, 0.05)
+    for h in (1.5, 2.5, 3.5):
+        t = T0 + h * 3600.0
+        assert not m.layer("time_fallback", time=t)[face]
+        assert m.layer("static_map", time=t)[face] == 0
+        assert m.layer("stationary_occupied", time=t)[face] < 0.95
+        assert m.layer("surface_occupied", time=t)[face] == 1.0
+    assert m.layer("surface_occupied", time=T0 + 9.5 * 3600.0)[face] < 0.1

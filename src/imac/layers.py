@@ -137,16 +137,19 @@ def _static_map(m: IMacMap, n: int) -> np.ndarray:
 
 def _surface_occupied(m: IMacMap, n: int) -> np.ndarray:
     """Stationary P(occupied), with a flickering surface read as occupied: 1 where a cell
-    passes the flicker rule and ``static_map`` marks it occupied (so with ``wall_length > 0``
-    only the wall-line rule's flicker cells, on structure at least ``wall_length`` long;
-    else every cell the bare flicker rule passes)."""
+    passes the bare flicker rule (``static_map``'s thresholds), on structure of any length.
+
+    The layer answers "does something stand here" (at a time: then), not "is it static":
+    the wall-line rule's length gate (``wall_length``) keeps the faces of compact pallets out
+    of ``static_map`` because they are not structure, and a pallet standing at night is
+    exactly what the layer should read as there. The flicker rule alone (occupied most of
+    the time and leaving it within a few scans) passes no passer-by, shut door or parked
+    vehicle, whose cells keep their stationary occupancy."""
     cfg = m.config
     le, lx = m.rates()
     p = queries.stationary_distribution(le, lx)[..., 1]
     if cfg.flicker_occupancy < 1.0:
         flick = queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
-        if cfg.wall_length > 0:
-            flick &= _static_occupied(m, le, lx)
         p = np.where(flick, 1.0, p)
     return _masked(p, _seen(m))
 
@@ -231,9 +234,9 @@ LAYERS: tuple[Layer, ...] = (
           lambda m, n: _masked(queries.stationary_distribution(*m.rates())[..., 1], _seen(m))),
     Layer("surface_occupied", "float64", _P, "probability", "trinary", _T,
           "stationary P(occupied), a surface that flickers read as occupied (1): a cell "
-          "passing the flicker rule (flicker_occupancy < 1) that static_map marks occupied "
-          "(with wall_length > 0: on structure at least wall_length long; else every cell "
-          "the rule passes); stationary_occupied where the rule is off; NaN unobserved",
+          "passing static_map's bare flicker rule (flicker_occupancy < 1), on structure of "
+          "any length (does something stand here, not is it static: no wall-line rule); "
+          "stationary_occupied where the rule is off; NaN unobserved",
           _surface_occupied),
     Layer("static_occupancy", "float64", _P, "probability", "trinary", _T,
           "0.5 (1 + lambda_entry - lambda_exit), Eq. 11; NaN unobserved",
