@@ -799,6 +799,27 @@ class MapAtTime:
         """The layer at this view's time."""
         return self._map.layer(name, time=self.time)
 
+    @property
+    def time_info(self) -> dict[str, Any]:
+        """What an export of this view records of its time (JSON-able): ``time_unix`` (s),
+        ``time_utc`` and ``time_local`` (ISO 8601; local: at the map's ``time_utc_offset``),
+        ``bin`` of ``bins``, the bin's span ``bin_start_s`` .. ``bin_end_s`` (s into the
+        period, local), ``period_s``, ``utc_offset_s``."""
+        bins = self._map._need_bins()
+        b = int(bins.bin_of(self.time))
+        width = bins.period / bins.bins
+        utc = _dt.datetime.fromtimestamp(self.time, _dt.UTC)
+        out: dict[str, Any] = {
+            "time_unix": float(self.time),
+            "time_utc": utc.isoformat().replace("+00:00", "Z"),
+        }
+        if abs(bins.utc_offset) < 86400.0:
+            tz = _dt.timezone(_dt.timedelta(seconds=bins.utc_offset))
+            out["time_local"] = utc.astimezone(tz).isoformat().replace("+00:00", "Z")
+        out.update(bin=b, bins=bins.bins, bin_start_s=b * width, bin_end_s=(b + 1) * width,
+                   period_s=bins.period, utc_offset_s=bins.utc_offset)
+        return out
+
     def __getattr__(self, name: str) -> Any:
         return getattr(self._map, name)
 

@@ -26,8 +26,10 @@ from .ros_bag import occupancy_grid_message, write_map_bag, write_occupancy_bag
 from .ros_map import (
     FREE_THRESH,
     OCCUPIED_THRESH,
+    TIME_KEY,
     grid_to_image,
     read_ros_map,
+    time_metadata,
     to_percent,
     write_ros_map,
     write_ros_map_layer,
@@ -36,6 +38,7 @@ from .ros_map import (
 __all__ = [
     "FREE_THRESH",
     "OCCUPIED_THRESH",
+    "TIME_KEY",
     "filter_info",
     "grid_to_image",
     "keepout_mask",
@@ -45,6 +48,7 @@ __all__ = [
     "read_ros_map",
     "render_layer",
     "speed_mask",
+    "time_metadata",
     "to_percent",
     "write_costmap_mask",
     "write_map_bag",

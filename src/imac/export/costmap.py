@@ -30,7 +30,7 @@ import numpy.typing as npt
 import yaml
 
 from ..mapfile import atomic_write
-from .ros_map import write_ros_map
+from .ros_map import TIME_KEY, time_metadata, write_ros_map
 
 if TYPE_CHECKING:
     from ..map import IMacMap
@@ -120,8 +120,9 @@ def write_costmap_mask(m: IMacMap, prefix: str | os.PathLike[str], *,
         mask = np.where(mask < 0, unknown_value, mask).astype(np.int8)
     info = filter_info(kind, "", mask_topic=mask_topic, min_speed_percent=min_speed_percent,
                        frame_id=frame_id)  # validate before writing anything
+    when = time_metadata(m)
     mask_yaml = write_ros_map(mask, prefix, resolution=m.resolution, origin=m.origin,
-                              mode="raw")
+                              mode="raw", time=when)
     info[f"{kind}_filter_mask_server"]["ros__parameters"]["yaml_filename"] = mask_yaml.name
     prefix = Path(prefix)
     info_path = prefix.with_name(prefix.name + "_filter_info.yaml")
@@ -139,6 +140,9 @@ def write_costmap_mask(m: IMacMap, prefix: str | os.PathLike[str], *,
                    "# 0 = no limit (unknown cells are written as 0: nav2 rejects -1 here).\n")
     else:
         header += "# Mask value 100 -> cost 254 (lethal); -1 (unknown) leaves the costmap alone.\n"
+    if when is not None:
+        header += (f"# The mask is of {when['time_utc']} (time bin {when['bin']} of "
+                   f"{when['bins']}; {TIME_KEY} in {mask_yaml.name}).\n")
     with atomic_write(info_path, "w") as fh:
         fh.write(header + yaml.safe_dump(info, sort_keys=False))
     return mask_yaml, info_path

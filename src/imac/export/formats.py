@@ -93,12 +93,13 @@ def _export(m: IMacMap, names: Sequence[str], fmt: str, output: Path, *,
         images = [Path(y).with_suffix(s) for s in (".pgm", ".png")]
         return [Path(y), *(p for p in images if p.exists())]
     if fmt == "npy":
-        from . import write_npy_layer
+        from . import time_metadata, write_npy_layer
 
         spec = layer_spec(names[0])
         return [Path(p) for p in write_npy_layer(
             m.layer(names[0]), str(output), resolution=m.resolution, origin=m.origin,
-            layer_name=names[0], units=spec.unit, description=spec.description)]
+            layer_name=names[0], units=spec.unit, description=spec.description,
+            time=time_metadata(m))]
     if fmt == "png":
         from . import write_png_map_layer
         from .legend import write_png_legend

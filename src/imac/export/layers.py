@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import io
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -25,6 +25,7 @@ from ..classes import CLASS_COLORS
 from ..errors import MapFileError
 from ..layers import layer_spec
 from ..mapfile import atomic_write
+from .ros_map import TIME_KEY
 
 if TYPE_CHECKING:
     from ..map import IMacMap
@@ -55,8 +56,11 @@ COST_CMAP = "magma_r"
 
 def write_npy_layer(array: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolution: float,
                     origin: Sequence[float], layer_name: str, units: str,
-                    description: str = "") -> tuple[Path, Path]:
-    """Write ``PREFIX.npy`` and its ``PREFIX.yaml`` sidecar atomically (resolution m, origin m)."""
+                    description: str = "", time: Mapping[str, Any] | None = None
+                    ) -> tuple[Path, Path]:
+    """Write ``PREFIX.npy`` and its ``PREFIX.yaml`` sidecar atomically (resolution m, origin m;
+    ``time``: the time a map at a time is of, under ``imac_time``, see
+    :func:`imac.export.ros_map.time_metadata`)."""
     a = np.ascontiguousarray(array)
     if a.ndim != 2:
         raise ValueError(f"a layer must be 2-D, got shape {a.shape}")
@@ -85,6 +89,8 @@ def write_npy_layer(array: npt.ArrayLike, prefix: str | os.PathLike[str], *, res
         "unknown": "NaN" if np.issubdtype(a.dtype, np.floating) else "-1 (or 0 for class codes)",
         "nan": "NaN means unknown (not enough observations)",
     }
+    if time is not None:
+        meta[TIME_KEY] = dict(time)
     with atomic_write(side, "w") as fh:
         fh.write(yaml.safe_dump(meta, sort_keys=False, default_flow_style=None))
     return npy, side
@@ -227,8 +233,10 @@ def render_layer(array: npt.ArrayLike, *, kind: Kind = "auto", cmap: str | None 
 def write_png_layer(array: npt.ArrayLike, path: str | os.PathLike[str], *, kind: Kind = "auto",
                     scale: int = 1, cmap: str | None = None, vmin: float | None = None,
                     vmax: float | None = None,
-                    unknown_colour: tuple[int, int, int] | None = None) -> Path:
-    """Write a pixel-exact PNG quick look (one cell = ``scale`` x ``scale`` pixels, north up)."""
+                    unknown_colour: tuple[int, int, int] | None = None,
+                    text: Mapping[str, str] | None = None) -> Path:
+    """Write a pixel-exact PNG quick look (one cell = ``scale`` x ``scale`` pixels, north up;
+    ``text``: PNG text chunks, key -> value)."""
     if int(scale) != scale or scale < 1:
         raise ValueError(f"scale must be a whole number >= 1, got {scale!r}")
     rgb = render_layer(array, kind=kind, cmap=cmap, vmin=vmin, vmax=vmax,
@@ -237,7 +245,14 @@ def write_png_layer(array: npt.ArrayLike, path: str | os.PathLike[str], *, kind:
     if s > 1:
         rgb = np.repeat(np.repeat(rgb, s, axis=0), s, axis=1)
     buf = io.BytesIO()
-    Image.fromarray(rgb, "RGB").save(buf, format="PNG")
+    info = None
+    if text:
+        from PIL.PngImagePlugin import PngInfo
+
+        info = PngInfo()
+        for k, v in text.items():
+            info.add_text(k, v)
+    Image.fromarray(rgb, "RGB").save(buf, format="PNG", pnginfo=info)
     path = Path(path)
     with atomic_write(path) as fh:
         fh.write(buf.getvalue())
@@ -246,7 +261,15 @@ def write_png_layer(array: npt.ArrayLike, path: str | os.PathLike[str], *, kind:
 
 def write_png_map_layer(m: IMacMap, layer: str, path: str | os.PathLike[str], *,
                         scale: int = 1, **kwargs: Any) -> Path:
-    """Write a quick-look PNG of one layer of an :class:`~imac.IMacMap` (kind from its name)."""
+    """Write a quick-look PNG of one layer of an :class:`~imac.IMacMap` (kind from its name;
+    a map at a time records it in the text chunk ``imac_time``, JSON)."""
+    import json
+
+    from .ros_map import time_metadata
+
+    info = time_metadata(m)
+    if info is not None:
+        kwargs.setdefault("text", {TIME_KEY: json.dumps(info)})
     kwargs.setdefault("kind", layer_kind(layer))
     kwargs.setdefault("cmap", layer_cmap(layer))
     a = m.layer(layer)

@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from ..errors import OutputError
 from ..mapfile import forget_temp, fsync_dir, register_temp, temp_prefix
-from .ros_map import to_percent
+from .ros_map import TIME_KEY, time_metadata, to_percent
 
 if TYPE_CHECKING:
     from ..map import IMacMap
@@ -74,6 +74,8 @@ def _as_humble_metadata(path: Path) -> None:
             raise AssertionError("offered_qos_profiles must be a string in version 5")
     if MARKER_KEY in custom:
         info["custom_data"] = {MARKER_KEY: custom[MARKER_KEY]}
+        if TIME_KEY in custom:  # the time a map at a time is of (JSON)
+            info["custom_data"][TIME_KEY] = custom[TIME_KEY]
     path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=False))
 
 
@@ -125,12 +127,14 @@ def occupancy_grid_message(grid: npt.ArrayLike, *, resolution: float, origin: Se
 
 def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.ArrayLike], *,
                         resolution: float, origin: Sequence[float], frame_id: str = "map",
-                        stamp_ns: int | None = None, overwrite: bool = False) -> Path:
+                        stamp_ns: int | None = None, overwrite: bool = False,
+                        custom: Mapping[str, str] | None = None) -> Path:
     """Write a ROS 2 MCAP bag folder with one latched OccupancyGrid per ``topic -> grid`` (m, ns).
 
     Float grids are probabilities converted to ``round(p*100)`` (NaN -> -1); integer grids must
     hold -1..100. ``stamp_ns`` (default: now) is the header stamp, ``map_load_time`` and the
-    bag time of every message. Returns the bag folder.
+    bag time of every message. ``custom``: more ``custom_data`` entries of ``metadata.yaml``
+    (strings, as rosbag2 keeps them). Returns the bag folder.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -163,6 +167,8 @@ def write_occupancy_bag(path: str | os.PathLike[str], layers: Mapping[str, npt.A
         # as version 5, the metadata ROS 2 Humble reads (see _as_humble_metadata)
         with Writer(staged, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
             writer.set_custom_data(MARKER_KEY, MARKER_VALUE)
+            for key, value in (custom or {}).items():
+                writer.set_custom_data(key, str(value))
             for topic, msg in messages:
                 conn = writer.add_connection(topic, OCCUPANCY_GRID, typestore=ts,
                                              offered_qos_profiles=[LATCHED_QOS])
@@ -223,10 +229,15 @@ def write_map_bag(m: IMacMap, path: str | os.PathLike[str],
                   layer_names: Iterable[str] = ("static_map", "occupancy", "dynamics_cost"), *,
                   topic_prefix: str = "/imac/", frame_id: str = "map",
                   stamp_ns: int | None = None, overwrite: bool = False) -> Path:
-    """Write layers of an :class:`~imac.IMacMap` as latched topics ``topic_prefix + name``."""
+    """Write layers of an :class:`~imac.IMacMap` as latched topics ``topic_prefix + name``
+    (a map at a time records it in ``custom_data`` under ``imac_time``, JSON)."""
+    import json
+
     layers = {topic_prefix + name: m.layer(name) for name in layer_names}
+    when = time_metadata(m)
     return write_occupancy_bag(path, layers, resolution=m.resolution, origin=m.origin,
-                               frame_id=frame_id, stamp_ns=stamp_ns, overwrite=overwrite)
+                               frame_id=frame_id, stamp_ns=stamp_ns, overwrite=overwrite,
+                               custom=None if when is None else {TIME_KEY: json.dumps(when)})
 
 
 def _fsync_tree(folder: Path) -> None:

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import io
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -42,8 +42,10 @@ __all__ = [
     "PIXEL_FREE",
     "PIXEL_OCCUPIED",
     "PIXEL_UNKNOWN",
+    "TIME_KEY",
     "grid_to_image",
     "read_ros_map",
+    "time_metadata",
     "to_percent",
     "write_ros_map",
     "write_ros_map_layer",
@@ -55,6 +57,10 @@ PIXEL_OCCUPIED = 0
 PIXEL_FREE = 254
 PIXEL_UNKNOWN = 205
 RAW_UNKNOWN = 255
+
+#: the key under which an export of a map at a time records that time (a mapping in YAML
+#: sidecars, a JSON string in bag metadata and PNG text chunks; see :func:`time_metadata`)
+TIME_KEY = "imac_time"
 
 
 def to_percent(grid: npt.ArrayLike) -> np.ndarray:
@@ -150,11 +156,15 @@ def yaml_metres(v: float, resolution: float) -> float:
 def write_ros_map(grid: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolution: float,
                   origin: Sequence[float], mode: MapMode = "trinary",
                   occupied_thresh: float = OCCUPIED_THRESH, free_thresh: float = FREE_THRESH,
-                  image_format: Literal["pgm", "png"] | None = None) -> Path:
+                  image_format: Literal["pgm", "png"] | None = None,
+                  time: Mapping[str, Any] | None = None) -> Path:
     """Write ``PREFIX.yaml`` + ``PREFIX.pgm`` (scale: ``.png``) atomically; resolution m, origin m.
 
     ``grid`` is ``[row, col]`` with row 0 at the bottom; ``origin`` is the world position (m) of
-    the lower-left corner of cell ``[0, 0]``. Returns the YAML path.
+    the lower-left corner of cell ``[0, 0]``. ``time`` (the map of a time:
+    :func:`time_metadata`) is written under the extra key :data:`TIME_KEY` after the map
+    keys: nav2's ``map_io`` (``loadMapYaml``) and ROS 1's map_server read the keys they know
+    by name and ignore others. Returns the YAML path.
     """
     if not (resolution > 0 and np.isfinite(resolution)):
         raise ValueError(f"resolution must be a positive number of metres, got {resolution!r}")
@@ -180,6 +190,8 @@ def write_ros_map(grid: npt.ArrayLike, prefix: str | os.PathLike[str], *, resolu
         "occupied_thresh": float(occupied_thresh),
         "free_thresh": float(free_thresh),
     }
+    if time is not None:
+        meta[TIME_KEY] = dict(time)
     text = yaml.safe_dump(meta, sort_keys=False, default_flow_style=None)
     with atomic_write(yaml_path, "w") as fh:
         fh.write(text)
@@ -214,7 +226,14 @@ def write_ros_map_layer(m: IMacMap, layer: str, prefix: str | os.PathLike[str], 
     elif mode is None:
         mode = spec.ros_mode
     return write_ros_map(m.layer(layer), prefix, resolution=m.resolution, origin=m.origin,
-                         mode=mode, **kwargs)  # type: ignore[arg-type]
+                         mode=mode, time=time_metadata(m), **kwargs)  # type: ignore[arg-type]
+
+
+def time_metadata(m: object) -> dict[str, Any] | None:
+    """What an export records of the time a map is of: ``m.time_info`` of a map at a time
+    (:meth:`imac.IMacMap.at`, ``imac export --time``), None for a whole-day map."""
+    info = getattr(m, "time_info", None)
+    return dict(info) if info is not None else None
 
 
 def _flag(value: object) -> bool:
