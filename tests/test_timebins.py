@@ -717,3 +717,25 @@ def test_a_cell_gets_bins_when_a_second_bin_observes_it(second: str) -> None:
     assert s >= 0
     np.testing.assert_array_equal(bins.counts[s].astype(np.float64),
                                   ref[(c + m.origin_cell[0], r + m.origin_cell[1])])
+
+
+def test_a_loaded_map_continues_with_the_bins_that_saw_its_cells(tmp_path: Path) -> None:
+    """A map saved while a cell's events were seen in hour 3 only (no bins yet), loaded and
+    integrated on with hour 5: the file keeps which bins saw the cell (``time_seen``), so its
+    bins are those of an uninterrupted build (before, the loaded map forgot it and never gave
+    the cell bins: hour 3's observations were in no bin)."""
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    first, then = _toggle_scans(3, 9), _toggle_scans(5, 7)
+    whole = IMacMap(cfg)
+    whole.integrate_many(first + then)
+    part = IMacMap(cfg)
+    part.integrate_many(first)
+    part.save(tmp_path / "m.npz")
+    m = IMacMap.load(tmp_path / "m.npz")
+    m.integrate_many(then)
+    r, c = m.row_col(0.35, 0.05)
+    a, b = whole.time_bins, m.time_bins
+    assert a is not None and b is not None and a.slot[r, c] >= 0
+    np.testing.assert_array_equal(b.slot, a.slot)
+    np.testing.assert_array_equal(b.counts, a.counts)
+    np.testing.assert_array_equal(b.seen, a.seen)

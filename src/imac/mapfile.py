@@ -25,6 +25,10 @@ time_pruned         int64 ``[P]``                 (time bins) flat cells whose b
 time_scans          int64 ``[K]``                 (time bins) scans integrated per bin
 time_span           float64 ``[2]``               (time bins) Unix times (s) of the first and
                                                   last scan (NaN when none)
+time_seen           uint8 ``[H, W, ceil(K / 8)]``  (time bins, optional) bit ``b``: bin ``b``
+                                                  observed the cell, which has no bins yet
+                                                  (where its counters go when it gets bins;
+                                                  absent: none marked)
 events              int32 ``[E, 3]``              (event record) ``(lattice i, lattice j,
                                                   scan)`` per change of a cell
 ==================  ===========================  ==========================================
@@ -249,6 +253,7 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
             time_pruned=np.flatnonzero(flat == -2).astype(np.int64),
             time_scans=bins.scans.astype(np.int64),
             time_span=np.array([bins.first_time, bins.last_time], np.float64),
+            time_seen=bins.seen,
         )
     if events is not None:
         payload["events"] = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
@@ -430,6 +435,12 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
     bins.counts = np.ascontiguousarray(counts)
     bins.scans = scans.astype(np.int64)
     bins.first_time, bins.last_time = float(span[0]), float(span[1])
+    seen = data.get("time_seen")  # absent in files of earlier builds: no bin marked
+    if seen is not None:
+        if seen.shape != bins.seen.shape or seen.dtype != np.uint8:
+            raise MapFileError(f"{p}: time_seen must be {list(bins.seen.shape)} uint8, got "
+                               f"{list(seen.shape)} {seen.dtype}")
+        bins.seen = np.ascontiguousarray(seen)
     return bins
 
 
@@ -461,7 +472,7 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
     arrays), headers declaring arrays larger than the member holds (numpy allocates the
     declared size before reading), and totals beyond half this machine's memory (zip
     bombs). A whole map (``keys`` None) with a member of no documented key is refused;
-    the members of optional keys other than ``events`` are not read.
+    the members of optional keys other than ``events`` and ``time_seen`` are not read.
     """
     with zipfile.ZipFile(p) as zf:
         infos = {i.filename: i for i in zf.infolist()}
@@ -474,7 +485,7 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
         plan: list[tuple[str, zipfile.ZipInfo]] = []
         total = 0
         cells = 0
-        for key in (*_KNOWN_KEYS, "events") if keys is None else keys:
+        for key in (*_KNOWN_KEYS, "events", "time_seen") if keys is None else keys:
             info = infos.get(key + ".npy")
             if info is None:
                 continue

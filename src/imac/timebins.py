@@ -609,15 +609,13 @@ class TimeBins:
         return out
 
     def interval_arrays(self) -> dict[str, np.ndarray]:
-        """The open interval and the ``seen`` bits (for a checkpoint: resuming continues the
-        build exactly)."""
+        """The open interval (for a checkpoint: resuming continues the build exactly; the
+        ``seen`` bits are a key of every map file with bins, ``time_seen``)."""
         if self._open < 0:
-            return {"time_open": np.int64(-1), "time_last_bin": np.int64(self._last_bin),
-                    "time_seen": self.seen}
+            return {"time_open": np.int64(-1), "time_last_bin": np.int64(self._last_bin)}
         assert self._obs0 is not None and self._last0 is not None
         assert self._cnt0 is not None and self._cells0 is not None
         return {"time_open": np.int64(self._open), "time_last_bin": np.int64(self._last_bin),
-                "time_seen": self.seen,
                 "time_obs0": self._obs0, "time_last0": self._last0,
                 "time_cells0": self._cells0.astype(np.int64), "time_cnt0": self._cnt0}
 
