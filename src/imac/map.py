@@ -808,14 +808,15 @@ class MapAtTime:
         bins = self._map._need_bins()
         b = int(bins.bin_of(self.time))
         width = bins.period / bins.bins
-        utc = _dt.datetime.fromtimestamp(self.time, _dt.UTC)
-        out: dict[str, Any] = {
-            "time_unix": float(self.time),
-            "time_utc": utc.isoformat().replace("+00:00", "Z"),
-        }
-        if abs(bins.utc_offset) < 86400.0:
-            tz = _dt.timezone(_dt.timedelta(seconds=bins.utc_offset))
-            out["time_local"] = utc.astimezone(tz).isoformat().replace("+00:00", "Z")
+        out: dict[str, Any] = {"time_unix": float(self.time)}
+        try:  # a time outside years 1..9999 has no ISO form: its Unix seconds say it
+            utc = _dt.datetime.fromtimestamp(self.time, _dt.UTC)
+            out["time_utc"] = utc.isoformat().replace("+00:00", "Z")
+            if abs(bins.utc_offset) < 86400.0:
+                tz = _dt.timezone(_dt.timedelta(seconds=bins.utc_offset))
+                out["time_local"] = utc.astimezone(tz).isoformat().replace("+00:00", "Z")
+        except (OverflowError, ValueError, OSError):
+            pass
         out.update(bin=b, bins=bins.bins, bin_start_s=b * width, bin_end_s=(b + 1) * width,
                    period_s=bins.period, utc_offset_s=bins.utc_offset)
         return out

@@ -105,3 +105,16 @@ def test_the_other_formats_of_a_time_record_it(binned: Path, tmp_path: Path) -> 
     _export(binned, tmp_path / "bag2", "bag", "--layer", "static_map", time=False)
     meta = yaml.safe_load((tmp_path / "bag2" / "metadata.yaml").read_text())
     assert meta["rosbag2_bagfile_information"]["custom_data"] == {"imac_writer": "imac"}
+
+
+def test_a_time_beyond_the_calendar_exports_with_its_unix_seconds(binned: Path,
+                                                                   tmp_path: Path) -> None:
+    """``--time 1e13`` (year 318857) has no ISO 8601 form: the yaml records its Unix seconds
+    and bin, and the export is no traceback (before: ValueError from datetime)."""
+    assert main(["export", str(binned), "--layer", "static_map", "--time", "1e13",
+                 "--format", "ros", "-o", str(tmp_path / "far")]) == 0
+    info = yaml.safe_load((tmp_path / "far.yaml").read_text())[TIME_KEY]
+    assert info["time_unix"] == 1e13 and "time_utc" not in info
+    assert info["bin"] == IMacMap.load(binned).time_bin(1e13)
+    assert main(["export", str(binned), "--time", "1e13", "--format", "costmap", "-o",
+                 str(tmp_path / "mask")]) == 0

@@ -141,8 +141,9 @@ def write_costmap_mask(m: IMacMap, prefix: str | os.PathLike[str], *,
     else:
         header += "# Mask value 100 -> cost 254 (lethal); -1 (unknown) leaves the costmap alone.\n"
     if when is not None:
-        header += (f"# The mask is of {when['time_utc']} (time bin {when['bin']} of "
-                   f"{when['bins']}; {TIME_KEY} in {mask_yaml.name}).\n")
+        at = when.get("time_utc", when["time_unix"])
+        header += (f"# The mask is of {at} (time bin {when['bin']} of {when['bins']}; "
+                   f"{TIME_KEY} in {mask_yaml.name}).\n")
     with atomic_write(info_path, "w") as fh:
         fh.write(header + yaml.safe_dump(info, sort_keys=False))
     return mask_yaml, info_path
