@@ -546,10 +546,12 @@ class IMacMap:
 
         ``time`` (a map built with ``time_bins > 0``): a Unix time in seconds or an aware
         ``datetime``; the layers of :data:`TIME_LAYERS` are then computed from the chain of
-        the time bin holding it. Where that bin never observed the cell, or the cell's bins
-        do not differ (see :mod:`imac.timebins`), the whole-day chain answers;
-        ``time_fallback`` (bool) marks those cells. The evidence gate (``min_observations``)
-        of ``occupancy`` and ``classes`` counts the bin's observations where the bin answers.
+        the time bin holding it. Where that bin never observed the cell, the cell's bins
+        do not differ, or the cell has no bins (it never saw an event, or one bin only ever
+        observed it: then the whole day is that bin; see :mod:`imac.timebins`), the
+        whole-day chain answers; ``time_fallback`` (bool) marks those cells. The evidence
+        gate (``min_observations``) of ``occupancy`` and ``classes`` counts the bin's
+        observations where the bin answers.
         Without ``time`` every layer is the whole-day one, as on a map without bins.
         ``time`` and ``window`` together are refused (ValueError).
         """
