@@ -739,3 +739,32 @@ def test_a_loaded_map_continues_with_the_bins_that_saw_its_cells(tmp_path: Path)
     np.testing.assert_array_equal(b.slot, a.slot)
     np.testing.assert_array_equal(b.counts, a.counts)
     np.testing.assert_array_equal(b.seen, a.seen)
+
+
+@pytest.mark.parametrize("recency", [False, True])
+def test_a_first_event_at_a_bins_last_observation_stays_in_that_bin(recency: bool) -> None:
+    """Seen free 10 times in hour 14, occupied at 14:50 (its first event, its last observation
+    of the hour), occupied all of hour 15: hour 14's bin holds the free pair and the entry,
+    hour 15's the occupied pair (before, both pairs updated was the test of an event, which
+    that cell passed only in hour 15: its history was rebuilt as all occupied, and the two
+    bins swapped: 0.92 occupied at 14:30, 0.15 at 15:30; found by the reviewer)."""
+    def beam(t: float, r: float) -> Scan:
+        return Scan(time=t, pose=(0.05, 0.05, 0.0), angles=[0.0], ranges=[r])
+
+    scans = [beam(T0 + 14 * 3600.0 + 60.0 * k, 0.7) for k in range(10)]
+    scans.append(beam(T0 + 14 * 3600.0 + 3000.0, 0.35))
+    scans += [beam(T0 + 15 * 3600.0 + 60.0 * k, 0.35) for k in range(10)]
+    cfg = MapConfig(resolution=0.1, recency=recency, time_bins=24, time_split_p=1.0)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    ref = _per_bin_reference(cfg, scans)
+    r, c = m.row_col(0.35, 0.05)
+    bins = m.time_bins
+    assert bins is not None and bins.slot[r, c] >= 0
+    want = ref[(c + m.origin_cell[0], r + m.origin_cell[1])]
+    np.testing.assert_allclose(bins.counts[bins.slot[r, c]].astype(np.float64), want,
+                               rtol=1e-6)
+    assert m.layer("stationary_occupied", time=T0 + 14.5 * 3600.0)[r, c] < 0.2
+    assert m.layer("stationary_occupied", time=T0 + 15.5 * 3600.0)[r, c] > 0.9
+    if not recency:
+        assert _check_against_reference(m, ref) >= 1

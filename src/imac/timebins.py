@@ -709,8 +709,18 @@ def _g_statistic(o: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _eventful(state: CellState) -> np.ndarray:
-    """Flat bool per cell: it saw an event (both states' pairs were updated)."""
-    return (state.beta_entry.reshape(-1) > 1.0) & (state.beta_exit.reshape(-1) > 1.0)
+    """Flat bool per cell: it was seen in both states (it saw an event). A cell seen in one
+    state only has the other state's pair at the prior ``(1, 1)`` exactly (no update ever
+    touched it; forgetting keeps the prior) and its own pair's ``alpha`` at most 1 (no event
+    added to it; only rescaling moved it); every other observed cell saw an event, also one
+    whose first event was its last observation (the pair it left counts it, the pair of its
+    new state is still the prior: both pairs updated is no test of that)."""
+    last = state.last_state.reshape(-1)
+    ae, be = state.alpha_entry.reshape(-1), state.beta_entry.reshape(-1)
+    ax, bx = state.alpha_exit.reshape(-1), state.beta_exit.reshape(-1)
+    free_only = (last == 0) & (ax == 1.0) & (bx == 1.0) & (ae <= 1.0)
+    occupied_only = (last == 1) & (ae == 1.0) & (be == 1.0) & (ax <= 1.0)
+    return (last >= 0) & ~free_only & ~occupied_only
 
 
 def _gather(state: CellState, cells: np.ndarray) -> np.ndarray:
