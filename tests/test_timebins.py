@@ -768,3 +768,29 @@ def test_a_first_event_at_a_bins_last_observation_stays_in_that_bin(recency: boo
     assert m.layer("stationary_occupied", time=T0 + 15.5 * 3600.0)[r, c] > 0.9
     if not recency:
         assert _check_against_reference(m, ref) >= 1
+
+
+def test_a_map_with_bins_of_format_version_2_still_loads(tmp_path: Path) -> None:
+    """Version 3 changed what the bins mean (a cell one bin only saw has none), so a reader of
+    version 2 refuses the files it writes as newer; version-2 files (no ``time_seen``) load,
+    with the same bins and no bin marked."""
+    from imac.mapfile import FORMAT_VERSION, write_npz
+
+    assert FORMAT_VERSION == 3
+    m, _ = _scene_map()
+    m.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz") as z:
+        data = {k: z[k] for k in z.files if k != "time_seen"}
+    assert int(data["format_version"]) == 3
+    data["format_version"] = np.int64(2)
+    with open(tmp_path / "v2.npz", "wb") as fh:
+        write_npz(fh, data)
+    old = IMacMap.load(tmp_path / "v2.npz")
+    a, b = m.time_bins, old.time_bins
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(b.slot, a.slot)
+    np.testing.assert_array_equal(b.counts, a.counts)
+    assert not b.seen.any()
+    t = T0 + 2.5 * 3600.0
+    np.testing.assert_array_equal(old.layer("stationary_occupied", time=t),
+                                  m.layer("stationary_occupied", time=t))

@@ -36,7 +36,12 @@ events              int32 ``[E, 3]``              (event record) ``(lattice i, l
 Version 2 added two optional key sets: the ``time_*`` keys (present when
 ``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
 ``config.record_events``). Files of version 1 (neither) still load, as maps without bins
-and without an event record. A checkpoint (:mod:`imac.checkpoint`) adds
+and without an event record. Version 3 (session 8) changed what the bins mean, not the keys:
+a cell with events that one bin only observed has no bins (its whole-day counters are that
+bin's; ``time_seen`` says which), so an imac that reads version 2 only, and would take such
+a cell's history for one state's when it integrates on, refuses the file; files of version 2
+still load (every cell with an event of theirs has bins, no ``time_seen``: none marked).
+A checkpoint (:mod:`imac.checkpoint`) adds
 ``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
 ``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``, ``time_cells0``,
 ``time_cnt0``. A file holding any other member, or a grid without a cell (``0 x 0``), is
@@ -82,10 +87,10 @@ __all__ = [
     "write_npz",
 ]
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 """The version :func:`save_map` writes; :data:`READABLE_VERSIONS` are read."""
 
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 
 #: the dtypes each per-cell array may have (from :class:`imac.state.CellState`'s fields)
 _DTYPES: dict[str, tuple[str, ...]] = {
