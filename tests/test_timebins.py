@@ -794,3 +794,24 @@ def test_a_map_with_bins_of_format_version_2_still_loads(tmp_path: Path) -> None
     t = T0 + 2.5 * 3600.0
     np.testing.assert_array_equal(old.layer("stationary_occupied", time=t),
                                   m.layer("stationary_occupied", time=t))
+
+
+def test_a_first_event_as_the_very_last_observation_gives_bins() -> None:
+    """Seen free in hours 14 and 15, occupied once at 15:50 and never again: its first event
+    is its last observation (one pair updated), two bins saw it, so it has bins, equal to
+    counting (before, it never got bins: both pairs updated was the test)."""
+    scans = [Scan(time=T0 + h * 3600.0 + 60.0 * k, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                  ranges=[0.7]) for h in (14, 15) for k in range(5)]
+    scans.append(Scan(time=T0 + 15 * 3600.0 + 3000.0, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                      ranges=[0.35]))
+    scans.append(Scan(time=T0 + 16 * 3600.0, pose=(0.05, 0.05, 0.0), angles=[0.0],
+                      ranges=[0.2]))  # closes hour 15; the cell at 0.35 m is not observed
+    cfg = MapConfig(resolution=0.1, recency=False, time_bins=24)
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    r, c = m.row_col(0.35, 0.05)
+    bins = m.time_bins
+    assert bins is not None and bins.slot[r, c] >= 0
+    ref = _per_bin_reference(cfg, scans)
+    np.testing.assert_array_equal(bins.counts[bins.slot[r, c]].astype(np.float64),
+                                  ref[(c + m.origin_cell[0], r + m.origin_cell[1])])

@@ -15,7 +15,12 @@ of the whole-day counters over the interval is what the bin's observations added
 added to the bin's counters. Queries and saves count the open interval in a copy
 (:meth:`TimeBins.closed`), window growth moves the snapshot with its cells, and checkpoints
 save it (:meth:`TimeBins.interval_arrays`), so an interval's boundary depends on the scan
-times only.
+times only. A map file holds the bins with the open interval counted, not the interval:
+integrating on from a loaded map file starts a new interval at the load, so a cell whose
+first event comes after it, seen before it in the loaded bin and in another, gets its earlier
+observations in equal shares (as any cell seen in two bins before its first event; a random
+test harness of the reviewer's found that in 4 of 100 small logs); a checkpoint resumes
+exactly.
 
 - Only cells that saw an event (both states observed) in a day that at least two bins
   observed get per-bin state ("slots"): a cell that was only ever seen in one state cannot
