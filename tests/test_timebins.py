@@ -815,3 +815,20 @@ def test_a_first_event_as_the_very_last_observation_gives_bins() -> None:
     ref = _per_bin_reference(cfg, scans)
     np.testing.assert_array_equal(bins.counts[bins.slot[r, c]].astype(np.float64),
                                   ref[(c + m.origin_cell[0], r + m.origin_cell[1])])
+
+
+@pytest.mark.parametrize("extra", [[], ["--engine", "dask", "--workers", "1"]])
+def test_cli_time_bins_into_a_zarr_store_is_a_clean_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str]) -> None:
+    """A Zarr store holds no time bins: ``--time-bins`` with ``-o X.zarr`` (local or dask) is a
+    usage error naming the .npz to write (before: "internal error: ValueError", reviewer)."""
+    from imac.cli import main
+
+    log = tmp_path / "a.log"
+    log.write_text("FLASER 1 0.5 0 0 0 0 0 0 0 1.0 host 0.0\n")
+    capsys.readouterr()
+    assert main(["build", str(log), "-o", str(tmp_path / "m.zarr"), "--time-bins", "24",
+                 "-q", *extra]) == 2
+    err = capsys.readouterr().err
+    assert "--time-bins needs a .npz map" in err and "internal error" not in err
+    assert not (tmp_path / "m.zarr").exists()

@@ -480,6 +480,9 @@ def _build_command(
             raise CliError("--workers / --scheduler need --engine dask")
         if tile is not None and output.suffix != ".zarr":
             raise CliError("--tile applies to a .zarr store")
+        if config.time_bins > 0 and output.suffix == ".zarr":
+            raise CliError("--time-bins needs a .npz map (a Zarr store, and so --engine dask "
+                           f"and --update, holds no time bins): -o {output.with_suffix('.npz')}")
         if tiled and (snapshots or checkpoint or resume or rerun or rerun_save):
             raise CliError("--snapshots / --checkpoint / --resume / --rerun are for the local "
                            "engine")
