@@ -832,3 +832,28 @@ def test_cli_time_bins_into_a_zarr_store_is_a_clean_error(
     err = capsys.readouterr().err
     assert "--time-bins needs a .npz map" in err and "internal error" not in err
     assert not (tmp_path / "m.zarr").exists()
+
+
+def test_alike_hours_of_a_cell_one_bin_saw_for_days_are_answered_by_the_whole_day() -> None:
+    """20 % occupied at 14 h for three days, then the same at 15 h on day 4, under the default
+    forgetting: when the cell gets bins, hour 14's are the counts of its history (before, the
+    forgotten whole-day counters: occupied fraction 0.12 against 0.20, and the G-test split
+    the alike hours; reviewer)."""
+    rng = np.random.default_rng(1)
+    scans = [Scan(time=T0 + d * 86400.0 + h * 3600.0 + 2.0 * k, pose=(0.05, 0.05, 0.0),
+                  angles=[0.0], ranges=[0.35 if rng.random() < 0.2 else 0.7])
+             for d, h in ((0, 14), (1, 14), (2, 14), (3, 15)) for k in range(1800)]
+    cfg = MapConfig.robust(resolution=0.1, time_bins=24)
+    assert cfg.forgetting == "every_update" and cfg.eta < 1.0
+    m = IMacMap(cfg)
+    m.integrate_many(scans)
+    r, c = m.row_col(0.35, 0.05)
+    bins = m.time_bins
+    assert bins is not None and bins.slot[r, c] >= 0
+    cnt = bins.counts[bins.slot[r, c]].astype(np.float64) - 1.0
+    n14 = cnt[14, 1] + cnt[14, 3]
+    assert abs(n14 - (3 * 1800 - 1)) <= 5  # every update of hour 14, not the forgotten ones
+    assert abs(cnt[14, 3] / n14 - cnt[15, 3] / (cnt[15, 1] + cnt[15, 3])) < 0.02
+    assert not bins.split_cells(cfg.time_split_p)[bins.slot[r, c]]
+    for h in (14, 15):
+        assert m.layer("time_fallback", time=T0 + h * 3600.0 + 1800.0)[r, c]

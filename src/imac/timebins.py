@@ -34,10 +34,10 @@ exactly.
   state only), so that interval is counted exactly, and its observations in earlier
   intervals (all in that one state) go to the bins marked in equal shares (exact when one bin
   saw them or each equally often; the whole-day chain has them exactly either way). If it saw
-  events before, one bin observed it all along: that bin gets the whole-day counters at the
-  interval's start, events included (exact without forgetting; under the forgetting of the
-  inactive pair on every update they are the forgotten counters, as the whole-day chain
-  holds them), and the interval's bin what the interval added.
+  events before, one bin observed it all along: that bin gets the counts of its whole history
+  (the whole-day counters at the interval's start read as one interval from the prior, the
+  forgetting undone as for any interval: exact without forgetting), and the interval's bin
+  what the interval added.
 - Exactness: without forgetting (``recency=False`` or ``forgetting="at_limit"``) a bin's
   counters equal what counting the bin's observations alone would give while the cell's
   whole-day pairs are below ``n_limit``. With the default forgetting of the inactive pair on
@@ -307,19 +307,25 @@ class TimeBins:
         self._obs0 = self._last0 = self._cnt0 = self._cells0 = None
 
     def _attribute_counters(self, cells: np.ndarray, before: np.ndarray) -> None:
-        """Give newly slotted ``cells`` that saw events before this interval their whole-day
-        counters at its start (``before``, prior included) as the counters of the bins their
-        ``seen`` bits mark: one bin saw them all along (else they would have had a slot), so
-        that bin's counters are the whole day's, events included (exact without forgetting;
+        """Give newly slotted ``cells`` that saw events before this interval the counts of
+        their whole history (the whole-day counters at its start, ``before``, as one interval
+        from the prior: :meth:`_increments`, which undoes forgetting as for any interval) as
+        the counters of the bins their ``seen`` bits mark: one bin saw them all along (else
+        they would have had a slot), so that bin's counts are the whole day's, events included
+        (exact without forgetting; under forgetting counts like every other bin's, not the
+        forgotten counters, which the G-test would read as fewer, other observations;
         several bits, which only a map of another rule can hold, share them equally).
         Clears the bits."""
+        assert self._obs0 is not None
         seen = self.seen.reshape(-1, self.seen.shape[-1])
         bits = np.unpackbits(seen[cells], axis=1, bitorder="little")[:, :self.bins]
         seen[cells] = 0
         k = bits.sum(axis=1)
         ok = k > 0
         rows = self.slot.reshape(-1)[cells[ok]]
-        share = (before[ok] - 1.0) / k[ok, None]
+        upd = np.maximum(self._obs0.reshape(-1)[cells[ok]].astype(np.float64) - 1.0, 0.0)
+        hist = self._increments(np.ones_like(before[ok]), before[ok], upd)
+        share = hist / k[ok, None]
         cur = 1.0 + bits[ok][:, :, None] * share[:, None, :]
         self.counts[rows, :, :] = cur.astype(self.dtype)
 
