@@ -806,7 +806,8 @@ class MapAtTime:
         """What an export of this view records of its time (JSON-able): ``time_unix`` (s),
         ``time_utc`` and ``time_local`` (ISO 8601; local: at the map's ``time_utc_offset``),
         ``bin`` of ``bins``, the bin's span ``bin_start_s`` .. ``bin_end_s`` (s into the
-        period, local), ``period_s``, ``utc_offset_s``."""
+        period, local), ``bin_scans`` (scans the bin holds: 0, every cell answered by the
+        whole day), ``period_s``, ``utc_offset_s``."""
         bins = self._map._need_bins()
         b = int(bins.bin_of(self.time))
         width = bins.period / bins.bins
@@ -820,7 +821,8 @@ class MapAtTime:
         except (OverflowError, ValueError, OSError):
             pass
         out.update(bin=b, bins=bins.bins, bin_start_s=b * width, bin_end_s=(b + 1) * width,
-                   period_s=bins.period, utc_offset_s=bins.utc_offset)
+                   bin_scans=int(bins.scans[b]), period_s=bins.period,
+                   utc_offset_s=bins.utc_offset)
         return out
 
     def __getattr__(self, name: str) -> Any:

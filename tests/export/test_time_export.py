@@ -47,6 +47,7 @@ def _check_time(info: dict, m: IMacMap) -> None:
     assert info["time_local"] == "2026-03-02T15:30:00+01:00"
     assert info["bin"] == m.time_bin(AT) == 15 and info["bins"] == 24
     assert (info["bin_start_s"], info["bin_end_s"]) == (15 * 3600.0, 16 * 3600.0)
+    assert info["bin_scans"] == 120  # the scans at 14:00-14:20 UTC
     assert info["period_s"] == 86400.0 and info["utc_offset_s"] == 3600.0
 
 
