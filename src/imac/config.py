@@ -110,6 +110,17 @@ class MapConfig:
             semi-static (both rates low) whose stationary occupancy
             ``lambda_entry / (lambda_entry + lambda_exit)`` is at or above this is door-like
             (class 5: mostly closed, briefly open). 1.0 disables the rule (plain Table I).
+        noise_band, noise_band_occupancy: pose and range noise of structure in the
+            ``classes`` layer (:func:`imac.objects.refine_noise`), on when ``noise_band > 0``
+            (``robust``: 0.15 m; off in ``MapConfig()`` and ``paper()``). The floor cells
+            within ``noise_band`` m of the static map's structure are its *fringe*, where a
+            few centimetres of pose or range error land the structure's hits: their events
+            make no moving episode, crossing or placement, and a fringe cell the rates call
+            dynamic, semi-static or sensor noise is static occupied when occupied at least
+            ``noise_band_occupancy`` of the time (the face itself), else static free. With
+            the wall-line rule on, such a cell of the static map on structure at least
+            ``wall_length`` long is static occupied. Door and pallet objects and crossed
+            cells keep their class.
 
     Baseline log-odds grid (OctoMap's defaults, in nats):
         log_odds_hit, log_odds_miss: increments for an occupied / free observation.
@@ -187,6 +198,13 @@ class MapConfig:
         'wall-line rule: cells occupied this fraction of the time connect a line', ''))
     wall_bridge: float = field(default=0.1, metadata=_meta(
         'wall-line rule: gaps up to twice this join a line', 'm'))
+    # pose / range noise of structure in the classes (imac.objects): off here, on in robust
+    noise_band: float = field(default=0.0, metadata=_meta(
+        'classes: floor cells within this of static structure take its pose / range noise, '
+        'not a crossing (0 = off)', 'm'))
+    noise_band_occupancy: float = field(default=0.4, metadata=_meta(
+        'classes: a noisy cell in the band occupied at least this fraction of the time is '
+        'the structure (static occupied), else static free', ''))
     last_state_prior: float = field(default=0.8, metadata=_meta(
         'current occupancy: prior of the last observed state', ''))
     activity_power_of_two: bool = field(default=False, metadata=_meta(
@@ -287,6 +305,8 @@ class MapConfig:
         need(self.wall_min_occupied >= 0, "wall_min_occupied must be >= 0")
         need(0 < self.wall_support <= 1, "wall_support must be in (0, 1]")
         need(0 <= self.wall_bridge <= 10, "wall_bridge must be 0..10 m")
+        need(0 <= self.noise_band <= 1, f"noise_band must be 0..1 m, got {self.noise_band}")
+        need(0 < self.noise_band_occupancy <= 1, "noise_band_occupancy must be in (0, 1]")
         need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
         for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied",
                      "door_occupancy"):
@@ -421,6 +441,10 @@ ROBUST: dict[str, Any] = {
     # the faces of compact pallets out and lets slower-flickering wall faces in (chosen on
     # FR079, Intel, demo:0 and warehouse_busy:1; docs/REAL_DATA.md, docs/EVALUATION.md)
     "wall_length": 2.0,
+    # pose / range noise of structure in the classes: the floor within 0.15 m of the static
+    # map's structure is its fringe (imac.objects.refine_noise; chosen on demo:0 and
+    # warehouse_busy:1 with and without 3 cm pose noise, docs/EVALUATION.md)
+    "noise_band": 0.15,
     "effective_exits_only": True,
     "entry_static_free": 0.005,
     "entry_high": 0.1,

@@ -29,9 +29,9 @@ import numpy as np
 from . import queries
 from .classes import CellClass, ClassThresholds, classify
 from .errors import UnknownLayerError
-from .objects import SURFACE_THRESHOLDS, refine_classes
+from .objects import SURFACE_THRESHOLDS, refine_classes, refine_noise, structure_fringe
 from .state import LOG_ODDS_SCALE
-from .structure import wall_line_occupied
+from .structure import component_extent, wall_line_occupied
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -175,6 +175,19 @@ def _classes(m: IMacMap, n: int) -> np.ndarray:
         # objects' refinement alone.
         out[(out == CellClass.SENSOR_NOISE) & (_static_map(m, n) == 100)] = \
             CellClass.STATIC_OCCUPIED
+    cfg = m.config
+    if cfg.noise_band > 0:
+        # pose / range noise of structure (issue #20): the cells whose changes are the
+        # structure's hits landing a few centimetres off are not dynamic or semi-static
+        sm = _static_map(m, n) == 100
+        line = None
+        if cfg.wall_length > 0:
+            bridge = max(round(cfg.wall_bridge / cfg.resolution), 1)
+            line = component_extent(sm, bridge) * cfg.resolution >= cfg.wall_length
+        occ = queries.stationary_distribution(*m.rates())[..., 1]
+        out = refine_noise(out, m.grouped_objects(), sm,
+                           structure_fringe(sm, cfg.resolution, cfg.noise_band), occ,
+                           cfg.noise_band_occupancy, line)
     return out
 
 

@@ -28,7 +28,7 @@ from .layers import layer_names
 from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .memory import PEAK_BYTES_PER_CELL, cell_budget
-from .objects import ObjectInfo, Objects, group_objects
+from .objects import ObjectInfo, ObjectParams, Objects, group_objects
 from .scan import Scan
 from .state import CellState
 from .timebins import TimeBins, bin_segments
@@ -648,6 +648,7 @@ class IMacMap:
             known = st.observations >= max(gate, 1.0)
             le, lx = np.where(known, le, np.nan), np.where(known, lx, np.nan)
             self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution,
+                                          ObjectParams(noise_band=self.config.noise_band),
                                           floor=floor, rates=(le, lx),
                                           structure=self.layer("static_map") == 100)
         return self._objects

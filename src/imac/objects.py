@@ -60,11 +60,11 @@ import numpy as np
 import numpy.typing as npt
 
 from .classes import CellClass, ClassThresholds
-from .structure import label8
+from .structure import grow, label8
 
 __all__ = ["OBJECT_CLASS_NAMES", "SURFACE_THRESHOLDS", "ObjectClass", "ObjectInfo",
            "ObjectParams", "Objects", "episodes", "group_objects", "record_events_by_scan",
-           "refine_classes"]
+           "refine_classes", "refine_noise", "structure_fringe"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -111,6 +111,16 @@ class ObjectParams:
     many cells as in that scan and each of them at most four times on average is a pallet
     put down or taken away: its cells are solid if their entry rate is below ``solid_entry``
     and their exit rate below ``solid_exit`` or still the prior (a stay seen too rarely).
+
+    Pose and range noise (with ``structure``): ``noise_band`` (m) is how far a hit of static
+    structure lands off it under the pose / range uncertainty. The floor cells within it of
+    structure (Chebyshev distance ``floor(noise_band / resolution)`` cells, at least one) are
+    the structure's *fringe*: their events are the structure's hits landing a few
+    centimetres off, and the whole line of them changes in the scans whose pose is off. They
+    take part in no moving episode, crossing or placement (a person's track beside a rack
+    does not link through the rack's fringe into one group, a line of fringe cells hit in
+    one scan is not a pallet put down), and no fringe cell is crossed. 0: the session-7
+    reading (the crossings alone stop one cell short of structure, after linking).
     """
 
     max_gap: int = 2
@@ -129,6 +139,7 @@ class ObjectParams:
     placement_length: float = 0.8
     placement_spread: float = 4.0
     placement_repeats: float = math.inf
+    noise_band: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -332,20 +343,18 @@ def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: t
     out[fc[(n_cells[ep] >= 2) & ~placed_ep[ep]]] = True
     out &= ~placed
     if structure is not None:
-        grown = _dilate8(structure.reshape(height, width)).reshape(-1)
+        grown = grow(structure.reshape(height, width), 1).reshape(-1)
         out &= ~grown
     return out, placed
 
 
-def _dilate8(mask: np.ndarray) -> np.ndarray:
-    """The boolean ``(rows, cols)`` mask grown by one cell (8-neighbourhood)."""
-    out = mask.copy()
-    out[1:, :] |= mask[:-1, :]
-    out[:-1, :] |= mask[1:, :]
-    grown = out.copy()
-    grown[:, 1:] |= out[:, :-1]
-    grown[:, :-1] |= out[:, 1:]
-    return grown
+def structure_fringe(structure: npt.ArrayLike, resolution: float, band: float
+                     ) -> npt.NDArray[np.bool_]:
+    """The cells within ``band`` metres of ``structure`` (2-D bool; Chebyshev distance
+    ``floor(band / resolution)`` cells, at least one) that are not structure: where pose and
+    range noise land the structure's hits (:class:`ObjectParams` ``noise_band``)."""
+    st = np.asarray(structure, bool)
+    return grow(st, max(1, math.floor(band / resolution + 1e-9))) & ~st
 
 
 def _shape_axes(r: np.ndarray, c: np.ndarray) -> tuple[float, float, np.ndarray, float, float]:
@@ -541,21 +550,30 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
     d = np.hypot(mean_of(head, rows) - mean_of(tail, rows),
                  mean_of(head, cols) - mean_of(tail, cols))
     moving = (n_cells_ep >= 2) & (last > first) & (d >= p.min_travel / resolution)
+    struct = None if structure is None else np.asarray(structure, bool).reshape(-1)
+    fringe = None
     if floor is not None:
+        floor = np.asarray(floor, bool).reshape(-1)
+        if struct is not None and p.noise_band > 0:
+            # the structure's fringe: where pose / range noise lands its hits (not floor a
+            # person or a pallet can change)
+            fringe = structure_fringe(struct.reshape(height, width), resolution,
+                                      p.noise_band).reshape(-1)
+            floor = floor & ~fringe
         # an episode moves only if most of its cells are floor
-        on_floor = np.asarray(floor, bool).reshape(-1)[ep_cell % ncell]
+        on_floor = floor[ep_cell % ncell]
         frac = np.bincount(ep_cell // ncell, weights=on_floor, minlength=n_ep) / np.maximum(
             n_cells_ep, 1)
         moving &= frac >= 0.5
     ev_moving = moving[ep]
     crossed[cells[ev_moving]] = True
-    struct = None if structure is None else np.asarray(structure, bool).reshape(-1)
     placed = np.zeros(ncell, bool)
     if floor is not None:
-        more, placed = _crossings(cells, scans, np.asarray(floor, bool).reshape(-1), shape,
-                                  resolution, p, struct)
+        more, placed = _crossings(cells, scans, floor, shape, resolution, p, struct)
         crossed |= more
         crossed &= ~placed
+    if fringe is not None:
+        crossed &= ~fringe
     solid_lab = np.zeros(ncell, np.int64)
     solid_kind = np.zeros(1, np.uint8)
     if rates is not None:
@@ -714,6 +732,43 @@ def refine_classes(classes: npt.ArrayLike, objects: Objects,
     out[crossed] = CellClass.DYNAMIC
     out[(oc == ObjectClass.PALLET) & known] = CellClass.SEMI_STATIC
     out[(oc == ObjectClass.DOOR) & known] = CellClass.SEMI_STATIC_OCCUPIED
+    return out
+
+
+def refine_noise(classes: npt.ArrayLike, objects: Objects, structure: npt.ArrayLike,
+                 fringe: npt.ArrayLike, occupancy: npt.ArrayLike, fringe_occupancy: float,
+                 line: npt.ArrayLike | None = None) -> npt.NDArray[np.uint8]:
+    """Classes of the cells whose changes are pose and range noise of static structure.
+
+    Under pose noise the hits of a wall land a few centimetres off it, scan after scan in a
+    different direction: the wall's own cells leave the occupied state now and then (their
+    chain says dynamic, semi-static or sensor noise) and the floor cells in front of it are
+    hit now and then (dynamic). What the single chain cannot decide, the neighbourhood does:
+
+    - a cell of ``line`` (static structure on a line at least the wall-line rule's length;
+      None: every ``structure`` cell) called dynamic, semi-static or sensor noise is static
+      occupied;
+    - a ``fringe`` cell (within the pose / range uncertainty of structure,
+      :func:`structure_fringe`) called dynamic, semi-static or sensor noise is static free
+      if its stationary ``occupancy`` is below ``fringe_occupancy`` (a few hits: the wall's
+      noise), else static occupied (hit most of the time: the face of the wall itself, a
+      partly covered cell).
+
+    Cells of door and pallet objects, and crossed cells (a moving object changed them), keep
+    their class. Returns a new uint8 array.
+    """
+    out = np.array(classes, np.uint8, copy=True)
+    oc = objects.classes
+    keep = (oc == ObjectClass.DOOR) | (oc == ObjectClass.PALLET) | objects.crossed
+    noisy = ((out == CellClass.DYNAMIC) | (out == CellClass.SEMI_STATIC)
+             | (out == CellClass.SENSOR_NOISE)) & ~keep
+    st = np.asarray(structure, bool) if line is None else np.asarray(line, bool)
+    out[noisy & st] = CellClass.STATIC_OCCUPIED
+    fr = noisy & np.asarray(fringe, bool) & ~np.asarray(structure, bool)
+    with np.errstate(invalid="ignore"):
+        hit = np.asarray(occupancy, np.float64) >= fringe_occupancy
+    out[fr & hit] = CellClass.STATIC_OCCUPIED
+    out[fr & ~hit] = CellClass.STATIC_FREE
     return out
 
 

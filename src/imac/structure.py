@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from .queries import flicker_occupied, static_occupancy
 
-__all__ = ["component_extent", "label8", "wall_line_occupied"]
+__all__ = ["component_extent", "grow", "label8", "wall_line_occupied"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -61,7 +61,7 @@ def label8(mask: np.ndarray, width: int, height: int, out: np.ndarray) -> int:
     return n
 
 
-def _grow(mask: npt.NDArray[np.bool_], cells: int) -> npt.NDArray[np.bool_]:
+def grow(mask: npt.NDArray[np.bool_], cells: int) -> npt.NDArray[np.bool_]:
     """``mask`` dilated by ``cells`` (square neighbourhood, Chebyshev distance)."""
     out = mask.copy()
     for _ in range(cells):
@@ -81,7 +81,7 @@ def component_extent(cells: npt.ArrayLike, bridge_cells: int) -> np.ndarray:
     cells = np.asarray(cells, dtype=bool)
     h, w = cells.shape
     flat = np.zeros(h * w, np.int64)
-    n = label8(np.ascontiguousarray(_grow(cells, max(int(bridge_cells), 0))).ravel(), w, h,
+    n = label8(np.ascontiguousarray(grow(cells, max(int(bridge_cells), 0))).ravel(), w, h,
                flat)
     labels = flat.reshape(h, w)
     rr, cc = np.nonzero(cells)
