@@ -32,10 +32,18 @@ def test_wall_faces_under_pose_noise_are_static_occupied() -> None:
         return int((so & wall).sum()), int(so.sum()), int(((c == CellClass.SENSOR_NOISE)
                                                            & wall).sum())
 
-    robust = m.config
+    robust = m.config.replace(noise_band=0.0)  # the wall-line rule alone (not the fringe's)
     hit_off, _, noise_off = scored(robust.replace(wall_length=0.0))
     hit_on, marked_on, noise_on = scored(robust)
     assert noise_off > 500  # the faces flicker: Table I and the objects call them noise
     assert noise_on < 0.1 * noise_off
     assert hit_on > 1.5 * hit_off
     assert hit_on / marked_on >= 0.98  # what it adds is wall, not floor or pallets
+    # with the structure's fringe too (robust's default, imac.objects.refine_noise)
+    hit_band, marked_band, noise_band = scored(MapConfig.robust())
+    assert noise_band <= noise_on and hit_band >= hit_on
+    # it also calls the face cells in front of the wall hit 40 % of the time or more static
+    # occupied (some of them free in the truth): precision a little lower, F1 higher
+    n_wall = int(wall.sum())
+    assert hit_band / marked_band >= 0.9
+    assert 2 * hit_band / (marked_band + n_wall) > 2 * hit_on / (marked_on + n_wall)
