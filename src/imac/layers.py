@@ -265,7 +265,8 @@ LAYERS: tuple[Layer, ...] = (
           "0 unknown, 1 static free, 2 static occupied, 3 dynamic, 4 semi-static, "
           "5 semi-static occupied (door-like), 6 sensor noise; Table I refined by the "
           "objects where the map recorded its events; a sensor-noise cell that the static "
-          "map's wall-line rule keeps (a wall face under pose noise) is static occupied",
+          "map's wall-line rule keeps (a wall face under pose noise) is static occupied; with "
+          "noise_band > 0 the pose / range noise of structure (imac.objects.refine_noise)",
           _classes),
     Layer("table_one", "uint8", "class code", "classes", None,
           "ClassThresholds (MapConfig)",
