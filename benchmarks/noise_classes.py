@@ -20,13 +20,13 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 from typing import Any
 
 from objects_eval import build
 
 from imac import MapConfig
 from imac.evaluate import evaluate
+from imac.mapfile import atomic_write
 from imac.sim.truth import seen_classes
 
 KEYS = ("static free", "static occupied", "dynamic", "semi-static",
@@ -83,11 +83,9 @@ def main() -> None:
     rows: list[dict] = []
     for spec in filter(None, args.runs.split(",")):
         rows += score(spec, args.band, args.scans, args.beams, args.cache)
-        if args.out:
-            tmp = args.out + ".tmp"
-            with open(tmp, "w") as fh:
+        if args.out:  # keep what is done
+            with atomic_write(args.out, "w") as fh:
                 json.dump(rows, fh, indent=1)
-            os.replace(tmp, args.out)
 
 
 if __name__ == "__main__":

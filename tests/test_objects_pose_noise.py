@@ -8,8 +8,14 @@ import numpy as np
 
 from imac import CellClass, IMacMap, MapConfig
 from imac.evaluate import align_to_truth
-from imac.objects import ObjectClass, ObjectParams, Objects, group_objects, refine_noise, \
-    structure_fringe
+from imac.objects import (
+    ObjectClass,
+    ObjectParams,
+    Objects,
+    group_objects,
+    refine_noise,
+    structure_fringe,
+)
 from imac.sim import simulate, truth_for_window
 
 H, W = 60, 80
@@ -77,13 +83,15 @@ def test_refine_noise_decides_the_wall_and_its_fringe() -> None:
     out = refine_noise(cls, objs, st, fringe, occ, 0.4)
     assert np.all(out[5, :] == CellClass.STATIC_OCCUPIED)
     assert out[4, 0] == CellClass.STATIC_OCCUPIED
-    assert np.all(out[4, 1:9] == CellClass.STATIC_FREE) and np.all(out[6, :9] == CellClass.STATIC_FREE)
+    assert np.all(out[4, 1:9] == CellClass.STATIC_FREE)
+    assert np.all(out[6, :9] == CellClass.STATIC_FREE)
     assert out[6, 9] == CellClass.DYNAMIC and out[4, 9] == CellClass.DYNAMIC  # objects keep it
     assert np.all(out[0:3, :] == CellClass.DYNAMIC)  # beyond the band: untouched
     line = empty.copy()
     line[5, :5] = True  # only part of the structure on a long line
     out = refine_noise(cls, objs, st, fringe, occ, 0.4, line)
-    assert np.all(out[5, :5] == CellClass.STATIC_OCCUPIED) and np.all(out[5, 5:] == CellClass.DYNAMIC)
+    assert np.all(out[5, :5] == CellClass.STATIC_OCCUPIED)
+    assert np.all(out[5, 5:] == CellClass.DYNAMIC)
 
 
 def test_wall_fringe_under_pose_noise_is_not_dynamic() -> None:
