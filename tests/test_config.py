@@ -40,6 +40,7 @@ def test_json_round_trip() -> None:
         {"forgetting": "sometimes"}, {"count_dtype": "int8"}, {"static_threshold": 0.3},
         {"entry_static_free": 0.5, "entry_high": 0.1}, {"max_cells": 0},
         {"door_occupancy": 1.5}, {"door_occupancy": -0.1},
+        {"noise_band": -0.1}, {"noise_band": 2.0}, {"noise_band_occupancy": 0.0},
     ],
 )
 def test_invalid_values_are_refused(bad: dict) -> None:
