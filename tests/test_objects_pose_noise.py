@@ -120,3 +120,28 @@ def test_wall_fringe_under_pose_noise_is_not_dynamic() -> None:
     assert free_on > free_off + 0.8 * (dyn_off - dyn_on)
     assert wall_on >= wall_off
     assert MapConfig.robust().noise_band == 0.15 and MapConfig().noise_band == 0.0
+
+
+def test_a_person_whose_hits_reach_into_the_fringe_is_crossed_there() -> None:
+    # findings F1: a passer-by close to a wall with exact poses. The wall in rows 10..12,
+    # its fringe rows 13..15 (0.15 m); a person's arc of hits spans rows 15..18 and moves two
+    # columns a scan; a line of the wall's noise in row 13 at the same scans
+    cells: list[int] = []
+    scans: list[int] = []
+    for k in range(20):
+        s = 100 + k
+        for r in range(15, 19):
+            cells += [r * W + 2 * k, r * W + 2 * k + 1]
+            scans += [s, s]
+            cells += [r * W + 2 * k, r * W + 2 * k + 1]
+            scans += [s + 1, s + 1]
+        for c in range(0, 40):
+            cells.append(13 * W + c)
+            scans.append(s)
+    structure = np.zeros((H, W), bool)
+    structure[10:13, :] = True
+    objs = group_objects(np.asarray(cells), np.asarray(scans), (H, W), RES,
+                         ObjectParams(noise_band=0.15), floor=~structure, structure=structure)
+    assert objs.crossed[16:19, 0:40].all()
+    assert objs.crossed[15, 0:40].all()  # in the fringe, beside the person's other hits
+    assert not objs.crossed[13, :].any()  # the wall's noise is not

@@ -348,6 +348,55 @@ def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: t
     return out, placed
 
 
+@nb.njit(**_JIT)
+def _near_keys(keys: np.ndarray, rows: np.ndarray, cols: np.ndarray, scans: np.ndarray,
+               width: int, height: int, max_gap: int) -> np.ndarray:
+    """Per query (``rows, cols``, ``scans``): whether a key ``scan * cells + cell`` of the
+    sorted ``keys`` lies in its 8-neighbourhood (or its cell) within ``max_gap`` scans."""
+    n = keys.size
+    ncells = np.int64(width) * np.int64(height)
+    out = np.zeros(rows.size, np.bool_)
+    for i in range(rows.size):
+        found = False
+        for ds in range(-max_gap, max_gap + 1):
+            s = scans[i] + ds
+            if s < 0 or found:
+                continue
+            for dr in range(-1, 2):
+                rr = rows[i] + dr
+                if rr < 0 or rr >= height or found:
+                    continue
+                for dc in range(-1, 2):
+                    cc = cols[i] + dc
+                    if cc < 0 or cc >= width:
+                        continue
+                    k = s * ncells + rr * width + cc
+                    j = np.searchsorted(keys, k)
+                    if j < n and keys[j] == k:
+                        found = True
+                        break
+        out[i] = found
+    return out
+
+
+def _attached(cells: np.ndarray, scans: np.ndarray, fringe_floor: np.ndarray,
+              crossed: np.ndarray, shape: tuple[int, int], p: ObjectParams) -> np.ndarray:
+    """Flat bool: the fringe floor cells with an event that an event of a crossed cell
+    accompanies (8-neighbours, within ``max_gap`` scans): the part of a passer-by's arc of
+    hits that reaches into the fringe, not a line of the structure's noise beside it."""
+    height, width = int(shape[0]), int(shape[1])
+    out = np.zeros(height * width, bool)
+    fe = fringe_floor[cells]
+    ce = crossed[cells]
+    if not fe.any() or not ce.any():
+        return out
+    keys = np.unique(scans[ce] * np.int64(width * height) + cells[ce])
+    hit = _near_keys(keys, cells[fe] // width, cells[fe] % width, scans[fe], width, height,
+                     p.max_gap)
+    out[cells[fe][hit]] = True
+    return out
+
+
 def structure_fringe(structure: npt.ArrayLike, resolution: float, band: float
                      ) -> npt.NDArray[np.bool_]:
     """The cells within ``band`` metres of ``structure`` (2-D bool; Chebyshev distance
@@ -552,18 +601,25 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
     moving = (n_cells_ep >= 2) & (last > first) & (d >= p.min_travel / resolution)
     struct = None if structure is None else np.asarray(structure, bool).reshape(-1)
     fringe = None
+    fringe_floor = None
     if floor is not None:
         floor = np.asarray(floor, bool).reshape(-1)
+        n_judged = n_cells_ep
         if struct is not None and p.noise_band > 0:
-            # the structure's fringe: where pose / range noise lands its hits (not floor a
-            # person or a pallet can change)
+            # the structure's fringe: where pose / range noise lands its hits. Its events
+            # link into nothing; an episode is judged by its cells outside the fringe
             fringe = structure_fringe(struct.reshape(height, width), resolution,
                                       p.noise_band).reshape(-1)
+            fringe_floor = floor & fringe
             floor = floor & ~fringe
+            n_judged = n_cells_ep - np.bincount(ep_cell // ncell,
+                                                weights=fringe[ep_cell % ncell],
+                                                minlength=n_ep).astype(np.int64)
+            moving &= n_judged >= 2
         # an episode moves only if most of its cells are floor
         on_floor = floor[ep_cell % ncell]
         frac = np.bincount(ep_cell // ncell, weights=on_floor, minlength=n_ep) / np.maximum(
-            n_cells_ep, 1)
+            n_judged, 1)
         moving &= frac >= 0.5
     ev_moving = moving[ep]
     crossed[cells[ev_moving]] = True
@@ -573,7 +629,11 @@ def group_objects(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, 
         crossed |= more
         crossed &= ~placed
     if fringe is not None:
+        # a fringe cell is crossed only where its change came with a crossed cell's change
+        # beside it (8-neighbours, max_gap scans): a person walking close to a wall, not the
+        # wall's noise (a line of fringe cells changing on its own)
         crossed &= ~fringe
+        crossed |= _attached(cells, scans, fringe_floor, crossed, shape, p)
     solid_lab = np.zeros(ncell, np.int64)
     solid_kind = np.zeros(1, np.uint8)
     if rates is not None:
