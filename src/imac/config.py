@@ -114,8 +114,10 @@ class MapConfig:
             ``classes`` layer (:func:`imac.objects.refine_noise`), on when ``noise_band > 0``
             (``robust``: 0.15 m; off in ``MapConfig()`` and ``paper()``). The floor cells
             within ``noise_band`` m of the static map's structure are its *fringe*, where a
-            few centimetres of pose or range error land the structure's hits: their events
-            make no moving episode, crossing or placement, and a fringe cell the rates call
+            few centimetres of pose or range error land the structure's hits (Chebyshev
+            distance ``floor(noise_band / resolution)`` cells, at least one: 0.2 m at 0.2 m
+            cells): their events make no crossing or placement and a fringe cell is crossed
+            only beside a crossed cell's change in the same scans; a fringe cell the rates call
             dynamic, semi-static or sensor noise is static occupied when occupied at least
             ``noise_band_occupancy`` of the time (the face itself), else static free. With
             the wall-line rule on, such a cell of the static map on structure at least

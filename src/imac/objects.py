@@ -117,10 +117,13 @@ class ObjectParams:
     structure (Chebyshev distance ``floor(noise_band / resolution)`` cells, at least one) are
     the structure's *fringe*: their events are the structure's hits landing a few
     centimetres off, and the whole line of them changes in the scans whose pose is off. They
-    take part in no moving episode, crossing or placement (a person's track beside a rack
-    does not link through the rack's fringe into one group, a line of fringe cells hit in
-    one scan is not a pallet put down), and no fringe cell is crossed. 0: the session-7
-    reading (the crossings alone stop one cell short of structure, after linking).
+    take part in no crossing or placement (a person's track beside a rack does not link
+    through the rack's fringe into one group, a line of fringe cells hit in one scan is not a
+    pallet put down), an episode is judged moving by its cells outside the fringe, and a
+    fringe cell is crossed only where one of its changes came with a change of a crossed
+    cell beside it (8-neighbours, ``max_gap`` scans: a passer-by's arc reaching into the
+    fringe). 0: the session-7 reading (the crossings alone stop one cell short of
+    structure, after linking).
     """
 
     max_gap: int = 2
