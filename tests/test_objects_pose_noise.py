@@ -145,3 +145,18 @@ def test_a_person_whose_hits_reach_into_the_fringe_is_crossed_there() -> None:
     assert objs.crossed[16:19, 0:40].all()
     assert objs.crossed[15, 0:40].all()  # in the fringe, beside the person's other hits
     assert not objs.crossed[13, :].any()  # the wall's noise is not
+
+
+def test_replacing_the_config_regroups_the_objects() -> None:
+    # findings F4: the cached objects follow the map's noise_band
+    sim = simulate("tiny", 1, n_scans=1500, pose_noise_xy=0.03,
+                   pose_noise_theta=float(np.deg2rad(0.3)))
+    m = IMacMap(MapConfig.robust())
+    sim.integrate_into(m)
+    with_band = m.layer("classes").copy()
+    m.config = m.config.replace(noise_band=0.0)
+    without = m.layer("classes").copy()
+    fresh = IMacMap(MapConfig.robust(noise_band=0.0))
+    sim.integrate_into(fresh)
+    assert np.array_equal(without, fresh.layer("classes"))
+    assert not np.array_equal(with_band, without)

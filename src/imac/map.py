@@ -161,6 +161,7 @@ class IMacMap:
         self._ev_cell = np.zeros(0, np.int64)
         self._ev_scan = np.zeros(0, np.int32)
         self._objects: Objects | None = None
+        self._objects_band: float | None = None  # the noise_band the cached objects used
         self._has_record = True
         cfg = self.config
         self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
@@ -634,7 +635,11 @@ class IMacMap:
     def grouped_objects(self) -> Objects:
         """The objects of the whole log (:func:`imac.objects.group_objects`), computed when a
         layer or :meth:`objects` first asks after an integration, then cached."""
+        if self._objects is not None and self._objects_band is not None \
+                and self._objects_band != self.config.noise_band:
+            self._objects = None  # the config was replaced: the fringe changed
         if self._objects is None or self._objects.labels.shape != self.shape:
+            self._objects_band = self.config.noise_band
             ev = self.events()
             h, w = self.shape
             i0, j0 = self.origin_cell
