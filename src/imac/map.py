@@ -28,7 +28,7 @@ from .layers import layer_names
 from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .memory import PEAK_BYTES_PER_CELL, cell_budget
-from .objects import ObjectInfo, Objects, group_objects
+from .objects import ObjectInfo, ObjectParams, Objects, group_objects
 from .scan import Scan
 from .state import CellState
 from .timebins import TimeBins, bin_segments
@@ -161,6 +161,7 @@ class IMacMap:
         self._ev_cell = np.zeros(0, np.int64)
         self._ev_scan = np.zeros(0, np.int32)
         self._objects: Objects | None = None
+        self._objects_band: float | None = None  # the noise_band the cached objects used
         self._has_record = True
         cfg = self.config
         self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
@@ -636,7 +637,11 @@ class IMacMap:
     def grouped_objects(self) -> Objects:
         """The objects of the whole log (:func:`imac.objects.group_objects`), computed when a
         layer or :meth:`objects` first asks after an integration, then cached."""
+        if self._objects is not None and self._objects_band is not None \
+                and self._objects_band != self.config.noise_band:
+            self._objects = None  # the config was replaced: the fringe changed
         if self._objects is None or self._objects.labels.shape != self.shape:
+            self._objects_band = self.config.noise_band
             ev = self.events()
             h, w = self.shape
             i0, j0 = self.origin_cell
@@ -650,6 +655,7 @@ class IMacMap:
             known = st.observations >= max(gate, 1.0)
             le, lx = np.where(known, le, np.nan), np.where(known, lx, np.nan)
             self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution,
+                                          ObjectParams(noise_band=self.config.noise_band),
                                           floor=floor, rates=(le, lx),
                                           structure=self.layer("static_map") == 100)
         return self._objects
