@@ -23,9 +23,8 @@ from typing import Any
 import numpy as np
 
 from imac import IMacMap, MapConfig
-from imac.classes import revealed_rates
 from imac.evaluate import align_to_truth, evaluate_layers
-from imac.objects import OBJECT_CLASS_NAMES, ObjectParams, group_objects
+from imac.objects import OBJECT_CLASS_NAMES, ObjectParams
 from imac.sim import Truth, simulate, truth_for_window
 from imac.sim.truth import seen_classes
 
@@ -61,22 +60,11 @@ def cached_run(preset: str, seed: int, cfg: MapConfig, sim_over: dict[str, Any],
 def score(m: IMacMap, truth: Truth, params: ObjectParams) -> dict[str, Any]:
     events = m.events()
     oc = m.origin_cell
-    h, w = m.shape
-    cells = (events[:, 1] - oc[1]) * w + (events[:, 0] - oc[0])
     t0 = time.perf_counter()
-    objs = m.grouped_objects() if params == ObjectParams() else None
-    if objs is None:
-        with np.errstate(invalid="ignore"):
-            floor = m.layer("stationary_occupied") < 0.5
-        st = m.state
-        gate = float(m.config.min_observations)
-        le, lx = revealed_rates(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
-                                gate)
-        known = st.observations >= max(gate, 1.0)
-        objs = group_objects(cells, events[:, 2], (h, w), m.resolution, params, floor=floor,
-                             rates=(np.where(known, le, np.nan), np.where(known, lx, np.nan)),
-                             structure=m.layer("static_map") == 100)
-        m._objects = objs  # the refinement of m.layer("classes") uses these parameters
+    # the map's grouping (occlusions left out when the map holds its sensor positions),
+    # with these parameters (the refinement of m.layer("classes") uses them too)
+    m.object_params = params
+    objs = m.grouped_objects()
     t_group = time.perf_counter() - t0
     base = m.layer("table_one")
     refined = m.layer("classes")

@@ -158,12 +158,13 @@ def _table_one(m: IMacMap, n: int) -> np.ndarray:
 
 
 def _classes(m: IMacMap, n: int) -> np.ndarray:
-    table = _table_one(m, n)
     if not m.has_events:
-        return table
+        return _table_one(m, n)
     st = m.state
-    surface = classify(st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit,
-                       st.observations, dataclasses.replace(
+    # the counters without the changes that were a passer-by hiding the cell (occlusions)
+    ae, be, ax, bx = m.class_counters()
+    table = classify(ae, be, ax, bx, st.observations, ClassThresholds.from_config(m.config))
+    surface = classify(ae, be, ax, bx, st.observations, dataclasses.replace(
                            SURFACE_THRESHOLDS, min_observations=m.config.min_observations,
                            door_occupancy=m.config.door_occupancy))
     out = refine_classes(table, m.grouped_objects(), surface)

@@ -28,7 +28,14 @@ from .layers import layer_names
 from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .memory import PEAK_BYTES_PER_CELL, cell_budget
-from .objects import ObjectInfo, Objects, group_objects
+from .objects import (
+    ObjectInfo,
+    ObjectParams,
+    Objects,
+    discount_occlusions,
+    group_objects,
+    occluded_events,
+)
 from .scan import Scan
 from .state import CellState
 from .timebins import TimeBins, bin_segments
@@ -160,7 +167,15 @@ class IMacMap:
         self._events: list[np.ndarray] = []
         self._ev_cell = np.zeros(0, np.int64)
         self._ev_scan = np.zeros(0, np.int32)
+        # beside it, the sensor's position (x, y in metres) of every scan (the occlusion test
+        # of imac.objects: a wall cell hidden behind a passer-by did not change)
+        self._origins: list[np.ndarray] = []
         self._objects: Objects | None = None
+        self._occl: tuple[float, np.ndarray, np.ndarray] | None = None
+        #: the parameters of the object grouping (:class:`imac.objects.ObjectParams`) that
+        #: the ``classes`` / ``objects`` layers and :meth:`objects` use
+        self.object_params = ObjectParams()
+        self._objects_params: ObjectParams | None = None
         self._has_record = True
         cfg = self.config
         self._bins = (TimeBins(cfg.time_bins, cfg.time_period, cfg.time_utc_offset, (0, 0),
@@ -358,6 +373,8 @@ class IMacMap:
         kind = np.empty(nb, np.int8)
         imin, imax, jmin, jmax, max_steps = kernel.prepare_beams(
             poses, offsets, angles, ranges, range_min, limit, cfg.resolution, ex, ey, kind)
+        if cfg.record_events:
+            self._origins.append(np.array(poses[:, :2], np.float64))
         if imin > imax:  # nothing kept
             self.n_scans += k
             return
@@ -408,6 +425,7 @@ class IMacMap:
             done += int(rec.state[1])
         self.n_scans += k
         self._objects = None
+        self._occl = None
 
     def _check_batch(self, poses: np.ndarray, offsets: np.ndarray, angles: np.ndarray,
                      ranges: np.ndarray, range_min: np.ndarray, range_max: np.ndarray) -> None:
@@ -510,6 +528,7 @@ class IMacMap:
             out._bins.moved_to(self.state, win)
         out._set_state(self.state.moved_to(win))
         out._events = [self.events()]  # events lie in observed cells, inside the box
+        out._origins = [o] if (o := self.scan_origins()) is not None else []
         return out
 
     def _closed_bins(self) -> TimeBins | None:
@@ -631,25 +650,88 @@ class IMacMap:
                             else np.zeros((0, 3), np.int32)]
         return self._events[0]
 
+    def scan_origins(self) -> npt.NDArray[np.float64] | None:
+        """The sensor's position of every scan, ``(n_scans, 2)`` float64 ``(x, y)`` in metres,
+        kept beside the event record (None for a map without one, or from a file that does
+        not hold them: the occlusion test of :func:`imac.objects.occluded_events` is then
+        skipped)."""
+        if not self.has_events:
+            return None
+        if len(self._origins) != 1:
+            self._origins = [np.concatenate(self._origins) if self._origins
+                             else np.zeros((0, 2), np.float64)]
+        o = self._origins[0]
+        return o if o.shape[0] == self.n_scans else None
+
+    def _event_cells(self) -> npt.NDArray[np.int64]:
+        """Flat window index of every recorded event."""
+        ev = self.events()
+        w = self.shape[1]
+        i0, j0 = self.origin_cell
+        return (ev[:, 1].astype(np.int64) - j0) * w + (ev[:, 0].astype(np.int64) - i0)
+
+    def occlusions(self) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int8]] | None:
+        """Which recorded events are a passer-by hiding a cell rather than a change of it, and
+        the state each event led to (:func:`imac.objects.occluded_events` with
+        ``object_params.occlusion_margin``), or None when the map holds no sensor positions
+        (a map without a record, or loaded from a file without them) or the margin is 0.
+        Cached until the next integration."""
+        margin = float(self.object_params.occlusion_margin)
+        org = self.scan_origins()
+        if org is None or margin <= 0:
+            return None
+        if self._occl is not None and self._occl[0] == margin \
+                and self._occl[1].size == self.events().shape[0]:
+            return self._occl[1], self._occl[2]
+        with np.errstate(invalid="ignore"):
+            floor = self.layer("stationary_occupied") < 0.5  # NaN (unobserved): False
+        i0, j0 = self.origin_cell
+        oc = np.column_stack([org[:, 0] / self.resolution - i0,
+                              org[:, 1] / self.resolution - j0])
+        occ, dest = occluded_events(self._event_cells(), self.events()[:, 2], self.shape,
+                                    self.resolution, oc, self.state.last_state, floor, margin)
+        self._occl = (margin, occ, dest)
+        return occ, dest
+
+    def class_counters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``alpha_entry, beta_entry, alpha_exit, beta_exit`` as the ``classes`` layer reads
+        them: the map's, with the changes that were occlusions (:meth:`occlusions`) taken
+        out of each cell's entries and exits (:func:`imac.objects.discount_occlusions`)."""
+        st = self.state
+        occ = self.occlusions() if self.has_events else None
+        if occ is None or not occ[0].any():
+            return st.alpha_entry, st.beta_entry, st.alpha_exit, st.beta_exit
+        ae, ax = discount_occlusions(st.alpha_entry, st.alpha_exit, self._event_cells(),
+                                     occ[1], occ[0])
+        return ae, st.beta_entry, ax, st.beta_exit
+
     def grouped_objects(self) -> Objects:
-        """The objects of the whole log (:func:`imac.objects.group_objects`), computed when a
-        layer or :meth:`objects` first asks after an integration, then cached."""
-        if self._objects is None or self._objects.labels.shape != self.shape:
+        """The objects of the whole log (:func:`imac.objects.group_objects` with
+        ``object_params``), computed when a layer or :meth:`objects` first asks after an
+        integration, then cached. The events that were occlusions (:meth:`occlusions`) are
+        no changes of their cells: they are left out, and the rates the solids are judged
+        by are the :meth:`class_counters`'."""
+        p = self.object_params
+        if self._objects is None or self._objects.labels.shape != self.shape \
+                or self._objects_params != p:
             ev = self.events()
             h, w = self.shape
-            i0, j0 = self.origin_cell
-            cells = (ev[:, 1].astype(np.int64) - j0) * w + (ev[:, 0].astype(np.int64) - i0)
+            cells, scans = self._event_cells(), ev[:, 2]
+            occ = self.occlusions()
+            if occ is not None:
+                cells, scans = cells[~occ[0]], scans[~occ[0]]
             with np.errstate(invalid="ignore"):
                 floor = self.layer("stationary_occupied") < 0.5  # NaN (unobserved): False
             st = self.state
             gate = float(self.config.min_observations)
-            le, lx = revealed_rates(st.alpha_entry, st.beta_entry, st.alpha_exit,
-                                    st.beta_exit, gate)
+            ae, be, ax, bx = self.class_counters()
+            le, lx = revealed_rates(ae, be, ax, bx, gate)
             known = st.observations >= max(gate, 1.0)
             le, lx = np.where(known, le, np.nan), np.where(known, lx, np.nan)
-            self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution,
+            self._objects = group_objects(cells, scans, (h, w), self.resolution, p,
                                           floor=floor, rates=(le, lx),
                                           structure=self.layer("static_map") == 100)
+            self._objects_params = p
         return self._objects
 
     def objects(self) -> list[ObjectInfo]:
@@ -745,7 +827,7 @@ class IMacMap:
                        last_time=getattr(self, "last_time", None), events=events)
             return
         save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins,
-                 events=events)
+                 events=events, scan_origins=self.scan_origins())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
@@ -769,7 +851,8 @@ class IMacMap:
             else:
                 m._events = [ev]
             return m
-        state, config, n_scans, bins, ev = load_map(path, with_bins=True, with_events=True)
+        state, config, n_scans, bins, ev, org = load_map(path, with_bins=True,
+                                                         with_events=True, with_origins=True)
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
@@ -780,6 +863,7 @@ class IMacMap:
             m._has_record = False  # a version-1 file, or a map built without the record
         else:
             m._events = [ev]
+            m._origins = [org] if org is not None else []
         return m
 
     def __repr__(self) -> str:

@@ -27,12 +27,16 @@ time_span           float64 ``[2]``               (time bins) Unix times (s) of 
                                                   last scan (NaN when none)
 events              int32 ``[E, 3]``              (event record) ``(lattice i, lattice j,
                                                   scan)`` per change of a cell
+scan_origins        float64 ``[n_scans, 2]``      (event record, optional) the sensor's
+                                                  ``(x, y)`` (m) of every scan: the
+                                                  occlusion test of the objects
 ==================  ===========================  ==========================================
 
 Version 2 added two optional key sets: the ``time_*`` keys (present when
 ``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
-``config.record_events``). Files of version 1 (neither) still load, as maps without bins
-and without an event record. A checkpoint (:mod:`imac.checkpoint`) adds
+``config.record_events``; ``scan_origins`` beside it, added within version 2: a file
+without it loads, its objects skip the occlusion test). Files of version 1 (neither) still
+load, as maps without bins and without an event record. A checkpoint (:mod:`imac.checkpoint`) adds
 ``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
 ``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``, ``time_cells0``,
 ``time_cnt0``. A file holding any other member, or a grid without a cell (``0 x 0``), is
@@ -222,11 +226,13 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
              *, compress: bool = True, extra: dict[str, Any] | None = None,
-             bins: TimeBins | None = None, events: np.ndarray | None = None) -> None:
+             bins: TimeBins | None = None, events: np.ndarray | None = None,
+             scan_origins: np.ndarray | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
-    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional);
+    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional),
+    ``scan_origins`` the sensor's position of every scan beside it (``(n_scans, 2)``);
     ``extra`` adds arrays under other keys (checkpoints use it);
     :func:`load_map` refuses keys other than the documented ones (module docstring).
     """
@@ -252,6 +258,9 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         )
     if events is not None:
         payload["events"] = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
+        if scan_origins is not None:
+            payload["scan_origins"] = np.ascontiguousarray(scan_origins,
+                                                           np.float64).reshape(-1, 2)
     for key, value in (extra or {}).items():
         if key in payload:
             raise ValueError(f"extra key {key!r} clashes with a map key")
@@ -272,10 +281,12 @@ def write_npz(fh: Any, arrays: dict[str, np.ndarray], *, compress: bool = True) 
 
 
 def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
-             with_events: bool = False) -> Any:
+             with_events: bool = False, with_origins: bool = False) -> Any:
     """Read and validate a map file; return ``(state, config, n_scans)``, then with
     ``with_bins`` the :class:`TimeBins` (None for a map without bins), then with
-    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one).
+    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one), then
+    with ``with_origins`` the sensor's position of every scan (``(n_scans, 2)`` float64; None
+    for a file without them).
 
     Raises:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
@@ -368,6 +379,15 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
             _check_events(p, ev, window, n_scans)
             ev = np.ascontiguousarray(ev)
         out += (ev,)
+    if with_origins:
+        org = data.get("scan_origins")
+        if org is not None:
+            if org.dtype != np.float64 or org.shape != (n_scans, 2) \
+                    or not np.isfinite(org).all() or "events" not in data:
+                raise MapFileError(f"{p}: scan_origins must be finite float64 [n_scans, 2] "
+                                   f"beside events, got {org.dtype} {org.shape}")
+            org = np.ascontiguousarray(org)
+        out += (org,)
     return out
 
 
@@ -434,7 +454,7 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
 
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
-               "format_version", "config", *_TIME_KEYS, "events")
+               "format_version", "config", *_TIME_KEYS, "events", "scan_origins")
 #: optional keys beyond the map's: what checkpoints add
 _OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
                   "time_obs0", "time_last0", "time_cells0", "time_cnt0", "time_seen")

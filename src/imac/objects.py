@@ -10,6 +10,14 @@ The input is the event log: for every change of a cell's state (free -> occupied
 occupied -> free), the cell (flat index into the map's ``(rows, cols)`` window) and the scan
 index. A cell is observed at most once per scan, so it changes at most once per scan.
 
+0. **Occlusions** (:func:`occluded_events`, with the sensor's position of every scan): a
+   wall cell hidden behind a passer-by is not a change of the wall. A cell is hit by some
+   beams and grazed by others; when a person blocks the beams that ended in it, a grazing
+   beam observes it free, and it is occupied again when the person has gone. An event of a
+   cell that is not floor, in a scan in which (or after which) a floor cell at least
+   ``occlusion_margin`` in front of it on the sensor's ray was occupied, is an occlusion:
+   the map leaves those events out of the grouping and their share out of the cell's
+   counters for the classes (:func:`discount_occlusions`, ``IMacMap.class_counters``).
 1. **Episodes** (:func:`episodes`): two events are linked when their cells are 8-neighbours
    (or the same cell) and their scans are at most ``max_gap`` scans apart; the connected
    components of the links are episodes: one door opening, one pallet placed, one walk of a
@@ -42,7 +50,9 @@ index. A cell is observed at most once per scan, so it changes at most once per 
    objects (a path).
 5. **Refinement** (:func:`refine_classes`): door cells become door-like (class 5), pallet
    cells semi-static (4), crossed cells that Table I calls static free dynamic (3) even if
-   crossed once, flicker cells their surface class; noise leaves Table I's class.
+   crossed once, flicker cells their surface class; noise leaves Table I's class, except
+   that a cell Table I calls door-like whose changes never had a partner (a beam that now
+   and then returns nothing) is static occupied: a leaf opens and shuts as one.
 
 Object class codes (the ``object_class`` layer; 0 where a cell is in no object):
 0 none, 1 door, 2 pallet (semi-static object), 3 moving (person / vehicle path), 4 noise
@@ -63,8 +73,8 @@ from .classes import CellClass, ClassThresholds
 from .structure import label8
 
 __all__ = ["OBJECT_CLASS_NAMES", "SURFACE_THRESHOLDS", "ObjectClass", "ObjectInfo",
-           "ObjectParams", "Objects", "episodes", "group_objects", "record_events_by_scan",
-           "refine_classes"]
+           "ObjectParams", "Objects", "discount_occlusions", "episodes", "event_directions",
+           "group_objects", "occluded_events", "record_events_by_scan", "refine_classes"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -111,6 +121,10 @@ class ObjectParams:
     many cells as in that scan and each of them at most four times on average is a pallet
     put down or taken away: its cells are solid if their entry rate is below ``solid_entry``
     and their exit rate below ``solid_exit`` or still the prior (a stay seen too rarely).
+
+    ``occlusion_margin``: metres in front of a cell a floor cell must be occupied for the
+    cell's change in that scan to be an occlusion (:func:`occluded_events`; 0 turns the test
+    off); 0.3 m, the foreground margin of the leg_tracker reference.
     """
 
     max_gap: int = 2
@@ -129,6 +143,7 @@ class ObjectParams:
     placement_length: float = 0.8
     placement_spread: float = 4.0
     placement_repeats: float = math.inf
+    occlusion_margin: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -275,6 +290,194 @@ def _union_groups(group: np.ndarray, item: np.ndarray, parent: np.ndarray) -> No
                 parent[a] = b
     for i in range(parent.size):
         parent[i] = _find(parent, i)
+
+
+_BLOCK = 8  # cells per side of the occlusion sweep's coarse blocks
+
+
+@nb.njit(**_JIT)
+def _block_add(cnt: np.ndarray, c: int, width: int, bw: int, bh: int, v: int) -> None:
+    """Add ``v`` to the coarse block of cell ``c`` and its 8 neighbour blocks."""
+    br = (c // width) // _BLOCK
+    bc = (c % width) // _BLOCK
+    for dr in range(-1, 2):
+        r = br + dr
+        if r < 0 or r >= bh:
+            continue
+        for dc in range(-1, 2):
+            q = bc + dc
+            if 0 <= q < bw:
+                cnt[r * bw + q] += v
+
+
+@nb.njit(**_JIT)
+def _occlusion_sweep(cell: np.ndarray, scan: np.ndarray, dest: np.ndarray, test: np.ndarray,
+                     occluder: np.ndarray, occ: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+                     width: int, height: int, margin: float, out: np.ndarray) -> None:
+    """``out[e]`` for events in scan order: a ``test`` cell's event in a scan in which, or
+    the scan before which, an ``occluder`` cell at least ``margin`` cells in front of it on
+    the ray from the scan's sensor position (within half a cell across) was occupied.
+    ``occ`` (per cell, modified) holds the occluders' states before their first event; the
+    sweep keeps it at the state of the scan before, adds the scan's entries, tests, then
+    takes its exits. Coarse blocks count the occupied occluders in and around them, so the
+    walk skips ``_BLOCK - 1`` cells where none is near."""
+    bw = (width + _BLOCK - 1) // _BLOCK
+    bh = (height + _BLOCK - 1) // _BLOCK
+    cnt = np.zeros(bw * bh, np.int64)
+    for c in range(occ.size):
+        if occ[c]:
+            _block_add(cnt, c, width, bw, bh, 1)
+    n = cell.size
+    i = 0
+    while i < n:
+        s = scan[i]
+        j = i
+        while j < n and scan[j] == s:
+            j += 1
+        for e in range(i, j):
+            c = cell[e]
+            if occluder[c] and dest[e] == 1 and not occ[c]:
+                occ[c] = True
+                _block_add(cnt, c, width, bw, bh, 1)
+        for e in range(i, j):
+            c = cell[e]
+            if not test[c]:
+                continue
+            tx = (c % width) + 0.5
+            ty = (c // width) + 0.5
+            dx = tx - ox[s]
+            dy = ty - oy[s]
+            length = math.sqrt(dx * dx + dy * dy)
+            ux = dx / max(length, 1e-12)
+            uy = dy / max(length, 1e-12)
+            t = margin
+            found = False
+            while t < length and not found:
+                px = tx - ux * t
+                py = ty - uy * t
+                ix = math.floor(px)
+                iy = math.floor(py)
+                if 0 <= ix < width and 0 <= iy < height \
+                        and cnt[(iy // _BLOCK) * bw + ix // _BLOCK] == 0:
+                    t += _BLOCK - 1.0  # no occupied occluder within _BLOCK cells
+                    continue
+                for k in range(3):
+                    off = 0.5 * (k - 1)
+                    qx = math.floor(px - uy * off)
+                    qy = math.floor(py + ux * off)
+                    if 0 <= qx < width and 0 <= qy < height and occ[qy * width + qx]:
+                        found = True
+                        break
+                t += 0.5
+            out[e] = found
+        for e in range(i, j):
+            c = cell[e]
+            if occluder[c] and dest[e] == 0 and occ[c]:
+                occ[c] = False
+                _block_add(cnt, c, width, bw, bh, -1)
+        i = j
+
+
+def event_directions(cells: npt.ArrayLike, scans: npt.ArrayLike,
+                     last_state: npt.ArrayLike) -> npt.NDArray[np.int8]:
+    """The state (1 occupied, 0 free) each event leads to: a cell's changes alternate, and
+    its last one led to its ``last_state`` (flat, the map's: -1 unknown is read as occupied)."""
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    scans = np.asarray(scans, np.int64).reshape(-1)
+    last = np.asarray(last_state).reshape(-1)
+    out = np.zeros(cells.size, np.int8)
+    if cells.size == 0:
+        return out
+    order = np.lexsort((scans, cells))
+    c = cells[order]
+    n = c.size
+    # position from the end within the cell's run of events
+    run_end = np.empty(n, np.int64)
+    brk = np.flatnonzero(np.diff(c)) + 1
+    ends = np.append(brk, n) - 1
+    run_end[:] = np.repeat(ends, np.diff(np.concatenate([[0], ends + 1])))
+    back = run_end - np.arange(n)
+    final = (last[c] != 0).astype(np.int8)
+    out[order] = np.where(back % 2 == 0, final, 1 - final)
+    return out
+
+
+def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
+                    resolution: float, origins: npt.ArrayLike, last_state: npt.ArrayLike,
+                    floor: npt.ArrayLike, margin: float = 0.3
+                    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
+    """Which events are a passer-by hiding the cell, not a change of it; and each event's
+    direction (:func:`event_directions`).
+
+    A wall cell that a person stands in front of is not observed through the person; but a
+    cell is hit by some beams and passed by others, so when the person blocks the beams that
+    ended in it, a beam that only grazes it observes it free, and when the person goes, it
+    is occupied again: two changes of a wall that did not change. (On the leg_tracker bag at
+    0.1 m, every change of the wall cells called door came in a scan in which a leg stood
+    between the laser and the cell.) An event of a cell that is not ``floor`` is *occluded*
+    when, in its scan or the scan before, a ``floor`` cell at least ``margin`` metres in
+    front of it on the ray from that scan's sensor position (within half a cell across the
+    ray) was occupied, as the event record says (its state between its changes).
+
+    Args:
+        cells, scans: the events (flat window index, scan index).
+        shape: ``(rows, cols)`` of the window; resolution: cell size (m).
+        origins: ``(n_scans, 2)`` the sensor's position of every scan in window cells
+            (``x / resolution - i0``, ``y / resolution - j0``).
+        last_state: ``(rows, cols)`` the map's last state (0 free, 1 occupied).
+        floor: ``(rows, cols)`` bool, the cells free most of the time (what can stand in
+            front: a person, a vehicle); only the other cells' events are tested.
+        margin: metres in front of the cell an occluder must be (0 or less: no test).
+    """
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    scans = np.asarray(scans, np.int64).reshape(-1)
+    dest = event_directions(cells, scans, last_state)
+    out = np.zeros(cells.size, bool)
+    if cells.size == 0 or margin <= 0:
+        return out, dest
+    height, width = int(shape[0]), int(shape[1])
+    org = np.asarray(origins, np.float64).reshape(-1, 2)
+    if scans.max() >= org.shape[0]:
+        raise ValueError("an event names a scan without a sensor position")
+    order = np.argsort(scans, kind="stable")
+    c, s, d = cells[order], scans[order], dest[order].astype(np.int64)
+    fl = np.asarray(floor, bool).reshape(-1)
+    ncell = height * width
+    has = np.bincount(cells, minlength=ncell) > 0
+    known = np.asarray(last_state).reshape(-1) >= 0
+    occluder = fl & has
+    # an occluder's state before its first event: the opposite of where that event led
+    ucell, first = np.unique(c, return_index=True)  # each cell's earliest event (stable)
+    occ0 = np.zeros(ncell, bool)
+    occ0[ucell] = occluder[ucell] & (d[first] == 0)
+    res = np.zeros(cells.size, bool)
+    _occlusion_sweep(c, s, d, ~fl & has & known, occluder, occ0,
+                     np.ascontiguousarray(org[:, 0]), np.ascontiguousarray(org[:, 1]), width,
+                     height, float(margin) / float(resolution), res)
+    out[order] = res
+    return out, dest
+
+
+def discount_occlusions(alpha_entry: npt.ArrayLike, alpha_exit: npt.ArrayLike,
+                        cells: npt.ArrayLike, dest: npt.ArrayLike, occluded: npt.ArrayLike
+                        ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The entry and exit counters (prior 1 included) with the occluded share of each cell's
+    recorded entries and exits taken out: ``1 + (alpha - 1) * kept / recorded`` (the
+    counters are recency-weighted, the record is not: the share is what is known)."""
+    ae = np.array(alpha_entry, np.float64, copy=True)
+    ax = np.array(alpha_exit, np.float64, copy=True)
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    dest = np.asarray(dest).reshape(-1)
+    occ = np.asarray(occluded, bool).reshape(-1)
+    n = ae.size
+    for arr, into in ((ae, 1), (ax, 0)):
+        sel = dest == into
+        total = np.bincount(cells[sel], minlength=n)
+        hidden = np.bincount(cells[sel & occ], minlength=n)
+        flat = arr.reshape(-1)
+        some = hidden > 0
+        flat[some] = 1.0 + (flat[some] - 1.0) * (total[some] - hidden[some]) / total[some]
+    return ae, ax
 
 
 def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: tuple[int, int],
@@ -713,6 +916,11 @@ def refine_classes(classes: npt.ArrayLike, objects: Objects,
     crossed = objects.crossed & ~flicker & (out == CellClass.STATIC_FREE)
     out[crossed] = CellClass.DYNAMIC
     out[(oc == ObjectClass.PALLET) & known] = CellClass.SEMI_STATIC
+    # a door leaf opens and shuts as one: a cell whose rates read door-like (shut nearly
+    # always, left now and then) but none of whose changes had a partner (a noise object:
+    # a beam that now and then returns nothing) is not a leaf; its few exits are noise
+    out[(oc == ObjectClass.NOISE) & (out == CellClass.SEMI_STATIC_OCCUPIED)] = \
+        CellClass.STATIC_OCCUPIED
     out[(oc == ObjectClass.DOOR) & known] = CellClass.SEMI_STATIC_OCCUPIED
     return out
 
