@@ -144,6 +144,8 @@ class ObjectParams:
     placement_spread: float = 4.0
     placement_repeats: float = math.inf
     occlusion_margin: float = 0.3
+    leaf_contrast: float = 0.6
+    leaf_window: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -587,8 +589,20 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
         # floor put down on (a pallet whose stay the map saw too rarely to reveal its rate)
         # (unless its occupied state, revealed, is left fast: not a thing that stays)
         cand |= placed & (le < p.solid_entry) & ((lx < p.solid_exit) | (lx >= 1.0))
+        # a leaf may enter as fast as a quiet wall jitters, but never as fast as the wall it
+        # sits in: cells of static structure whose entry rate is well below the structure's
+        # around them (its cells that did not change in bursts) are door candidates only,
+        # kept where they make a door-shaped group that changed in bursts (the robot sees a
+        # part of a leaf open at a time: the bursts witness the leaf, its rates outline it)
+        extra = np.zeros(ncell, bool)
+        if structure is not None and p.leaf_contrast > 0:
+            local = _box_mean(np.where(structure & ~had & np.isfinite(le) & (le < 1.0), le,
+                                       np.nan),
+                              (height, width), max(1, round(p.leaf_window / resolution)))
+            extra = structure & ~cand & (le < p.leaf_contrast * local) \
+                & (lx < p.solid_exit) & (occ >= p.solid_occupancy)
     lab = np.zeros(ncell, np.int64)
-    n = int(label8(cand, width, height, lab))
+    n = int(label8(cand | extra, width, height, lab))
     kinds = np.zeros(n + 1, np.uint8)
     if n == 0:
         return lab, kinds
@@ -604,11 +618,21 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
         r, c = idx // width, idx % width
         along, across, axis, mr, mc = _shape_axes(r, c)
         kinds[k] = ObjectClass.PALLET
-        if not (across * resolution <= p.door_thickness
-                and p.door_length <= along * resolution <= p.door_max_length):
+        door = across * resolution <= p.door_thickness \
+            and p.door_length <= along * resolution <= p.door_max_length \
+            and struct2 is not None
+        if door and _alongside(struct2, lab.reshape(height, width), k, axis, mr, mc,
+                               0.5 * along):
+            # a thin strip with a wall line beside it along its length is the wall's face
+            # (the floor in front of a wall, jittering in bursts as the robot passes), not
+            # a leaf: a leaf fills a gap in its wall line; neither door nor pallet
+            lab[idx] = 0
             continue
-        if struct2 is None or not _walled(struct2, lab.reshape(height, width), k, axis, mr,
-                                           mc, 0.5 * along, p.door_wall_gap / resolution):
+        door = door and 4 * int(had[idx].sum()) >= idx.size and _walled(
+            struct2, lab.reshape(height, width), k, axis, mr, mc, 0.5 * along,
+            p.door_wall_gap / resolution)
+        if not door:
+            lab[idx[extra[idx]]] = 0  # door candidates only
             continue
         kinds[k] = ObjectClass.DOOR
         # the leaf: the cells of its line (one cell either side across it) that are
@@ -624,6 +648,47 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
             & mostly_occ[r0:r1, c0:c1]
         box[add] = k
     return lab, kinds
+
+
+def _box_mean(v: np.ndarray, shape: tuple[int, int], half: int) -> np.ndarray:
+    """Flat mean of the finite values of ``v`` (flat, NaN elsewhere) over the square of
+    ``2 half + 1`` cells around every cell (NaN where none is finite)."""
+    h, w = shape
+    a = v.reshape(h, w)
+    ok = np.isfinite(a)
+    s = np.zeros((h + 1, w + 1))
+    n = np.zeros((h + 1, w + 1))
+    s[1:, 1:] = np.cumsum(np.cumsum(np.where(ok, a, 0.0), 0), 1)
+    n[1:, 1:] = np.cumsum(np.cumsum(ok, 0), 1)
+    r0 = np.clip(np.arange(h) - half, 0, h)
+    r1 = np.clip(np.arange(h) + half + 1, 0, h)
+    c0 = np.clip(np.arange(w) - half, 0, w)
+    c1 = np.clip(np.arange(w) + half + 1, 0, w)
+
+    def box(t: np.ndarray) -> np.ndarray:
+        return (t[r1][:, c1] - t[r0][:, c1] - t[r1][:, c0] + t[r0][:, c0])
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (box(s) / box(n)).reshape(-1)
+
+
+def _alongside(structure: np.ndarray, lab: np.ndarray, k: int, axis: np.ndarray, mr: float,
+               mc: float, half: float) -> bool:
+    """Whether static structure (outside solid ``k``) lies one cell beside the segment of
+    half-length ``half`` (cells) along ``axis`` from ``(mr, mc)`` at half or more of its
+    steps of one cell: a strip along a wall, not a leaf in the wall's gap."""
+    height, width = structure.shape
+    steps = np.arange(-half, half + 1e-9, 1.0)
+    hits = 0
+    for t in steps:
+        for off in (-1.0, 1.0):
+            rr = round(mr + t * axis[0] - off * axis[1])
+            cc = round(mc + t * axis[1] + off * axis[0])
+            if 0 <= rr < height and 0 <= cc < width and structure[rr, cc] \
+                    and lab[rr, cc] != k:
+                hits += 1
+                break
+    return 2 * hits >= steps.size
 
 
 def _walled(structure: np.ndarray, lab: np.ndarray, k: int, axis: np.ndarray, mr: float,
