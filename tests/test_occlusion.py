@@ -122,12 +122,13 @@ def test_occluded_events_geometry() -> None:
     origins = np.tile([10.5, 0.5], (20, 1))
 
     def occ(occluder: int, origin: tuple[float, float] = (10.5, 0.5),
-            margin: float = 0.3) -> list[bool]:
+            margin: float = 0.3, structure: np.ndarray | None = None) -> list[bool]:
         cells = np.array([occluder, wall, occluder, wall])
         scans = np.array([5, 5, 9, 9])
         o = origins.copy()
         o[:] = origin
-        return occluded_events(cells, scans, shape, 0.1, o, last, floor, margin)[0].tolist()
+        return occluded_events(cells, scans, shape, 0.1, o, last, floor, margin,
+                               structure)[0].tolist()
 
     # the floor cell never is tested; the wall's exit (scan 5, the occluder entered) and its
     # return (scan 9: the occluder was occupied in the scan before) are occlusions
@@ -137,6 +138,11 @@ def test_occluded_events_geometry() -> None:
     assert occ(front, origin=(28.5, 20.5)) == [False, False, False, False]  # seen from aside
     assert occ(front, margin=1.5) == [False, False, False, False]  # closer than the margin
     assert occ(front, margin=0.0) == [False, False, False, False]  # the test off
+    # a floor cell beside static structure (a face's range noise) is no occluder
+    beside = np.zeros(shape, bool)
+    beside[10, 11] = True
+    assert occ(front, structure=beside) == [False, False, False, False]
+    assert occ(front, structure=~beside & False) == [False, True, False, True]
     with pytest.raises(ValueError, match="sensor position"):
         occluded_events(np.array([wall]), np.array([25]), shape, 0.1, origins, last, floor)
 

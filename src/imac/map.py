@@ -689,7 +689,8 @@ class IMacMap:
         oc = np.column_stack([org[:, 0] / self.resolution - i0,
                               org[:, 1] / self.resolution - j0])
         occ, dest = occluded_events(self._event_cells(), self.events()[:, 2], self.shape,
-                                    self.resolution, oc, self.state.last_state, floor, margin)
+                                    self.resolution, oc, self.state.last_state, floor, margin,
+                                    structure=self.layer("static_map") == 100)
         self._occl = (margin, occ, dest)
         return occ, dest
 

@@ -406,7 +406,8 @@ def event_directions(cells: npt.ArrayLike, scans: npt.ArrayLike,
 
 def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
                     resolution: float, origins: npt.ArrayLike, last_state: npt.ArrayLike,
-                    floor: npt.ArrayLike, margin: float = 0.3
+                    floor: npt.ArrayLike, margin: float = 0.3,
+                    structure: npt.ArrayLike | None = None
                     ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
     """Which events are a passer-by hiding the cell, not a change of it; and each event's
     direction (:func:`event_directions`).
@@ -430,6 +431,10 @@ def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int
         floor: ``(rows, cols)`` bool, the cells free most of the time (what can stand in
             front: a person, a vehicle); only the other cells' events are tested.
         margin: metres in front of the cell an occluder must be (0 or less: no test).
+        structure: optional ``(rows, cols)`` bool, static structure (the map passes its
+            ``static_map`` occupied cells): a floor cell beside it is no occluder (a wall
+            face under pose or range noise lands hits on the floor cell in front, and a ray
+            that grazes the wall passes them).
     """
     cells = np.asarray(cells, np.int64).reshape(-1)
     scans = np.asarray(scans, np.int64).reshape(-1)
@@ -448,6 +453,8 @@ def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int
     has = np.bincount(cells, minlength=ncell) > 0
     known = np.asarray(last_state).reshape(-1) >= 0
     occluder = fl & has
+    if structure is not None:
+        occluder &= ~_dilate8(np.asarray(structure, bool).reshape(height, width)).reshape(-1)
     # an occluder's state before its first event: the opposite of where that event led
     ucell, first = np.unique(c, return_index=True)  # each cell's earliest event (stable)
     occ0 = np.zeros(ncell, bool)
