@@ -189,6 +189,12 @@ def test_scan_origins_survive_files_and_checkpoints(walked: IMacMap, tmp_path) -
     cp, _ = load_checkpoint(tmp_path / "c.npz")
     assert np.array_equal(cp.scan_origins(), m.scan_origins())
     assert np.array_equal(m.cropped().scan_origins(), m.scan_origins())
+    m.save(tmp_path / "m.zarr")
+    store = IMacMap.load(tmp_path / "m.zarr")
+    assert np.array_equal(store.scan_origins(), m.scan_origins())
+    sc = store.layer("classes")  # the store holds the observed box
+    di, dj = store.origin_cell[0] - m.origin_cell[0], store.origin_cell[1] - m.origin_cell[1]
+    assert np.array_equal(sc, m.layer("classes")[dj:dj + sc.shape[0], di:di + sc.shape[1]])
     with np.load(tmp_path / "m.npz") as z:
         arrays = {k: z[k] for k in z.files}
     # a file without them (written before they were kept) loads; its objects skip the test

@@ -825,7 +825,8 @@ class IMacMap:
             from .zarrstore import save_store
 
             save_store(path, self.state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
-                       last_time=getattr(self, "last_time", None), events=events)
+                       last_time=getattr(self, "last_time", None), events=events,
+                       scan_origins=self.scan_origins())
             return
         save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins,
                  events=events, scan_origins=self.scan_origins())
@@ -851,6 +852,8 @@ class IMacMap:
                 m._has_record = False  # no record (a tiled build): classes, but no objects
             else:
                 m._events = [ev]
+                org = store.scan_origins()
+                m._origins = [org] if org is not None else []
             return m
         state, config, n_scans, bins, ev, org = load_map(path, with_bins=True,
                                                          with_events=True, with_origins=True)

@@ -124,9 +124,10 @@ def commit_store(tmp: str | os.PathLike[str], target: str | os.PathLike[str]) ->
 
 def save_store(path: str | os.PathLike[str], state: CellState, config: MapConfig,
                n_scans: int, *, tile: int, last_time: float | None = None,
-               events: Any = None) -> None:
+               events: Any = None, scan_origins: Any = None) -> None:
     """Write a whole in-memory map as a store atomically (what ``-o MAP.zarr`` writes from one
-    machine, and ``imac export --format zarr``)."""
+    machine, and ``imac export --format zarr``); ``scan_origins`` (the sensor's ``(x, y)`` of
+    every scan, beside ``events``) as the array ``scan_origins``."""
     box = state.observed_box()
     ref = box if box is not None else (0, 0, 0, 0)
     win = tile_window(ref, tile, state.window.resolution)
@@ -150,6 +151,14 @@ def save_store(path: str | os.PathLike[str], state: CellState, config: MapConfig
                                             fill_value=0)
             if len(ev):
                 arr[:] = ev
+            if scan_origins is not None:
+                org = np.ascontiguousarray(scan_origins, np.float64).reshape(-1, 2)
+                arr = store._group.create_array("scan_origins", shape=org.shape,
+                                                dtype="float64",
+                                                chunks=(max(1, min(len(org), 1 << 20)), 2),
+                                                fill_value=0.0)
+                if len(org):
+                    arr[:] = org
         commit_store(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -196,6 +205,7 @@ class ZarrStore:
             rows, cols = arr.shape
             self.arrays = {name: g[name] for name in CellState.ARRAY_NAMES}
             self._events = g["events"] if "events" in g else None  # noqa: SIM401 (zarr Group)
+            self._origins = g["scan_origins"] if "scan_origins" in g else None  # noqa: SIM401
         except (KeyError, TypeError, ValueError) as exc:
             raise MapFileError(f"{self.path}: damaged map store ({exc})") from None
         for name, a in self.arrays.items():
@@ -215,6 +225,18 @@ class ZarrStore:
         if ev.ndim != 2 or ev.shape[1] != 3:
             raise MapFileError(f"{self.path}: damaged event record (shape {ev.shape})")
         return ev
+
+    def scan_origins(self) -> Any:
+        """The sensor's ``(x, y)`` of every scan (float64 ``[n_scans, 2]``) kept beside the
+        event record, or None when the store holds none."""
+        if self._origins is None or self._events is None:
+            return None
+        import numpy as np
+
+        org = np.asarray(self._origins[:], np.float64)
+        if org.shape != (self.n_scans, 2) or not np.isfinite(org).all():
+            raise MapFileError(f"{self.path}: damaged scan_origins (shape {org.shape})")
+        return org
 
     # ------------------------------------------------------------------ geometry
     def tiles(self) -> Iterator[tuple[int, int]]:
