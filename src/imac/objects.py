@@ -34,7 +34,12 @@ index. A cell is observed at most once per scan, so it changes at most once per 
    changed in a burst (``burst_length`` metres of one episode in one scan: a leaf opening, a
    pallet placed) with rates slower than a surface's jitter, and the cells put down on; an
    8-connected group of them is a **door** when it is a thin 0.6-2.5 m segment with a wall
-   line continuing beyond both ends, else a **pallet** (semi-static). The cells of the other
+   line continuing beyond both ends, else a **pallet** (semi-static). A leaf may enter as
+   fast as a quiet wall jitters but not as fast as its own wall: structure cells entering
+   at less than ``leaf_contrast`` of the burst-free structure around them join a group
+   only as door candidates (dropped unless it is a door a quarter of whose cells changed
+   in bursts); a thin group with a wall line beside it along its length is a wall's face,
+   neither door nor pallet. The cells of the other
    stationary episodes are joined into objects (cells of one episode are one object;
    episodes sharing a cell are one object), classified from their episodes:
 
@@ -124,7 +129,11 @@ class ObjectParams:
 
     ``occlusion_margin``: metres in front of a cell a floor cell must be occupied for the
     cell's change in that scan to be an occlusion (:func:`occluded_events`; 0 turns the test
-    off); 0.3 m, the foreground margin of the leg_tracker reference.
+    off); 0.3 m, the foreground margin of the leg_tracker reference. ``leaf_contrast`` /
+    ``leaf_window``: a structure cell whose revealed entry rate is below ``leaf_contrast``
+    times the mean of the structure cells without bursts within ``leaf_window`` metres is a
+    door candidate (0 turns it off; 0.6 and 1.5 m, chosen on demo:0: its missed leaf
+    entered at 0.37-0.44, the wall around it at 0.8).
     """
 
     max_gap: int = 2
