@@ -235,3 +235,15 @@ def test_leg_tracker_walls_are_static_occupied(laser_data) -> None:
                   m.config.min_observations)
     assert s["walls_gated_static_occupied"] >= 0.9
     assert s["walked_dynamic"] >= 0.9
+
+
+def test_imac_build_keeps_scan_origins_in_files_and_stores(tmp_path) -> None:
+    from imac.cli import main
+
+    assert main(["simulate", "tiny", "-o", str(tmp_path), "--scans", "300"]) == 0
+    log = tmp_path / "tiny.log.gz"
+    assert main(["build", str(log), "-o", str(tmp_path / "m.npz"), "-q"]) == 0
+    assert main(["build", str(log), "-o", str(tmp_path / "m.zarr"), "-q"]) == 0
+    a = IMacMap.load(tmp_path / "m.npz").scan_origins()
+    b = IMacMap.load(tmp_path / "m.zarr").scan_origins()
+    assert a is not None and a.shape == (300, 2) and np.array_equal(a, b)
