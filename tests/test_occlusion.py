@@ -197,11 +197,26 @@ def test_scan_origins_survive_files_and_checkpoints(walked: IMacMap, tmp_path) -
     assert np.array_equal(sc, m.layer("classes")[dj:dj + sc.shape[0], di:di + sc.shape[1]])
     with np.load(tmp_path / "m.npz") as z:
         arrays = {k: z[k] for k in z.files}
-    # a file without them (written before they were kept) loads; its objects skip the test
-    np.savez(tmp_path / "old.npz", **{k: v for k, v in arrays.items() if k != "scan_origins"})
+    # a version-2 file (written before they were kept) loads; its objects skip the test
+    assert int(arrays["format_version"]) == 3
+    np.savez(tmp_path / "old.npz", **{**{k: v for k, v in arrays.items()
+                                         if k != "scan_origins"},
+                                      "format_version": np.int64(2)})
     old = IMacMap.load(tmp_path / "old.npz")
     assert old.scan_origins() is None and old.occlusions() is None
     assert np.array_equal(old.events(), m.events())
+    # a reader of version 2 (that does not know the key) says the file is newer, not "not
+    # a map file" (readers from this version on; main at 479682f checked members first)
+    import imac.mapfile as mf
+
+    saved = mf.READABLE_VERSIONS, mf.FORMAT_VERSION, mf._KNOWN_KEYS
+    mf.READABLE_VERSIONS, mf.FORMAT_VERSION = (1, 2), 2
+    mf._KNOWN_KEYS = tuple(k for k in mf._KNOWN_KEYS if k != "scan_origins")
+    try:
+        with pytest.raises(MapFileError, match=r"version 3 \(written by a newer imac\)"):
+            IMacMap.load(tmp_path / "m.npz")
+    finally:
+        mf.READABLE_VERSIONS, mf.FORMAT_VERSION, mf._KNOWN_KEYS = saved
     for bad in (arrays["scan_origins"][:-1], arrays["scan_origins"].astype(np.float32),
                 np.full_like(arrays["scan_origins"], np.nan)):
         np.savez(tmp_path / "bad.npz", **{**arrays, "scan_origins": bad})

@@ -34,9 +34,11 @@ scan_origins        float64 ``[n_scans, 2]``      (event record, optional) the s
 
 Version 2 added two optional key sets: the ``time_*`` keys (present when
 ``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
-``config.record_events``; ``scan_origins`` beside it, added within version 2: a file
-without it loads, its objects skip the occlusion test). Files of version 1 (neither) still
-load, as maps without bins and without an event record. A checkpoint (:mod:`imac.checkpoint`) adds
+``config.record_events``). Version 3 (session 8) added ``scan_origins`` beside the events,
+so that a reader that does not know the key says the file is newer instead of refusing an
+unknown member; version-2 files load, their objects skip the occlusion test. Files of
+version 1 (neither) still load, as maps without bins and without an event record. A
+checkpoint (:mod:`imac.checkpoint`) adds
 ``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
 ``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``, ``time_cells0``,
 ``time_cnt0``. A file holding any other member, or a grid without a cell (``0 x 0``), is
@@ -82,10 +84,10 @@ __all__ = [
     "write_npz",
 ]
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 """The version :func:`save_map` writes; :data:`READABLE_VERSIONS` are read."""
 
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 
 #: the dtypes each per-cell array may have (from :class:`imac.state.CellState`'s fields)
 _DTYPES: dict[str, tuple[str, ...]] = {
@@ -474,6 +476,25 @@ def read_arrays(path: str | os.PathLike[str], keys: Sequence[str]) -> dict[str, 
         raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
 
 
+def _refuse_newer(p: Path, zf: zipfile.ZipFile, infos: dict[str, zipfile.ZipInfo]) -> None:
+    """Raise the version error when the file declares a version this reader does not read
+    (its members unknown here are then a newer format's, not a sign of another file)."""
+    info = infos.get("format_version.npy")
+    if info is None or info.file_size > 1024:
+        return
+    try:
+        with zf.open(info) as fh:
+            v = np.lib.format.read_array(fh, allow_pickle=False)
+        version = int(v) if v.shape == () and np.issubdtype(v.dtype, np.integer) else None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile):
+        return
+    if version is not None and version not in READABLE_VERSIONS:
+        newer = " (written by a newer imac)" if version > FORMAT_VERSION else ""
+        raise MapFileError(
+            f"{p}: map format version {version}{newer} is not supported "
+            f"(this imac reads versions {', '.join(map(str, READABLE_VERSIONS))})")
+
+
 def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
     """The known arrays of a map file, each checked from its ``.npy`` header before loading.
 
@@ -488,6 +509,7 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
         if keys is None:  # a whole map: every member must be one of the documented keys
             unknown = sorted(set(infos) - {f"{k}.npy" for k in (*_KNOWN_KEYS, *_OPTIONAL_KEYS)})
             if unknown:
+                _refuse_newer(p, zf, infos)  # a newer file's new keys: say it is newer
                 more = f" and {len(unknown) - 3} more" if len(unknown) > 3 else ""
                 raise MapFileError(f"{p}: unknown member{'s' if len(unknown) > 1 else ''} "
                                    f"{', '.join(unknown[:3])}{more}; not an imac map file")

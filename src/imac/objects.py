@@ -644,9 +644,10 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
             # a leaf: a leaf fills a gap in its wall line; neither door nor pallet
             lab[idx] = 0
             continue
-        door = door and 4 * int(had[idx].sum()) >= idx.size and _walled(
-            struct2, lab.reshape(height, width), k, axis, mr, mc, 0.5 * along,
-            p.door_wall_gap / resolution)
+        # (a group of door candidates only by their rates must also have opened in bursts)
+        door = door and (not extra[idx].any() or 4 * int(had[idx].sum()) >= idx.size) \
+            and _walled(struct2, lab.reshape(height, width), k, axis, mr, mc, 0.5 * along,
+                        p.door_wall_gap / resolution)
         if not door:
             lab[idx[extra[idx]]] = 0  # door candidates only
             continue
