@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from imac.objects import ObjectClass, ObjectParams, group_objects
 
@@ -92,3 +93,28 @@ def test_a_strip_along_a_wall_is_not_a_door() -> None:
     gap[49, 50:] = True
     objs = _objects(np.asarray(cells), np.asarray(scans), le, lx, gap)
     assert np.all(objs.classes[49, 10:50] == ObjectClass.DOOR)
+
+
+@pytest.mark.parametrize("preset", ["robust", "default"])
+def test_door_archetypes_keep_their_class_in_the_classes_layer(preset: str) -> None:
+    """A door-like cell alone (one beam, no partner) is not made static occupied by the
+    noise-object rule: that rule needs a static occupied neighbour (finding F3)."""
+    from imac import IMacMap, MapConfig
+    from imac.sim.archetypes import ARCHETYPE_LENGTHS, ARCHETYPES, archetype_pattern
+
+    config = MapConfig.preset(preset) if preset != "default" else MapConfig()
+    res = config.resolution
+    x0 = y = 0.5 * res
+    x = x0 + 20 * res
+    far = min(config.max_range, 40 * res)
+    for a in ARCHETYPES:
+        if not a.kind.startswith("door"):
+            continue
+        for n in ARCHETYPE_LENGTHS:
+            occ = archetype_pattern(a.kind, n)
+            m = IMacMap(config)
+            m.integrate_arrays(np.tile([x0, y, 0.0], (n, 1)), np.arange(n + 1, dtype=np.int64),
+                               np.zeros(n), np.where(occ, x - x0, np.inf), np.zeros(n),
+                               np.full(n, far))
+            r, c = m.row_col(x, y)
+            assert int(m.layer("classes")[r, c]) in a.expected, (a.name, n)

@@ -143,6 +143,13 @@ def test_occluded_events_geometry() -> None:
     beside[10, 11] = True
     assert occ(front, structure=beside) == [False, False, False, False]
     assert occ(front, structure=~beside & False) == [False, True, False, True]
+    # a sensor that moved since the scan before: its own motion changes what it grazes
+    cells = np.array([front, wall, front, wall])
+    moving = np.tile([10.5, 0.5], (20, 1))
+    moving[5] = [10.5, 1.5]
+    moving[9] = [10.5, 0.9]
+    got = occluded_events(cells, np.array([5, 5, 9, 9]), shape, 0.1, moving, last, floor)[0]
+    assert got.tolist() == [False, False, False, False]
     with pytest.raises(ValueError, match="sensor position"):
         occluded_events(np.array([wall]), np.array([25]), shape, 0.1, origins, last, floor)
 
@@ -168,14 +175,17 @@ def test_discount_takes_the_occluded_share_out() -> None:
 
 
 def test_a_door_like_cell_whose_changes_have_no_partner_is_static_occupied() -> None:
-    classes = np.full((3, 4), CellClass.SEMI_STATIC_OCCUPIED, np.uint8)
-    oc = np.zeros((3, 4), np.uint8)
+    classes = np.full((4, 5), CellClass.SEMI_STATIC_OCCUPIED, np.uint8)
+    classes[0, 4] = CellClass.STATIC_OCCUPIED  # a wall beside row 0's last cells
+    oc = np.zeros((4, 5), np.uint8)
     oc[0, :] = ObjectClass.NOISE
     oc[1, :] = ObjectClass.DOOR
-    objs = Objects(np.zeros((3, 4), np.int32), oc, np.zeros((3, 4), bool), [])
+    oc[3, :] = ObjectClass.NOISE  # no static occupied neighbour: a door-like cell alone
+    objs = Objects(np.zeros((4, 5), np.int32), oc, np.zeros((4, 5), bool), [])
     out = refine_classes(classes, objs)
-    assert np.all(out[0] == CellClass.STATIC_OCCUPIED)  # a dropout now and then
-    assert np.all(out[1:] == CellClass.SEMI_STATIC_OCCUPIED)  # a leaf, or no object
+    assert out[0, 3] == CellClass.STATIC_OCCUPIED  # a dropout now and then, beside a wall
+    assert np.all(out[0, :3] == CellClass.SEMI_STATIC_OCCUPIED)  # not beside one
+    assert np.all(out[1:] == CellClass.SEMI_STATIC_OCCUPIED)  # a leaf, no object, alone
 
 
 def test_scan_origins_survive_files_and_checkpoints(walked: IMacMap, tmp_path) -> None:

@@ -324,7 +324,8 @@ def _block_add(cnt: np.ndarray, c: int, width: int, bw: int, bh: int, v: int) ->
 @nb.njit(**_JIT)
 def _occlusion_sweep(cell: np.ndarray, scan: np.ndarray, dest: np.ndarray, test: np.ndarray,
                      occluder: np.ndarray, occ: np.ndarray, ox: np.ndarray, oy: np.ndarray,
-                     width: int, height: int, margin: float, out: np.ndarray) -> None:
+                     width: int, height: int, margin: float, fresh: int, stand2: float,
+                     out: np.ndarray) -> None:
     """``out[e]`` for events in scan order: a ``test`` cell's event in a scan in which, or
     the scan before which, an ``occluder`` cell at least ``margin`` cells in front of it on
     the ray from the scan's sensor position (within half a cell across) was occupied.
@@ -335,6 +336,7 @@ def _occlusion_sweep(cell: np.ndarray, scan: np.ndarray, dest: np.ndarray, test:
     bw = (width + _BLOCK - 1) // _BLOCK
     bh = (height + _BLOCK - 1) // _BLOCK
     cnt = np.zeros(bw * bh, np.int64)
+    since = np.full(occ.size, -(1 << 40), np.int64)  # scan of the occluder's last change
     for c in range(occ.size):
         if occ[c]:
             _block_add(cnt, c, width, bw, bh, 1)
@@ -347,12 +349,15 @@ def _occlusion_sweep(cell: np.ndarray, scan: np.ndarray, dest: np.ndarray, test:
             j += 1
         for e in range(i, j):
             c = cell[e]
+            if occluder[c]:
+                since[c] = s  # it arrives, or leaves in this scan
             if occluder[c] and dest[e] == 1 and not occ[c]:
                 occ[c] = True
                 _block_add(cnt, c, width, bw, bh, 1)
+        still = s > 0 and (ox[s] - ox[s - 1]) ** 2 + (oy[s] - oy[s - 1]) ** 2 <= stand2
         for e in range(i, j):
             c = cell[e]
-            if not test[c]:
+            if not test[c] or not still:
                 continue
             tx = (c % width) + 0.5
             ty = (c // width) + 0.5
@@ -376,7 +381,8 @@ def _occlusion_sweep(cell: np.ndarray, scan: np.ndarray, dest: np.ndarray, test:
                     off = 0.5 * (k - 1)
                     qx = math.floor(px - uy * off)
                     qy = math.floor(py + ux * off)
-                    if 0 <= qx < width and 0 <= qy < height and occ[qy * width + qx]:
+                    if 0 <= qx < width and 0 <= qy < height and occ[qy * width + qx] \
+                            and s - since[qy * width + qx] <= fresh:
                         found = True
                         break
                 t += 0.5
@@ -416,7 +422,8 @@ def event_directions(cells: npt.ArrayLike, scans: npt.ArrayLike,
 def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
                     resolution: float, origins: npt.ArrayLike, last_state: npt.ArrayLike,
                     floor: npt.ArrayLike, margin: float = 0.3,
-                    structure: npt.ArrayLike | None = None
+                    structure: npt.ArrayLike | None = None, fresh: int = 1 << 40,
+                    still: float = 0.02
                     ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
     """Which events are a passer-by hiding the cell, not a change of it; and each event's
     direction (:func:`event_directions`).
@@ -440,6 +447,10 @@ def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int
         floor: ``(rows, cols)`` bool, the cells free most of the time (what can stand in
             front: a person, a vehicle); only the other cells' events are tested.
         margin: metres in front of the cell an occluder must be (0 or less: no test).
+        still: only scans whose sensor moved at most this far (m) from the scan before are
+            tested: a moving sensor changes a wall cell's grazing beams by itself (on FR079,
+            a moving robot, the test flagged a quarter of the walls' changes and lowered
+            the share of walls called static occupied).
         structure: optional ``(rows, cols)`` bool, static structure (the map passes its
             ``static_map`` occupied cells): a floor cell beside it is no occluder (a wall
             face under pose or range noise lands hits on the floor cell in front, and a ray
@@ -471,7 +482,8 @@ def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int
     res = np.zeros(cells.size, bool)
     _occlusion_sweep(c, s, d, ~fl & has & known, occluder, occ0,
                      np.ascontiguousarray(org[:, 0]), np.ascontiguousarray(org[:, 1]), width,
-                     height, float(margin) / float(resolution), res)
+                     height, float(margin) / float(resolution), int(fresh),
+                     (float(still) / float(resolution)) ** 2, res)
     out[order] = res
     return out, dest
 
@@ -1001,7 +1013,9 @@ def refine_classes(classes: npt.ArrayLike, objects: Objects,
     # a door leaf opens and shuts as one: a cell whose rates read door-like (shut nearly
     # always, left now and then) but none of whose changes had a partner (a noise object:
     # a beam that now and then returns nothing) is not a leaf; its few exits are noise
-    out[(oc == ObjectClass.NOISE) & (out == CellClass.SEMI_STATIC_OCCUPIED)] = \
+    # (beside a static occupied cell: a door-like cell alone, a leaf seen by one beam, stays)
+    beside = _dilate8(out == CellClass.STATIC_OCCUPIED)
+    out[(oc == ObjectClass.NOISE) & (out == CellClass.SEMI_STATIC_OCCUPIED) & beside] = \
         CellClass.STATIC_OCCUPIED
     out[(oc == ObjectClass.DOOR) & known] = CellClass.SEMI_STATIC_OCCUPIED
     return out
