@@ -31,17 +31,21 @@ time_seen           uint8 ``[H, W, ceil(K / 8)]``  (time bins, optional) bit ``b
                                                   absent: none marked)
 events              int32 ``[E, 3]``              (event record) ``(lattice i, lattice j,
                                                   scan)`` per change of a cell
+scan_origins        float64 ``[n_scans, 2]``      (event record, optional) the sensor's
+                                                  ``(x, y)`` (m) of every scan: the
+                                                  occlusion test of the objects
 ==================  ===========================  ==========================================
 
 Version 2 added two optional key sets: the ``time_*`` keys (present when
 ``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
 ``config.record_events``). Files of version 1 (neither) still load, as maps without bins
-and without an event record. Version 3 (session 8) changed what the bins mean, not the keys:
-a cell with events that one bin only observed has no bins (its whole-day counters are that
-bin's; ``time_seen`` says which), so an imac that reads version 2 only, and would take such
-a cell's history for one state's when it integrates on, refuses the file; files of version 2
-still load (every cell with an event of theirs has bins, no ``time_seen``: none marked).
-A checkpoint (:mod:`imac.checkpoint`) adds
+and without an event record. Version 3 (session 8) added ``scan_origins`` beside the events
+(version-2 files load, their objects skip the occlusion test) and the optional ``time_seen``,
+and changed what the bins mean: a cell with events that one bin only observed has no bins
+(its whole-day counters are that bin's; ``time_seen`` says which), so an imac that reads
+version 2 only, and would take such a cell's history for one state's when it integrates on,
+refuses the file as newer; files of version 2 still load (every cell with an event of theirs
+has bins, no ``time_seen``: none marked). A checkpoint (:mod:`imac.checkpoint`) adds
 ``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
 ``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``, ``time_cells0``,
 ``time_cnt0``. A file holding any other member, or a grid without a cell (``0 x 0``), is
@@ -231,11 +235,13 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
              *, compress: bool = True, extra: dict[str, Any] | None = None,
-             bins: TimeBins | None = None, events: np.ndarray | None = None) -> None:
+             bins: TimeBins | None = None, events: np.ndarray | None = None,
+             scan_origins: np.ndarray | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
-    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional);
+    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional),
+    ``scan_origins`` the sensor's position of every scan beside it (``(n_scans, 2)``);
     ``extra`` adds arrays under other keys (checkpoints use it);
     :func:`load_map` refuses keys other than the documented ones (module docstring).
     """
@@ -262,6 +268,9 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         )
     if events is not None:
         payload["events"] = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
+        if scan_origins is not None:
+            payload["scan_origins"] = np.ascontiguousarray(scan_origins,
+                                                           np.float64).reshape(-1, 2)
     for key, value in (extra or {}).items():
         if key in payload:
             raise ValueError(f"extra key {key!r} clashes with a map key")
@@ -282,10 +291,12 @@ def write_npz(fh: Any, arrays: dict[str, np.ndarray], *, compress: bool = True) 
 
 
 def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
-             with_events: bool = False) -> Any:
+             with_events: bool = False, with_origins: bool = False) -> Any:
     """Read and validate a map file; return ``(state, config, n_scans)``, then with
     ``with_bins`` the :class:`TimeBins` (None for a map without bins), then with
-    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one).
+    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one), then
+    with ``with_origins`` the sensor's position of every scan (``(n_scans, 2)`` float64; None
+    for a file without them).
 
     Raises:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
@@ -378,6 +389,15 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
             _check_events(p, ev, window, n_scans)
             ev = np.ascontiguousarray(ev)
         out += (ev,)
+    if with_origins:
+        org = data.get("scan_origins")
+        if org is not None:
+            if org.dtype != np.float64 or org.shape != (n_scans, 2) \
+                    or not np.isfinite(org).all() or "events" not in data:
+                raise MapFileError(f"{p}: scan_origins must be finite float64 [n_scans, 2] "
+                                   f"beside events, got {org.dtype} {org.shape}")
+            org = np.ascontiguousarray(org)
+        out += (org,)
     return out
 
 
@@ -450,7 +470,7 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
 
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
-               "format_version", "config", *_TIME_KEYS, "events")
+               "format_version", "config", *_TIME_KEYS, "events", "scan_origins")
 #: optional keys beyond the map's: what checkpoints add
 _OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
                   "time_obs0", "time_last0", "time_cells0", "time_cnt0", "time_seen")
@@ -470,6 +490,25 @@ def read_arrays(path: str | os.PathLike[str], keys: Sequence[str]) -> dict[str, 
         raise MapFileError(f"{p}: not a map file ({type(exc).__name__}: {exc})") from None
 
 
+def _refuse_newer(p: Path, zf: zipfile.ZipFile, infos: dict[str, zipfile.ZipInfo]) -> None:
+    """Raise the version error when the file declares a version this reader does not read
+    (its members unknown here are then a newer format's, not a sign of another file)."""
+    info = infos.get("format_version.npy")
+    if info is None or info.file_size > 1024:
+        return
+    try:
+        with zf.open(info) as fh:
+            v = np.lib.format.read_array(fh, allow_pickle=False)
+        version = int(v) if v.shape == () and np.issubdtype(v.dtype, np.integer) else None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile):
+        return
+    if version is not None and version not in READABLE_VERSIONS:
+        newer = " (written by a newer imac)" if version > FORMAT_VERSION else ""
+        raise MapFileError(
+            f"{p}: map format version {version}{newer} is not supported "
+            f"(this imac reads versions {', '.join(map(str, READABLE_VERSIONS))})")
+
+
 def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
     """The known arrays of a map file, each checked from its ``.npy`` header before loading.
 
@@ -484,6 +523,7 @@ def _read_members(p: Path, keys: tuple[str, ...] | None = None) -> dict[str, np.
         if keys is None:  # a whole map: every member must be one of the documented keys
             unknown = sorted(set(infos) - {f"{k}.npy" for k in (*_KNOWN_KEYS, *_OPTIONAL_KEYS)})
             if unknown:
+                _refuse_newer(p, zf, infos)  # a newer file's new keys: say it is newer
                 more = f" and {len(unknown) - 3} more" if len(unknown) > 3 else ""
                 raise MapFileError(f"{p}: unknown member{'s' if len(unknown) > 1 else ''} "
                                    f"{', '.join(unknown[:3])}{more}; not an imac map file")

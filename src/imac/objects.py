@@ -10,6 +10,14 @@ The input is the event log: for every change of a cell's state (free -> occupied
 occupied -> free), the cell (flat index into the map's ``(rows, cols)`` window) and the scan
 index. A cell is observed at most once per scan, so it changes at most once per scan.
 
+0. **Occlusions** (:func:`occluded_events`, with the sensor's position of every scan): a
+   wall cell hidden behind a passer-by is not a change of the wall. A cell is hit by some
+   beams and grazed by others; when a person blocks the beams that ended in it, a grazing
+   beam observes it free, and it is occupied again when the person has gone. An event of a
+   cell that is not floor, in a scan in which (or after which) a floor cell at least
+   ``occlusion_margin`` in front of it on the sensor's ray was occupied, is an occlusion:
+   the map leaves those events out of the grouping and their share out of the cell's
+   counters for the classes (:func:`discount_occlusions`, ``IMacMap.class_counters``).
 1. **Episodes** (:func:`episodes`): two events are linked when their cells are 8-neighbours
    (or the same cell) and their scans are at most ``max_gap`` scans apart; the connected
    components of the links are episodes: one door opening, one pallet placed, one walk of a
@@ -26,7 +34,12 @@ index. A cell is observed at most once per scan, so it changes at most once per 
    changed in a burst (``burst_length`` metres of one episode in one scan: a leaf opening, a
    pallet placed) with rates slower than a surface's jitter, and the cells put down on; an
    8-connected group of them is a **door** when it is a thin 0.6-2.5 m segment with a wall
-   line continuing beyond both ends, else a **pallet** (semi-static). The cells of the other
+   line continuing beyond both ends, else a **pallet** (semi-static). A leaf may enter as
+   fast as a quiet wall jitters but not as fast as its own wall: structure cells entering
+   at less than ``leaf_contrast`` of the burst-free structure around them join a group
+   only as door candidates (dropped unless it is a door a quarter of whose cells changed
+   in bursts); a thin group with a wall line beside it along its length is a wall's face,
+   neither door nor pallet. The cells of the other
    stationary episodes are joined into objects (cells of one episode are one object;
    episodes sharing a cell are one object), classified from their episodes:
 
@@ -42,7 +55,9 @@ index. A cell is observed at most once per scan, so it changes at most once per 
    objects (a path).
 5. **Refinement** (:func:`refine_classes`): door cells become door-like (class 5), pallet
    cells semi-static (4), crossed cells that Table I calls static free dynamic (3) even if
-   crossed once, flicker cells their surface class; noise leaves Table I's class.
+   crossed once, flicker cells their surface class; noise leaves Table I's class, except
+   that a cell Table I calls door-like whose changes never had a partner (a beam that now
+   and then returns nothing) is static occupied: a leaf opens and shuts as one.
 
 Object class codes (the ``object_class`` layer; 0 where a cell is in no object):
 0 none, 1 door, 2 pallet (semi-static object), 3 moving (person / vehicle path), 4 noise
@@ -63,8 +78,9 @@ from .classes import CellClass, ClassThresholds
 from .structure import grow, label8
 
 __all__ = ["OBJECT_CLASS_NAMES", "SURFACE_THRESHOLDS", "ObjectClass", "ObjectInfo",
-           "ObjectParams", "Objects", "episodes", "group_objects", "record_events_by_scan",
-           "refine_classes", "refine_noise", "structure_fringe"]
+           "ObjectParams", "Objects", "discount_occlusions", "episodes", "event_directions",
+           "group_objects", "occluded_events", "record_events_by_scan", "refine_classes",
+           "refine_noise", "structure_fringe"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -124,6 +140,14 @@ class ObjectParams:
     cell beside it (8-neighbours, ``max_gap`` scans: a passer-by's arc reaching into the
     fringe). 0: the session-7 reading (the crossings alone stop one cell short of
     structure, after linking).
+
+    ``occlusion_margin``: metres in front of a cell a floor cell must be occupied for the
+    cell's change in that scan to be an occlusion (:func:`occluded_events`; 0 turns the test
+    off); 0.3 m, the foreground margin of the leg_tracker reference. ``leaf_contrast`` /
+    ``leaf_window``: a structure cell whose revealed entry rate is below ``leaf_contrast``
+    times the mean of the structure cells without bursts within ``leaf_window`` metres is a
+    door candidate (0 turns it off; 0.6 and 1.5 m, chosen on demo:0: its missed leaf
+    entered at 0.37-0.44, the wall around it at 0.8).
     """
 
     max_gap: int = 2
@@ -143,6 +167,9 @@ class ObjectParams:
     placement_spread: float = 4.0
     placement_repeats: float = math.inf
     noise_band: float = 0.0
+    occlusion_margin: float = 0.3
+    leaf_contrast: float = 0.6
+    leaf_window: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -289,6 +316,213 @@ def _union_groups(group: np.ndarray, item: np.ndarray, parent: np.ndarray) -> No
                 parent[a] = b
     for i in range(parent.size):
         parent[i] = _find(parent, i)
+
+
+_BLOCK = 8  # cells per side of the occlusion sweep's coarse blocks
+
+
+@nb.njit(**_JIT)
+def _block_add(cnt: np.ndarray, c: int, width: int, bw: int, bh: int, v: int) -> None:
+    """Add ``v`` to the coarse block of cell ``c`` and its 8 neighbour blocks."""
+    br = (c // width) // _BLOCK
+    bc = (c % width) // _BLOCK
+    for dr in range(-1, 2):
+        r = br + dr
+        if r < 0 or r >= bh:
+            continue
+        for dc in range(-1, 2):
+            q = bc + dc
+            if 0 <= q < bw:
+                cnt[r * bw + q] += v
+
+
+@nb.njit(**_JIT)
+def _occlusion_sweep(cell: np.ndarray, scan: np.ndarray, dest: np.ndarray, test: np.ndarray,
+                     occluder: np.ndarray, occ: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+                     width: int, height: int, margin: float, fresh: int, stand2: float,
+                     out: np.ndarray) -> None:
+    """``out[e]`` for events in scan order: a ``test`` cell's event in a scan in which, or
+    the scan before which, an ``occluder`` cell at least ``margin`` cells in front of it on
+    the ray from the scan's sensor position (within half a cell across) was occupied.
+    ``occ`` (per cell, modified) holds the occluders' states before their first event; the
+    sweep keeps it at the state of the scan before, adds the scan's entries, tests, then
+    takes its exits. Coarse blocks count the occupied occluders in and around them, so the
+    walk skips ``_BLOCK - 1`` cells where none is near."""
+    bw = (width + _BLOCK - 1) // _BLOCK
+    bh = (height + _BLOCK - 1) // _BLOCK
+    cnt = np.zeros(bw * bh, np.int64)
+    since = np.full(occ.size, -(1 << 40), np.int64)  # scan of the occluder's last change
+    for c in range(occ.size):
+        if occ[c]:
+            _block_add(cnt, c, width, bw, bh, 1)
+    n = cell.size
+    i = 0
+    while i < n:
+        s = scan[i]
+        j = i
+        while j < n and scan[j] == s:
+            j += 1
+        for e in range(i, j):
+            c = cell[e]
+            if occluder[c]:
+                since[c] = s  # it arrives, or leaves in this scan
+            if occluder[c] and dest[e] == 1 and not occ[c]:
+                occ[c] = True
+                _block_add(cnt, c, width, bw, bh, 1)
+        still = s > 0 and (ox[s] - ox[s - 1]) ** 2 + (oy[s] - oy[s - 1]) ** 2 <= stand2
+        for e in range(i, j):
+            c = cell[e]
+            if not test[c] or not still:
+                continue
+            tx = (c % width) + 0.5
+            ty = (c // width) + 0.5
+            dx = tx - ox[s]
+            dy = ty - oy[s]
+            length = math.sqrt(dx * dx + dy * dy)
+            ux = dx / max(length, 1e-12)
+            uy = dy / max(length, 1e-12)
+            t = margin
+            found = False
+            while t < length and not found:
+                px = tx - ux * t
+                py = ty - uy * t
+                ix = math.floor(px)
+                iy = math.floor(py)
+                if 0 <= ix < width and 0 <= iy < height \
+                        and cnt[(iy // _BLOCK) * bw + ix // _BLOCK] == 0:
+                    t += _BLOCK - 1.0  # no occupied occluder within _BLOCK cells
+                    continue
+                for k in range(3):
+                    off = 0.5 * (k - 1)
+                    qx = math.floor(px - uy * off)
+                    qy = math.floor(py + ux * off)
+                    if 0 <= qx < width and 0 <= qy < height and occ[qy * width + qx] \
+                            and s - since[qy * width + qx] <= fresh:
+                        found = True
+                        break
+                t += 0.5
+            out[e] = found
+        for e in range(i, j):
+            c = cell[e]
+            if occluder[c] and dest[e] == 0 and occ[c]:
+                occ[c] = False
+                _block_add(cnt, c, width, bw, bh, -1)
+        i = j
+
+
+def event_directions(cells: npt.ArrayLike, scans: npt.ArrayLike,
+                     last_state: npt.ArrayLike) -> npt.NDArray[np.int8]:
+    """The state (1 occupied, 0 free) each event leads to: a cell's changes alternate, and
+    its last one led to its ``last_state`` (flat, the map's: -1 unknown is read as occupied)."""
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    scans = np.asarray(scans, np.int64).reshape(-1)
+    last = np.asarray(last_state).reshape(-1)
+    out = np.zeros(cells.size, np.int8)
+    if cells.size == 0:
+        return out
+    order = np.lexsort((scans, cells))
+    c = cells[order]
+    n = c.size
+    # position from the end within the cell's run of events
+    run_end = np.empty(n, np.int64)
+    brk = np.flatnonzero(np.diff(c)) + 1
+    ends = np.append(brk, n) - 1
+    run_end[:] = np.repeat(ends, np.diff(np.concatenate([[0], ends + 1])))
+    back = run_end - np.arange(n)
+    final = (last[c] != 0).astype(np.int8)
+    out[order] = np.where(back % 2 == 0, final, 1 - final)
+    return out
+
+
+def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int, int],
+                    resolution: float, origins: npt.ArrayLike, last_state: npt.ArrayLike,
+                    floor: npt.ArrayLike, margin: float = 0.3,
+                    structure: npt.ArrayLike | None = None, fresh: int = 1 << 40,
+                    still: float = 0.02
+                    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.int8]]:
+    """Which events are a passer-by hiding the cell, not a change of it; and each event's
+    direction (:func:`event_directions`).
+
+    A wall cell that a person stands in front of is not observed through the person; but a
+    cell is hit by some beams and passed by others, so when the person blocks the beams that
+    ended in it, a beam that only grazes it observes it free, and when the person goes, it
+    is occupied again: two changes of a wall that did not change. (On the leg_tracker bag at
+    0.1 m, every change of the wall cells called door came in a scan in which a leg stood
+    between the laser and the cell.) An event of a cell that is not ``floor`` is *occluded*
+    when, in its scan or the scan before, a ``floor`` cell at least ``margin`` metres in
+    front of it on the ray from that scan's sensor position (within half a cell across the
+    ray) was occupied, as the event record says (its state between its changes).
+
+    Args:
+        cells, scans: the events (flat window index, scan index).
+        shape: ``(rows, cols)`` of the window; resolution: cell size (m).
+        origins: ``(n_scans, 2)`` the sensor's position of every scan in window cells
+            (``x / resolution - i0``, ``y / resolution - j0``).
+        last_state: ``(rows, cols)`` the map's last state (0 free, 1 occupied).
+        floor: ``(rows, cols)`` bool, the cells free most of the time (what can stand in
+            front: a person, a vehicle); only the other cells' events are tested.
+        margin: metres in front of the cell an occluder must be (0 or less: no test).
+        still: only scans whose sensor moved at most this far (m) from the scan before are
+            tested: a moving sensor changes a wall cell's grazing beams by itself (on FR079,
+            a moving robot, the test flagged a quarter of the walls' changes and lowered
+            the share of walls called static occupied).
+        structure: optional ``(rows, cols)`` bool, static structure (the map passes its
+            ``static_map`` occupied cells): a floor cell beside it is no occluder (a wall
+            face under pose or range noise lands hits on the floor cell in front, and a ray
+            that grazes the wall passes them).
+    """
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    scans = np.asarray(scans, np.int64).reshape(-1)
+    dest = event_directions(cells, scans, last_state)
+    out = np.zeros(cells.size, bool)
+    if cells.size == 0 or margin <= 0:
+        return out, dest
+    height, width = int(shape[0]), int(shape[1])
+    org = np.asarray(origins, np.float64).reshape(-1, 2)
+    if scans.max() >= org.shape[0]:
+        raise ValueError("an event names a scan without a sensor position")
+    order = np.argsort(scans, kind="stable")
+    c, s, d = cells[order], scans[order], dest[order].astype(np.int64)
+    fl = np.asarray(floor, bool).reshape(-1)
+    ncell = height * width
+    has = np.bincount(cells, minlength=ncell) > 0
+    known = np.asarray(last_state).reshape(-1) >= 0
+    occluder = fl & has
+    if structure is not None:
+        occluder &= ~_dilate8(np.asarray(structure, bool).reshape(height, width)).reshape(-1)
+    # an occluder's state before its first event: the opposite of where that event led
+    ucell, first = np.unique(c, return_index=True)  # each cell's earliest event (stable)
+    occ0 = np.zeros(ncell, bool)
+    occ0[ucell] = occluder[ucell] & (d[first] == 0)
+    res = np.zeros(cells.size, bool)
+    _occlusion_sweep(c, s, d, ~fl & has & known, occluder, occ0,
+                     np.ascontiguousarray(org[:, 0]), np.ascontiguousarray(org[:, 1]), width,
+                     height, float(margin) / float(resolution), int(fresh),
+                     (float(still) / float(resolution)) ** 2, res)
+    out[order] = res
+    return out, dest
+
+
+def discount_occlusions(alpha_entry: npt.ArrayLike, alpha_exit: npt.ArrayLike,
+                        cells: npt.ArrayLike, dest: npt.ArrayLike, occluded: npt.ArrayLike
+                        ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """The entry and exit counters (prior 1 included) with the occluded share of each cell's
+    recorded entries and exits taken out: ``1 + (alpha - 1) * kept / recorded`` (the
+    counters are recency-weighted, the record is not: the share is what is known)."""
+    ae = np.array(alpha_entry, np.float64, copy=True)
+    ax = np.array(alpha_exit, np.float64, copy=True)
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    dest = np.asarray(dest).reshape(-1)
+    occ = np.asarray(occluded, bool).reshape(-1)
+    n = ae.size
+    for arr, into in ((ae, 1), (ax, 0)):
+        sel = dest == into
+        total = np.bincount(cells[sel], minlength=n)
+        hidden = np.bincount(cells[sel & occ], minlength=n)
+        flat = arr.reshape(-1)
+        some = hidden > 0
+        flat[some] = 1.0 + (flat[some] - 1.0) * (total[some] - hidden[some]) / total[some]
+    return ae, ax
 
 
 def _crossings(cells: np.ndarray, scans: np.ndarray, floor: np.ndarray, shape: tuple[int, int],
@@ -445,8 +679,20 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
         # floor put down on (a pallet whose stay the map saw too rarely to reveal its rate)
         # (unless its occupied state, revealed, is left fast: not a thing that stays)
         cand |= placed & (le < p.solid_entry) & ((lx < p.solid_exit) | (lx >= 1.0))
+        # a leaf may enter as fast as a quiet wall jitters, but never as fast as the wall it
+        # sits in: cells of static structure whose entry rate is well below the structure's
+        # around them (its cells that did not change in bursts) are door candidates only,
+        # kept where they make a door-shaped group that changed in bursts (the robot sees a
+        # part of a leaf open at a time: the bursts witness the leaf, its rates outline it)
+        extra = np.zeros(ncell, bool)
+        if structure is not None and p.leaf_contrast > 0:
+            local = _box_mean(np.where(structure & ~had & np.isfinite(le) & (le < 1.0), le,
+                                       np.nan),
+                              (height, width), max(1, round(p.leaf_window / resolution)))
+            extra = structure & ~cand & (le < p.leaf_contrast * local) \
+                & (lx < p.solid_exit) & (occ >= p.solid_occupancy)
     lab = np.zeros(ncell, np.int64)
-    n = int(label8(cand, width, height, lab))
+    n = int(label8(cand | extra, width, height, lab))
     kinds = np.zeros(n + 1, np.uint8)
     if n == 0:
         return lab, kinds
@@ -462,11 +708,22 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
         r, c = idx // width, idx % width
         along, across, axis, mr, mc = _shape_axes(r, c)
         kinds[k] = ObjectClass.PALLET
-        if not (across * resolution <= p.door_thickness
-                and p.door_length <= along * resolution <= p.door_max_length):
+        door = across * resolution <= p.door_thickness \
+            and p.door_length <= along * resolution <= p.door_max_length \
+            and struct2 is not None
+        if door and _alongside(struct2, lab.reshape(height, width), k, axis, mr, mc,
+                               0.5 * along):
+            # a thin strip with a wall line beside it along its length is the wall's face
+            # (the floor in front of a wall, jittering in bursts as the robot passes), not
+            # a leaf: a leaf fills a gap in its wall line; neither door nor pallet
+            lab[idx] = 0
             continue
-        if struct2 is None or not _walled(struct2, lab.reshape(height, width), k, axis, mr,
-                                           mc, 0.5 * along, p.door_wall_gap / resolution):
+        # (a group of door candidates only by their rates must also have opened in bursts)
+        door = door and (not extra[idx].any() or 4 * int(had[idx].sum()) >= idx.size) \
+            and _walled(struct2, lab.reshape(height, width), k, axis, mr, mc, 0.5 * along,
+                        p.door_wall_gap / resolution)
+        if not door:
+            lab[idx[extra[idx]]] = 0  # door candidates only
             continue
         kinds[k] = ObjectClass.DOOR
         # the leaf: the cells of its line (one cell either side across it) that are
@@ -482,6 +739,47 @@ def _solids(cells: np.ndarray, scans: np.ndarray, ep: np.ndarray, shape: tuple[i
             & mostly_occ[r0:r1, c0:c1]
         box[add] = k
     return lab, kinds
+
+
+def _box_mean(v: np.ndarray, shape: tuple[int, int], half: int) -> np.ndarray:
+    """Flat mean of the finite values of ``v`` (flat, NaN elsewhere) over the square of
+    ``2 half + 1`` cells around every cell (NaN where none is finite)."""
+    h, w = shape
+    a = v.reshape(h, w)
+    ok = np.isfinite(a)
+    s = np.zeros((h + 1, w + 1))
+    n = np.zeros((h + 1, w + 1))
+    s[1:, 1:] = np.cumsum(np.cumsum(np.where(ok, a, 0.0), 0), 1)
+    n[1:, 1:] = np.cumsum(np.cumsum(ok, 0), 1)
+    r0 = np.clip(np.arange(h) - half, 0, h)
+    r1 = np.clip(np.arange(h) + half + 1, 0, h)
+    c0 = np.clip(np.arange(w) - half, 0, w)
+    c1 = np.clip(np.arange(w) + half + 1, 0, w)
+
+    def box(t: np.ndarray) -> np.ndarray:
+        return (t[r1][:, c1] - t[r0][:, c1] - t[r1][:, c0] + t[r0][:, c0])
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (box(s) / box(n)).reshape(-1)
+
+
+def _alongside(structure: np.ndarray, lab: np.ndarray, k: int, axis: np.ndarray, mr: float,
+               mc: float, half: float) -> bool:
+    """Whether static structure (outside solid ``k``) lies one cell beside the segment of
+    half-length ``half`` (cells) along ``axis`` from ``(mr, mc)`` at half or more of its
+    steps of one cell: a strip along a wall, not a leaf in the wall's gap."""
+    height, width = structure.shape
+    steps = np.arange(-half, half + 1e-9, 1.0)
+    hits = 0
+    for t in steps:
+        for off in (-1.0, 1.0):
+            rr = round(mr + t * axis[0] - off * axis[1])
+            cc = round(mc + t * axis[1] + off * axis[0])
+            if 0 <= rr < height and 0 <= cc < width and structure[rr, cc] \
+                    and lab[rr, cc] != k:
+                hits += 1
+                break
+    return 2 * hits >= steps.size
 
 
 def _walled(structure: np.ndarray, lab: np.ndarray, k: int, axis: np.ndarray, mr: float,
@@ -794,6 +1092,13 @@ def refine_classes(classes: npt.ArrayLike, objects: Objects,
     crossed = objects.crossed & ~flicker & (out == CellClass.STATIC_FREE)
     out[crossed] = CellClass.DYNAMIC
     out[(oc == ObjectClass.PALLET) & known] = CellClass.SEMI_STATIC
+    # a door leaf opens and shuts as one: a cell whose rates read door-like (shut nearly
+    # always, left now and then) but none of whose changes had a partner (a noise object:
+    # a beam that now and then returns nothing) is not a leaf; its few exits are noise
+    # (beside a static occupied cell: a door-like cell alone, a leaf seen by one beam, stays)
+    beside = _dilate8(out == CellClass.STATIC_OCCUPIED)
+    out[(oc == ObjectClass.NOISE) & (out == CellClass.SEMI_STATIC_OCCUPIED) & beside] = \
+        CellClass.STATIC_OCCUPIED
     out[(oc == ObjectClass.DOOR) & known] = CellClass.SEMI_STATIC_OCCUPIED
     return out
 
