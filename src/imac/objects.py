@@ -489,7 +489,7 @@ def occluded_events(cells: npt.ArrayLike, scans: npt.ArrayLike, shape: tuple[int
     known = np.asarray(last_state).reshape(-1) >= 0
     occluder = fl & has
     if structure is not None:
-        occluder &= ~_dilate8(np.asarray(structure, bool).reshape(height, width)).reshape(-1)
+        occluder &= ~grow(np.asarray(structure, bool).reshape(height, width), 1).reshape(-1)
     # an occluder's state before its first event: the opposite of where that event led
     ucell, first = np.unique(c, return_index=True)  # each cell's earliest event (stable)
     occ0 = np.zeros(ncell, bool)
@@ -1096,7 +1096,7 @@ def refine_classes(classes: npt.ArrayLike, objects: Objects,
     # always, left now and then) but none of whose changes had a partner (a noise object:
     # a beam that now and then returns nothing) is not a leaf; its few exits are noise
     # (beside a static occupied cell: a door-like cell alone, a leaf seen by one beam, stays)
-    beside = _dilate8(out == CellClass.STATIC_OCCUPIED)
+    beside = grow(out == CellClass.STATIC_OCCUPIED, 1)
     out[(oc == ObjectClass.NOISE) & (out == CellClass.SEMI_STATIC_OCCUPIED) & beside] = \
         CellClass.STATIC_OCCUPIED
     out[(oc == ObjectClass.DOOR) & known] = CellClass.SEMI_STATIC_OCCUPIED
