@@ -30,10 +30,11 @@ from imac import IMacMap, MapConfig
 from imac.evaluate import align_to_truth, evaluate_layers
 from imac.sim import Truth
 
-#: the static-map fields a cached build can be rescored with (queries on the counters/events)
+#: the static-map (and classes) fields a cached build can be rescored with (queries on the
+#: counters / events)
 QUERY_FIELDS = ("static_threshold", "flicker_occupancy", "flicker_exit", "wall_length",
                 "wall_occupancy", "wall_exit", "wall_min_occupied", "wall_support",
-                "wall_bridge")
+                "wall_bridge", "away_free", "away_occupied", "semi_min_stay")
 POSE_NOISE = {"pose_noise_xy": 0.03, "pose_noise_theta": float(np.deg2rad(0.3))}
 
 
@@ -42,13 +43,16 @@ def build(spec: str, cfg: MapConfig, scans: int, beams: int, cache: str
     """The map and truth of one run (from ``cache`` when there)."""
     name, _, noise = spec.partition("+")
     preset, seed = name.split(":")
-    sim_over: dict[str, Any] = {"n_scans": scans, "laser_n_beams": beams}
+    sim_over: dict[str, Any] = {"n_scans": scans}
+    if beams:  # 0: the scene's own laser (the hospital scenes': 541 or 361 beams)
+        sim_over["laser_n_beams"] = beams
     if noise:
         sim_over.update(POSE_NOISE)
     # the build is the same whatever these; the key of the cache ignores them (the keys
-    # of cache files written before the wall-line fields existed stay valid)
+    # of cache files written before the wall-line and seen-away fields existed stay valid)
     build_cfg = cfg.replace(**{k: getattr(MapConfig(), k) for k in QUERY_FIELDS})
-    key = {k: v for k, v in build_cfg.to_dict().items() if not k.startswith("wall_")}
+    key = {k: v for k, v in build_cfg.to_dict().items()
+           if not k.startswith(("wall_", "away_", "semi_min"))}
     digest = hashlib.sha1(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]
     tag = f"{preset}_{seed}_{'noise' if noise else 'exact'}_{scans}_{beams}_{digest}"
     m, truth, t_build = cached_run(preset, int(seed), build_cfg, sim_over, cache, tag)

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from imac import IMacMap, MapConfig
+from imac.layers import seen_away
 from imac.structure import component_extent, wall_line_occupied
 
 
@@ -136,10 +137,103 @@ def test_static_map_layer_uses_the_rule_only_when_on() -> None:
                 static_threshold=cfg.static_threshold, flicker_occupancy=cfg.flicker_occupancy,
                 flicker_exit=cfg.flicker_exit, occupancy=cfg.wall_occupancy,
                 exit_rate=cfg.wall_exit, min_occupied=cfg.wall_min_occupied,
-                support=cfg.wall_support, bridge=cfg.wall_bridge, length=cfg.wall_length)
+                support=cfg.wall_support, bridge=cfg.wall_bridge, length=cfg.wall_length,
+                away=seen_away(m))
         else:
             want = 0.5 * (1 + le - lx) >= cfg.static_threshold
         sm = m.layer("static_map")
         np.testing.assert_array_equal(sm == 100, want & seen)
         np.testing.assert_array_equal(sm == -1, ~seen)
     assert (maps["on"].layer("static_map") == 100).sum() > 0
+
+
+def _bed_against_a_wall() -> tuple[np.ndarray, ...]:
+    """A slowly flickering wall 4 m long (row 10) and a bed 0.9 x 1.0 m standing against it
+    (rows 11-28, columns 40-59) whose faces flicker the same way (the wall-line candidates of
+    :func:`test_a_flickering_wall_is_kept_and_a_flickering_pallet_is_not`)."""
+    le, lx, occ = _rates((60, 120))
+    le[10, 10:90], lx[10, 10:90], occ[10, 10:90] = 0.0619, 1 / 30, 60
+    for sl in ((slice(11, 29), 40), (slice(11, 29), 59), (28, slice(40, 60))):
+        le[sl], lx[sl], occ[sl] = 0.0619, 1 / 30, 60
+    return le, lx, occ
+
+
+def test_a_bed_seen_away_does_not_join_the_wall_line() -> None:
+    le, lx, occ = _bed_against_a_wall()
+    seen = np.ones(le.shape, bool)
+    bed = np.zeros(le.shape, bool)
+    bed[11:29, 40:60] = True
+    # the wall line extends through the bed: it is kept (what the rule did before)
+    got = wall_line_occupied(le, lx, occ, seen, 0.05, **KW)
+    assert got[10, 10:90].all() and got[bed].sum() == 54
+    # the bed's sides were seen free for a long stretch (it left), but for the cells of its
+    # front face: the sides are not occupied, and the front face, whose line to the wall
+    # runs only through them, is a 1 m piece: not occupied either; the wall stays
+    away = np.zeros(le.shape, bool)
+    away[11:28, 40] = away[11:28, 59] = True
+    got = wall_line_occupied(le, lx, occ, seen, 0.05, away=away, **KW)
+    assert got[10, 10:90].all()
+    assert not got[bed].any()
+    # cells seen away are not occupied even by Eq. 11; the wall's own cells are Eq. 11 here
+    le[10, 10:90], lx[10, 10:90] = 0.5, 0.01
+    away[10, 60] = True
+    got = wall_line_occupied(le, lx, occ, seen, 0.05, away=away, **KW)
+    assert not got[10, 60] and got[10, 10:60].all() and got[10, 61:90].all()
+
+
+def test_a_compact_body_holding_a_cell_seen_away_is_not_static() -> None:
+    le, lx, occ = _rates((40, 60))
+    seen = np.ones(le.shape, bool)
+    # a pallet 1.0 x 0.8 m in the open whose faces Eq. 11 marks, and a pillar beside it
+    le[10:30, 10] = le[10:30, 25] = le[10, 10:26] = le[29, 10:26] = 0.5
+    lx[le == 0.5] = 0.01
+    le[5:8, 40:43], lx[5:8, 40:43] = 0.5, 0.01
+    eq11 = le == 0.5
+    assert np.array_equal(wall_line_occupied(le, lx, occ, seen, 0.05, **KW), eq11)
+    away = np.zeros(le.shape, bool)
+    away[20, 10] = True  # one cell of its face seen free long, and occupied long
+    got = wall_line_occupied(le, lx, occ, seen, 0.05, away=away, **KW)
+    assert not got[10:30, 10:26].any()
+    assert got[5:8, 40:43].all()  # the pillar was never seen away
+    # an empty mask changes nothing
+    none = np.zeros(le.shape, bool)
+    assert np.array_equal(wall_line_occupied(le, lx, occ, seen, 0.05, away=none, **KW), eq11)
+
+
+def _box_in_front_of_a_wall(cfg: MapConfig, noise: float = 0.03,
+                            away: tuple[int, int] = (500, 1000)) -> IMacMap:
+    """A laser 2.5 m from a box 1.2 m wide standing against a wall (x = 2.5 and 3 m), range
+    noise ``noise`` (m), pose jitter 2 cm, 1,500 scans: the box is away in the scans
+    ``away`` (the laser sees the wall behind it; by default 500 of them in the middle) and
+    stands in the others."""
+    rng = np.random.default_rng(5)
+    angles = np.linspace(-1.2, 1.2, 241)
+    m = IMacMap(cfg)
+    for k in range(1500):
+        pose = np.array([0.02 * rng.standard_normal(), 0.02 * rng.standard_normal(),
+                         0.002 * rng.standard_normal()])
+        a = angles + pose[2]
+        r = (3.0 - pose[0]) / np.cos(a)
+        if not away[0] <= k < away[1]:
+            t = (2.5 - pose[0]) / np.cos(a)
+            r = np.where(np.abs(pose[1] + t * np.sin(a)) <= 0.6, t, r)
+        r = r + noise * rng.standard_normal(a.size)
+        m.integrate_arrays(pose[None], np.array([0, angles.size]), angles, r, np.array([0.0]),
+                           np.array([8.0]), np.array([float(k)]))
+    return m
+
+
+def test_a_box_that_left_and_came_back_is_not_in_the_static_map() -> None:
+    on = _box_in_front_of_a_wall(MapConfig.robust(max_range=8.0))
+    off = _box_in_front_of_a_wall(MapConfig.robust(max_range=8.0, away_free=0.0))
+    rb, cb = on.row_col(2.52, 0.0)
+    rw, cw = on.row_col(3.02, 1.5)
+    box = np.s_[rb - 10:rb + 11, cb - 1:cb + 2]
+    wall = np.s_[rw - 5:rw + 6, cw - 1:cw + 2]
+    s_on, s_off = on.layer("static_map") == 100, off.layer("static_map") == 100
+    assert s_off[box].sum() >= 3  # the box's face joined the wall line
+    assert s_on[box].sum() == 0
+    assert s_on[wall].sum() == s_off[wall].sum() > 10
+    away = seen_away(on)
+    assert away is not None and away[box].any() and not away[wall].any()
+    assert seen_away(off) is None

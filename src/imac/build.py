@@ -161,7 +161,8 @@ def build_map(paths: Sequence[Path], output: Path, config: MapConfig, *,
 
                 save_store(stage(target), mm.state, mm.config, mm.n_scans,
                            tile=tile or DEFAULT_TILE, last_time=last_time,
-                           events=mm.events() if mm.has_events else None)
+                           events=mm.events() if mm.has_events else None,
+                           event_obs=mm.event_observations() if mm.has_events else None)
                 return
             mm.save(stage(target))
         except OSError as exc:  # name the target, not the staged file

@@ -51,7 +51,8 @@ def save_checkpoint(path: str | os.PathLike[str], m: IMacMap,
     if bins is not None:
         extra.update(bins.interval_arrays())
     save_map(path, m.state, m.config, m.n_scans, compress=False, bins=bins,
-             events=m.events() if m.has_events else None, extra=extra)
+             events=m.events() if m.has_events else None,
+             event_obs=m.event_observations() if m.has_events else None, extra=extra)
 
 
 def load_checkpoint(path: str | os.PathLike[str]) -> tuple[IMacMap, dict[str, Any]]:

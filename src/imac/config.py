@@ -94,6 +94,21 @@ class MapConfig:
             a pallet's face on a compact body (1-2 m). With it on, the flicker rule's cells
             need the line too. Chosen on FR079, Intel and the simulated training runs
             demo:0 and warehouse_busy:1 (docs/REAL_DATA.md, docs/EVALUATION.md).
+        away_free, away_occupied: the seen-away test of the wall-line rule (with
+            ``wall_length > 0`` and the map's event record; ``away_free = 0`` off, as in
+            ``MapConfig()`` and ``paper()``; ``robust``: 50 and 25 observations). A cell
+            whose longest stay in the free state is at least ``away_free`` observations
+            and in the occupied state at least ``away_occupied``
+            (:func:`imac.structure.longest_stays`) held something that left: it is not
+            occupied in ``static_map`` (not even by Eq. 11), it does not join a wall line,
+            and the Eq. 11 cells and candidates of a compact structure (shorter than
+            ``wall_length``) holding one are not occupied either (the object was seen away).
+            In the ``classes`` layer such a cell that the classes call static occupied or
+            sensor noise is semi-static.
+        semi_min_stay: the ``classes`` layer (with the event record): a cell of a pallet
+            object (:mod:`imac.objects`) whose longest stay in the occupied state is shorter
+            than this many observations held nothing that stood and keeps Table I's class
+            (0 off, as in ``MapConfig()`` and ``paper()``; ``robust``: 5).
         last_state_prior: the current-occupancy prior, ``(0.2, 0.8)`` after an occupied
             observation for the default 0.8.
         activity_power_of_two: ``activity_N`` uses ``2**N`` steps (the authors' code) instead
@@ -187,6 +202,15 @@ class MapConfig:
         'wall-line rule: cells occupied this fraction of the time connect a line', ''))
     wall_bridge: float = field(default=0.1, metadata=_meta(
         'wall-line rule: gaps up to twice this join a line', 'm'))
+    # the "seen away" test of static_map (imac.structure.longest_stays): off here, on in robust
+    away_free: float = field(default=0.0, metadata=_meta(
+        'static map: a cell seen free this many observations in a row and occupied '
+        'away_occupied in a row held something that left: not static (0 = off)', ''))
+    away_occupied: float = field(default=25.0, metadata=_meta(
+        'static map seen-away test: the stay in the occupied state it needs', ''))
+    semi_min_stay: float = field(default=0.0, metadata=_meta(
+        'classes: a pallet object\'s cell never seen occupied this many observations in a '
+        'row keeps Table I\'s class (0 = off)', ''))
     last_state_prior: float = field(default=0.8, metadata=_meta(
         'current occupancy: prior of the last observed state', ''))
     activity_power_of_two: bool = field(default=False, metadata=_meta(
@@ -287,6 +311,11 @@ class MapConfig:
         need(self.wall_min_occupied >= 0, "wall_min_occupied must be >= 0")
         need(0 < self.wall_support <= 1, "wall_support must be in (0, 1]")
         need(0 <= self.wall_bridge <= 10, "wall_bridge must be 0..10 m")
+        need(self.away_free >= 0, f"away_free must be >= 0 observations, got {self.away_free}")
+        need(self.away_occupied >= 1,
+             f"away_occupied must be >= 1 observation, got {self.away_occupied}")
+        need(self.semi_min_stay >= 0,
+             f"semi_min_stay must be >= 0 observations, got {self.semi_min_stay}")
         need(0.5 <= self.last_state_prior <= 1, "last_state_prior must be in [0.5, 1]")
         for name in ("entry_static_free", "entry_high", "exit_low", "exit_static_occupied",
                      "door_occupancy"):
@@ -421,6 +450,17 @@ ROBUST: dict[str, Any] = {
     # the faces of compact pallets out and lets slower-flickering wall faces in (chosen on
     # FR079, Intel, demo:0 and warehouse_busy:1; docs/REAL_DATA.md, docs/EVALUATION.md)
     "wall_length": 2.0,
+    # the seen-away test: a cell seen free 50 observations in a row and occupied 25 in a row
+    # held a thing that left (a pallet, a bed): out of the static map and of the wall line,
+    # and with it the compact body it belongs to (chosen on demo:0 and warehouse_busy:1 with
+    # and without pose noise, FR079 and Intel; docs/EVALUATION.md "Objects seen away")
+    "away_free": 50.0,
+    # the classes: a cell of a pallet object that never stayed occupied 5 observations in a
+    # row held nothing that stood (the floor around a slot, people's edges): Table I's
+    # class; a cell seen away that the classes call static occupied or sensor noise is
+    # semi-static (chosen on demo:0 and warehouse_busy:1; docs/EVALUATION.md "Objects seen
+    # away")
+    "semi_min_stay": 5.0,
     "effective_exits_only": True,
     "entry_static_free": 0.005,
     "entry_high": 0.1,

@@ -128,6 +128,9 @@ class EventRecord(NamedTuple):
     cell: np.ndarray  #: int64, flat cell of each change
     scan: np.ndarray  #: int32, scan of each change, counted in the call
     state: np.ndarray  #: int64 ``[2]``: changes written, scans integrated
+    #: uint32, the cell's observations counted with the change's own (so the differences
+    #: of a cell's successive values are the lengths, in observations, of its stays)
+    obs: np.ndarray
 
 
 class Params(NamedTuple):
@@ -715,8 +718,9 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False, events=
             call: they are applied by a later call's events or by :func:`apply_pending`).
         events: an :class:`EventRecord` or ``None`` (the record compiled out). Every change
             of a cell between known states (free <-> occupied) appends the flat cell to
-            ``events.cell`` and the scan's index in the call to ``events.scan`` at
-            ``events.state[0]`` (events written; ``state[1]``: scans integrated). A scan
+            ``events.cell``, the scan's index in the call to ``events.scan`` and the cell's
+            ``observations`` (this one counted) to ``events.obs`` at ``events.state[0]``
+            (events written; ``state[1]``: scans integrated). A scan
             starts only if ``touched.size`` more events fit (a scan changes at most the
             cells it lists); otherwise the call stops before it, as if the batch ended there
             (``state[1]`` says where; the caller empties the record and continues).
@@ -762,6 +766,7 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False, events=
     if events is not None:
         ev_cell = events.cell
         ev_scan = events.scan
+        ev_obs = events.obs
         ev_state = events.state
         ev_state[1] = poses.shape[0]
     # deferring pays when cells are seen in many scans of the call (not for one scan at a time)
@@ -959,6 +964,7 @@ def integrate_prepared(st, scratch, win, beams, par, keep_pending=False, events=
                     ne = ev_state[0]
                     ev_cell[ne] = c
                     ev_scan[ne] = k
+                    ev_obs[ne] = observations[c]
                     ev_state[0] = ne + 1
                 last_state[c] = o
         if nr > 0:

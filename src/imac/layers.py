@@ -29,9 +29,9 @@ import numpy as np
 from . import queries
 from .classes import CellClass, ClassThresholds, classify
 from .errors import UnknownLayerError
-from .objects import SURFACE_THRESHOLDS, refine_classes
+from .objects import SURFACE_THRESHOLDS, ObjectClass, refine_classes
 from .state import LOG_ODDS_SCALE
-from .structure import wall_line_occupied
+from .structure import longest_stays, wall_line_occupied
 
 if TYPE_CHECKING:
     from .map import IMacMap
@@ -111,9 +111,45 @@ def _log_odds_probability(m: IMacMap) -> np.ndarray:
     return queries.log_odds_to_probability(m.state.log_odds / LOG_ODDS_SCALE)
 
 
+def seen_away(m: IMacMap) -> np.ndarray | None:
+    """The cells seen away (bool): the longest stay in the free state at least
+    ``away_free`` observations and in the occupied state at least ``away_occupied``
+    (:func:`imac.structure.longest_stays` of the event record); None where the test is off
+    (``away_free = 0``) or the map has no record of its stays."""
+    cfg = m.config
+    stays = _stays(m) if cfg.away_free > 0 else None
+    if stays is None:
+        return None
+    free, held = stays
+    return (free >= cfg.away_free) & (held >= cfg.away_occupied)
+
+
+def _stays(m: IMacMap) -> tuple[np.ndarray, np.ndarray] | None:
+    """The longest free and occupied stays of the map's cells
+    (:func:`imac.structure.longest_stays`), None without a record of them; kept on the map
+    until the record grows."""
+    if not m.has_events:
+        return None
+    eo = m.event_observations()
+    if eo is None:
+        return None
+    key = (eo.size, m.shape, m.origin_cell, int(m.state.observations.sum()))
+    memo = getattr(m, "_stays_memo", None)
+    if memo is not None and memo[0] == key:
+        return memo[1]
+    ev = m.events()
+    w = m.shape[1]
+    i0, j0 = m.origin_cell
+    cells = (ev[:, 1].astype(np.int64) - j0) * w + (ev[:, 0].astype(np.int64) - i0)
+    st = m.state
+    out = longest_stays(cells, eo, st.observations, st.last_state)
+    m._stays_memo = (key, out)  # type: ignore[attr-defined]
+    return out
+
+
 def _static_occupied(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
     """The occupied cells of ``static_map`` (bool): Eq. 11 and, with ``wall_length > 0``, the
-    wall-line rule (imac.structure), else the bare flicker rule."""
+    wall-line rule (imac.structure) with the seen-away test, else the bare flicker rule."""
     cfg = m.config
     if cfg.wall_length > 0:
         return wall_line_occupied(
@@ -121,7 +157,8 @@ def _static_occupied(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
             static_threshold=cfg.static_threshold, flicker_occupancy=cfg.flicker_occupancy,
             flicker_exit=cfg.flicker_exit, occupancy=cfg.wall_occupancy,
             exit_rate=cfg.wall_exit, min_occupied=cfg.wall_min_occupied,
-            support=cfg.wall_support, bridge=cfg.wall_bridge, length=cfg.wall_length)
+            support=cfg.wall_support, bridge=cfg.wall_bridge, length=cfg.wall_length,
+            away=seen_away(m))
     occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
     if cfg.flicker_occupancy < 1.0:
         occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)
@@ -166,7 +203,16 @@ def _classes(m: IMacMap, n: int) -> np.ndarray:
                        st.observations, dataclasses.replace(
                            SURFACE_THRESHOLDS, min_observations=m.config.min_observations,
                            door_occupancy=m.config.door_occupancy))
-    out = refine_classes(table, m.grouped_objects(), surface)
+    objects = m.grouped_objects()
+    out = refine_classes(table, objects, surface)
+    stays = _stays(m) if m.config.semi_min_stay > 0 else None
+    if stays is not None:
+        # a pallet object's cell that never stayed occupied semi_min_stay observations in a
+        # row held nothing that stood (the floor a slot's group reached, the edge of a
+        # person who paused): Table I's class
+        never = ((objects.classes == ObjectClass.PALLET) & (stays[1] < m.config.semi_min_stay)
+                 & (out != CellClass.UNKNOWN))
+        out[never] = table[never]
     if m.config.wall_length > 0:
         # a cell whose chain says "sensor noise" (fast in and out) that the static map's
         # wall-line rule keeps (a flickering face on structure at least wall_length across)
@@ -175,6 +221,12 @@ def _classes(m: IMacMap, n: int) -> np.ndarray:
         # objects' refinement alone.
         out[(out == CellClass.SENSOR_NOISE) & (_static_map(m, n) == 100)] = \
             CellClass.STATIC_OCCUPIED
+        away = seen_away(m)
+        if away is not None:
+            # something stood there for a long stretch and was seen away for another: what
+            # the chain calls static occupied or sensor noise is semi-static (issue #20)
+            out[away & ((out == CellClass.STATIC_OCCUPIED) | (out == CellClass.SENSOR_NOISE))] \
+                = CellClass.SEMI_STATIC
     return out
 
 
@@ -252,7 +304,10 @@ LAYERS: tuple[Layer, ...] = (
           "0 unknown, 1 static free, 2 static occupied, 3 dynamic, 4 semi-static, "
           "5 semi-static occupied (door-like), 6 sensor noise; Table I refined by the "
           "objects where the map recorded its events; a sensor-noise cell that the static "
-          "map's wall-line rule keeps (a wall face under pose noise) is static occupied",
+          "map's wall-line rule keeps (a wall face under pose noise) is static occupied; "
+          "with robust's stays tests, a pallet object's cell never occupied semi_min_stay "
+          "observations in a row keeps Table I's class and a cell seen away (away_free) "
+          "that would be static occupied or sensor noise is semi-static",
           _classes),
     Layer("table_one", "uint8", "class code", "classes", None,
           "ClassThresholds (MapConfig)",

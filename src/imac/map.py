@@ -158,8 +158,12 @@ class IMacMap:
         # the event record (config.record_events): chunks of (lattice i, lattice j, scan)
         # int32 rows, one per change of a cell between known states; kernel scratch beside it
         self._events: list[np.ndarray] = []
+        # beside it, per event the cell's observations counted with it (uint32; None: not
+        # known, a map file written before the record held them)
+        self._event_obs: list[np.ndarray] | None = []
         self._ev_cell = np.zeros(0, np.int64)
         self._ev_scan = np.zeros(0, np.int32)
+        self._ev_obs = np.zeros(0, np.uint32)
         self._objects: Objects | None = None
         self._has_record = True
         cfg = self.config
@@ -388,7 +392,9 @@ class IMacMap:
                 if self._ev_cell.size < need:
                     self._ev_cell = np.empty(need, np.int64)
                     self._ev_scan = np.empty(need, np.int32)
-                rec = kernel.EventRecord(self._ev_cell, self._ev_scan, np.zeros(2, np.int64))
+                    self._ev_obs = np.empty(need, np.uint32)
+                rec = kernel.EventRecord(self._ev_cell, self._ev_scan, np.zeros(2, np.int64),
+                                         self._ev_obs)
             _, lo, hi = kernel.integrate_prepared(
                 self._view, self._scratch, self._win,
                 kernel.Beams(poses[done:], offsets[done:], ex, ey, kind), self._params(),
@@ -405,6 +411,8 @@ class IMacMap:
                     (c % w.width + w.i0).astype(np.int32),
                     (c // w.width + w.j0).astype(np.int32),
                     self._ev_scan[:ne].astype(np.int32) + np.int32(self.n_scans + done)]))
+                if self._event_obs is not None:
+                    self._event_obs.append(self._ev_obs[:ne].copy())
             done += int(rec.state[1])
         self.n_scans += k
         self._objects = None
@@ -510,6 +518,8 @@ class IMacMap:
             out._bins.moved_to(self.state, win)
         out._set_state(self.state.moved_to(win))
         out._events = [self.events()]  # events lie in observed cells, inside the box
+        ev_obs = self.event_observations()
+        out._event_obs = None if ev_obs is None else [ev_obs]
         return out
 
     def _closed_bins(self) -> TimeBins | None:
@@ -631,6 +641,18 @@ class IMacMap:
                             else np.zeros((0, 3), np.int32)]
         return self._events[0]
 
+    def event_observations(self) -> npt.NDArray[np.uint32] | None:
+        """Per row of :meth:`events`, the cell's observations counted with that change's own
+        (uint32 ``(E,)``): the differences of one cell's successive values are the lengths,
+        in observations, of its stays in one state (:func:`imac.structure.longest_stays`).
+        None where not known (a map file written before the record held them)."""
+        if self._event_obs is None:
+            return None
+        if len(self._event_obs) != 1:
+            self._event_obs = [np.concatenate(self._event_obs) if self._event_obs
+                               else np.zeros(0, np.uint32)]
+        return self._event_obs[0]
+
     def grouped_objects(self) -> Objects:
         """The objects of the whole log (:func:`imac.objects.group_objects`), computed when a
         layer or :meth:`objects` first asks after an integration, then cached."""
@@ -734,6 +756,7 @@ class IMacMap:
 
         bins = self._closed_bins()
         events = self.events() if self.has_events else None
+        event_obs = self.event_observations() if self.has_events else None
         if is_store(path):
             if bins is not None:
                 raise ValueError(f"{os.fspath(path)}: a map with time bins is saved as .npz "
@@ -742,10 +765,11 @@ class IMacMap:
             from .zarrstore import save_store
 
             save_store(path, self.state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
-                       last_time=getattr(self, "last_time", None), events=events)
+                       last_time=getattr(self, "last_time", None), events=events,
+                       event_obs=event_obs)
             return
         save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins,
-                 events=events)
+                 events=events, event_obs=event_obs)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
@@ -768,8 +792,11 @@ class IMacMap:
                 m._has_record = False  # no record (a tiled build): classes, but no objects
             else:
                 m._events = [ev]
+                eo = store.event_observations(ev.shape[0])
+                m._event_obs = None if eo is None else [eo]
             return m
-        state, config, n_scans, bins, ev = load_map(path, with_bins=True, with_events=True)
+        state, config, n_scans, bins, ev, eo = load_map(path, with_bins=True,
+                                                        with_events=True)
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
@@ -780,6 +807,7 @@ class IMacMap:
             m._has_record = False  # a version-1 file, or a map built without the record
         else:
             m._events = [ev]
+            m._event_obs = None if eo is None else [eo]
         return m
 
     def __repr__(self) -> str:

@@ -27,12 +27,16 @@ time_span           float64 ``[2]``               (time bins) Unix times (s) of 
                                                   last scan (NaN when none)
 events              int32 ``[E, 3]``              (event record) ``(lattice i, lattice j,
                                                   scan)`` per change of a cell
+event_observations  uint32 ``[E]``                (event record, optional) the cell's
+                                                  observations counted with the change's
 ==================  ===========================  ==========================================
 
 Version 2 added two optional key sets: the ``time_*`` keys (present when
 ``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
-``config.record_events``). Files of version 1 (neither) still load, as maps without bins
-and without an event record. A checkpoint (:mod:`imac.checkpoint`) adds
+``config.record_events``), and ``event_observations`` beside ``events`` (files written
+before it still load: their stays are not known, ``IMacMap.event_observations()`` is None).
+Files of version 1 (neither) still load, as maps without bins and without an event record.
+A checkpoint (:mod:`imac.checkpoint`) adds
 ``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
 ``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``, ``time_cells0``,
 ``time_cnt0``. A file holding any other member, or a grid without a cell (``0 x 0``), is
@@ -222,11 +226,13 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
              *, compress: bool = True, extra: dict[str, Any] | None = None,
-             bins: TimeBins | None = None, events: np.ndarray | None = None) -> None:
+             bins: TimeBins | None = None, events: np.ndarray | None = None,
+             event_obs: np.ndarray | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
-    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional);
+    carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional),
+``event_obs`` its observation counts (``(E,)`` uint32, optional, with ``events``);
     ``extra`` adds arrays under other keys (checkpoints use it);
     :func:`load_map` refuses keys other than the documented ones (module docstring).
     """
@@ -252,6 +258,9 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         )
     if events is not None:
         payload["events"] = np.ascontiguousarray(events, np.int32).reshape(-1, 3)
+        if event_obs is not None:
+            payload["event_observations"] = np.ascontiguousarray(event_obs,
+                                                                 np.uint32).reshape(-1)
     for key, value in (extra or {}).items():
         if key in payload:
             raise ValueError(f"extra key {key!r} clashes with a map key")
@@ -275,7 +284,8 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
              with_events: bool = False) -> Any:
     """Read and validate a map file; return ``(state, config, n_scans)``, then with
     ``with_bins`` the :class:`TimeBins` (None for a map without bins), then with
-    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one).
+    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one) and its
+    observation counts (``(E,)`` uint32; None for a file without them).
 
     Raises:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
@@ -367,7 +377,13 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
         if ev is not None:
             _check_events(p, ev, window, n_scans)
             ev = np.ascontiguousarray(ev)
-        out += (ev,)
+        eo = data.get("event_observations") if ev is not None else None
+        if eo is not None:
+            if eo.dtype != np.uint32 or eo.shape != (ev.shape[0],):
+                raise MapFileError(f"{p}: event_observations must be uint32 [{ev.shape[0]}] "
+                                   f"(one per event), got {eo.dtype} {eo.shape}")
+            eo = np.ascontiguousarray(eo)
+        out += (ev, eo)
     return out
 
 
@@ -434,7 +450,7 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
 
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
-               "format_version", "config", *_TIME_KEYS, "events")
+               "format_version", "config", *_TIME_KEYS, "events", "event_observations")
 #: optional keys beyond the map's: what checkpoints add
 _OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
                   "time_obs0", "time_last0", "time_cells0", "time_cnt0", "time_seen")

@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from .queries import flicker_occupied, static_occupancy
 
-__all__ = ["component_extent", "label8", "wall_line_occupied"]
+__all__ = ["component_extent", "label8", "longest_stays", "wall_line_occupied"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -78,6 +78,11 @@ def component_extent(cells: npt.ArrayLike, bridge_cells: int) -> np.ndarray:
     """Per cell of ``cells`` (2-D bool), the diagonal of the bounding box, in cells, of the
     ``cells`` of its component; components are 8-connected after dilating ``cells`` by
     ``bridge_cells`` (so gaps of up to ``2 bridge_cells`` cells join). 0 outside ``cells``."""
+    return _components(cells, bridge_cells)[0]
+
+
+def _components(cells: npt.ArrayLike, bridge_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`component_extent` and the component label of every cell (0 outside)."""
     cells = np.asarray(cells, dtype=bool)
     h, w = cells.shape
     flat = np.zeros(h * w, np.int64)
@@ -98,14 +103,68 @@ def component_extent(cells: npt.ArrayLike, bridge_cells: int) -> np.ndarray:
     diag = np.hypot((rmax - rmin + 1).astype(np.float64), (cmax - cmin + 1).astype(np.float64))
     out = np.zeros(cells.shape)
     out[rr, cc] = diag[lab]
-    return out
+    return out, np.where(cells, labels, 0)
+
+
+def longest_stays(cells: npt.ArrayLike, event_obs: npt.ArrayLike, observations: npt.ArrayLike,
+                  last_state: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell, the longest stay in the free state and in the occupied state, in
+    observations (two int64 arrays of ``observations``' shape).
+
+    ``cells`` (flat indices into ``observations``) and ``event_obs`` are the event record:
+    one change of a cell between free and occupied per entry, with the cell's observations
+    counted with that change's own (:meth:`imac.IMacMap.event_observations`); ``last_state``
+    the cells' states now (0 free, 1 occupied). A cell's changes alternate, so the state
+    after each is known from the last state; its stays are the observations before its first
+    change (in the state it left), between two changes, and from its last change on. A cell
+    without a change stays in its state for all its observations.
+    """
+    obs = np.asarray(observations).astype(np.int64).reshape(-1)
+    last = np.asarray(last_state).astype(np.int64).reshape(-1)
+    cells = np.asarray(cells, np.int64).reshape(-1)
+    n = np.asarray(event_obs).astype(np.int64).reshape(-1)
+    free = np.zeros(obs.size, np.int64)
+    occ = np.zeros(obs.size, np.int64)
+    quiet = obs > 0
+    free[quiet & (last == 0)] = obs[quiet & (last == 0)]
+    occ[quiet & (last == 1)] = obs[quiet & (last == 1)]
+    if cells.size == 0:
+        return free.reshape(np.shape(observations)), occ.reshape(np.shape(observations))
+    order = np.lexsort((n, cells))
+    c, n = cells[order], n[order]
+    start = np.r_[True, c[1:] != c[:-1]]
+    end = np.r_[c[1:] != c[:-1], True]
+    group = np.cumsum(start) - 1
+    count = np.bincount(group)
+    first_idx = np.flatnonzero(start)
+    rank = np.arange(c.size) - first_idx[group]
+    # the state after each change: the last state for the cell's last change, alternating
+    # back from it
+    after = np.where((count[group] - 1 - rank) % 2 == 0, last[c], 1 - last[c])
+    # the stay that each change ends (before the first: from the first observation), and
+    # the stay after the last change (to the last observation, the change's own counted)
+    prev = np.where(start, 1, np.r_[0, n[:-1]])
+    ended = n - prev
+    ended_state = 1 - after
+    tail = obs[c] - n + 1
+    length = np.concatenate([ended, tail[end]])
+    state = np.concatenate([ended_state, after[end]])
+    cell = np.concatenate([c, c[end]])
+    changed = c[end]
+    free[changed] = 0
+    occ[changed] = 0
+    np.maximum.at(free, cell[state == 0], length[state == 0])
+    np.maximum.at(occ, cell[state == 1], length[state == 1])
+    shape = np.shape(observations)
+    return free.reshape(shape), occ.reshape(shape)
 
 
 def wall_line_occupied(le: npt.ArrayLike, lx: npt.ArrayLike, occupied_observations: npt.ArrayLike,
                        seen: npt.ArrayLike, resolution: float, *, static_threshold: float,
                        flicker_occupancy: float, flicker_exit: float, occupancy: float,
                        exit_rate: float, min_occupied: float, support: float, bridge: float,
-                       length: float) -> npt.NDArray[np.bool_]:
+                       length: float, away: npt.ArrayLike | None = None
+                       ) -> npt.NDArray[np.bool_]:
     """The occupied cells of the static map under the wall-line rule (2-D bool).
 
     Args:
@@ -124,6 +183,12 @@ def wall_line_occupied(le: npt.ArrayLike, lx: npt.ArrayLike, occupied_observatio
         bridge: gaps of up to twice this (m) join a structure (at least one cell).
         length: a candidate is occupied when its structure's bounding box diagonal is at
             least this (m).
+        away: optional 2-D bool, the cells seen away (something stood there and left:
+            :func:`longest_stays` long in both states). They are not occupied, not even by
+            Eq. 11, and a candidate's line is measured without them (a wall line does not
+            extend through a bed or a pallet that stood against it); a structure shorter
+            than ``length`` holding one is an object that was seen away: none of its cells
+            is occupied.
     """
     le = np.asarray(le, np.float64)
     lx = np.asarray(lx, np.float64)
@@ -138,5 +203,15 @@ def wall_line_occupied(le: npt.ArrayLike, lx: npt.ArrayLike, occupied_observatio
     cand &= seen & ~eq11
     structure = eq11 | cand | ((stationary >= support) & seen)
     bridge_cells = max(round(bridge / resolution), 1)
-    extent = component_extent(structure, bridge_cells) * resolution
-    return eq11 | (cand & (extent >= length))
+    if away is None:
+        extent = component_extent(structure, bridge_cells) * resolution
+        return eq11 | (cand & (extent >= length))
+    away = np.asarray(away, bool) & structure
+    extent, labels = _components(structure, bridge_cells)
+    # compact structures holding a cell seen away: objects that stood and left
+    gone = np.zeros(int(labels.max()) + 1, bool)
+    gone[labels[away & (extent * resolution < length)]] = True
+    gone[0] = False
+    dropped = gone[labels] | away
+    line = component_extent(structure & ~away, bridge_cells) * resolution
+    return (eq11 | (cand & (line >= length))) & ~dropped

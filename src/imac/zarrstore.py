@@ -124,7 +124,7 @@ def commit_store(tmp: str | os.PathLike[str], target: str | os.PathLike[str]) ->
 
 def save_store(path: str | os.PathLike[str], state: CellState, config: MapConfig,
                n_scans: int, *, tile: int, last_time: float | None = None,
-               events: Any = None) -> None:
+               events: Any = None, event_obs: Any = None) -> None:
     """Write a whole in-memory map as a store atomically (what ``-o MAP.zarr`` writes from one
     machine, and ``imac export --format zarr``)."""
     box = state.observed_box()
@@ -150,6 +150,14 @@ def save_store(path: str | os.PathLike[str], state: CellState, config: MapConfig
                                             fill_value=0)
             if len(ev):
                 arr[:] = ev
+            if event_obs is not None:
+                eo = np.ascontiguousarray(event_obs, np.uint32).reshape(-1)
+                arr = store._group.create_array("event_observations", shape=eo.shape,
+                                                dtype="uint32",
+                                                chunks=(max(1, min(len(eo), 1 << 20)),),
+                                                fill_value=0)
+                if len(eo):
+                    arr[:] = eo
         commit_store(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -196,6 +204,8 @@ class ZarrStore:
             rows, cols = arr.shape
             self.arrays = {name: g[name] for name in CellState.ARRAY_NAMES}
             self._events = g["events"] if "events" in g else None  # noqa: SIM401 (zarr Group)
+            self._event_obs = (g["event_observations"] if "event_observations" in g  # noqa: SIM401
+                               else None)
         except (KeyError, TypeError, ValueError) as exc:
             raise MapFileError(f"{self.path}: damaged map store ({exc})") from None
         for name, a in self.arrays.items():
@@ -215,6 +225,19 @@ class ZarrStore:
         if ev.ndim != 2 or ev.shape[1] != 3:
             raise MapFileError(f"{self.path}: damaged event record (shape {ev.shape})")
         return ev
+
+    def event_observations(self, n_events: int) -> Any:
+        """The event record's observation counts (uint32 ``[E]``), or None when the store
+        holds none (written before them)."""
+        if self._event_obs is None:
+            return None
+        import numpy as np
+
+        eo = np.asarray(self._event_obs[:])
+        if eo.dtype != np.uint32 or eo.shape != (n_events,):
+            raise MapFileError(f"{self.path}: damaged event record (observations "
+                               f"{eo.dtype} {eo.shape}, {n_events} events)")
+        return eo
 
     # ------------------------------------------------------------------ geometry
     def tiles(self) -> Iterator[tuple[int, int]]:
