@@ -175,7 +175,7 @@ def test_pallet_cells_that_never_stayed_occupied_keep_table_one(monkeypatch) -> 
     from imac.layers import _stays
 
     m = _box_map()
-    free, held = _stays(m)
+    _, held = _stays(m)
     rb, cb = m.row_col(2.52, 0.0)
     pallet = np.zeros(m.shape, bool)
     pallet[rb - 12:rb + 13, cb - 12:cb + 2] = True  # the box's face and the floor before it

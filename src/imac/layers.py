@@ -147,9 +147,20 @@ def _stays(m: IMacMap) -> tuple[np.ndarray, np.ndarray] | None:
     return out
 
 
-def _static_occupied(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
+def static_structure(m: IMacMap) -> np.ndarray:
+    """The static map's occupied cells without the seen-away test (bool): the structure the
+    objects' grouping stops crossings at and finds door leaves between
+    (:meth:`imac.IMacMap.grouped_objects`). A door leaf that stood shut and stood open is
+    seen away; the wall line it sits in is still a line."""
+    le, lx = m.rates()
+    return _static_occupied(m, le, lx, with_away=False) & _seen(m)
+
+
+def _static_occupied(m: IMacMap, le: np.ndarray, lx: np.ndarray,
+                     with_away: bool = True) -> np.ndarray:
     """The occupied cells of ``static_map`` (bool): Eq. 11 and, with ``wall_length > 0``, the
-    wall-line rule (imac.structure) with the seen-away test, else the bare flicker rule."""
+    wall-line rule (imac.structure) with the seen-away test (unless ``with_away`` is
+    False), else the bare flicker rule."""
     cfg = m.config
     if cfg.wall_length > 0:
         return wall_line_occupied(
@@ -158,7 +169,7 @@ def _static_occupied(m: IMacMap, le: np.ndarray, lx: np.ndarray) -> np.ndarray:
             flicker_exit=cfg.flicker_exit, occupancy=cfg.wall_occupancy,
             exit_rate=cfg.wall_exit, min_occupied=cfg.wall_min_occupied,
             support=cfg.wall_support, bridge=cfg.wall_bridge, length=cfg.wall_length,
-            away=seen_away(m))
+            away=seen_away(m) if with_away else None)
     occ = queries.static_occupancy(le, lx) >= cfg.static_threshold
     if cfg.flicker_occupancy < 1.0:
         occ |= queries.flicker_occupied(le, lx, cfg.flicker_occupancy, cfg.flicker_exit)

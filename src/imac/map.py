@@ -24,7 +24,7 @@ from .classes import CLASS_NAMES, revealed_rates
 from .config import MapConfig
 from .errors import MapSizeError, ScanError
 from .geometry import GridWindow, grown_window, window_for_cells
-from .layers import layer_names
+from .layers import layer_names, static_structure
 from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .memory import PEAK_BYTES_PER_CELL, cell_budget
@@ -671,7 +671,7 @@ class IMacMap:
             le, lx = np.where(known, le, np.nan), np.where(known, lx, np.nan)
             self._objects = group_objects(cells, ev[:, 2], (h, w), self.resolution,
                                           floor=floor, rates=(le, lx),
-                                          structure=self.layer("static_map") == 100)
+                                          structure=static_structure(self))
         return self._objects
 
     def objects(self) -> list[ObjectInfo]:
