@@ -148,7 +148,7 @@ class MapConfig:
         count_dtype: dtype of the four counters (float32: 16 bytes per cell, exact counts
             up to 2**24 observations per state; float64 for longer logs without recency).
         max_cells: refuse to grow the map beyond this many cells (memory guard).
-        record_events: record every change of a cell (cell, scan; 12 bytes each, saved with
+        record_events: record every change of a cell (cell, scan, observation count; 16 bytes each, saved with
             the map) so that :mod:`imac.objects` can group the cells that change together into
             objects and refine ``classes``; off, ``classes`` is Table I's alone.
     """
@@ -257,7 +257,7 @@ class MapConfig:
         'counter dtype: float32 or float64', ''))
     max_cells: int = field(default=300_000_000, metadata=_meta(
         'refuse to grow the map beyond this many cells', ''))
-    # the event record that imac.objects groups into objects (12 bytes per change of a cell)
+    # the event record that imac.objects groups into objects (16 bytes per change of a cell)
     record_events: bool = field(default=True, metadata=_meta(
         'record every change of a cell for the objects (imac.objects)', ''))
 
