@@ -148,9 +148,10 @@ class MapConfig:
         count_dtype: dtype of the four counters (float32: 16 bytes per cell, exact counts
             up to 2**24 observations per state; float64 for longer logs without recency).
         max_cells: refuse to grow the map beyond this many cells (memory guard).
-        record_events: record every change of a cell (cell, scan, observation count; 16 bytes each, saved with
-            the map) so that :mod:`imac.objects` can group the cells that change together into
-            objects and refine ``classes``; off, ``classes`` is Table I's alone.
+        record_events: record every change of a cell (cell, scan, observation count; 16
+            bytes each, saved with the map) so that :mod:`imac.objects` can group the cells
+            that change together into objects and refine ``classes``; off, ``classes`` is
+            Table I's alone.
     """
 
     resolution: float = field(default=0.05, metadata=_meta(

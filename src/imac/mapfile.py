@@ -34,7 +34,9 @@ event_observations  uint32 ``[E]``                (event record, optional) the c
 Version 2 added two optional key sets: the ``time_*`` keys (present when
 ``config.time_bins > 0``) and ``events`` (present when the map recorded its changes,
 ``config.record_events``), and ``event_observations`` beside ``events`` (files written
-before it still load: their stays are not known, ``IMacMap.event_observations()`` is None).
+before it still load: their stays are not known, ``IMacMap.event_observations()`` is None;
+an imac from before it refuses a file holding it as an unknown member, as it refuses the
+config fields added with it, since the version number did not change).
 Files of version 1 (neither) still load, as maps without bins and without an event record.
 A checkpoint (:mod:`imac.checkpoint`) adds
 ``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
