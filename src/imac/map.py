@@ -24,7 +24,7 @@ from .classes import CLASS_NAMES, revealed_rates
 from .config import MapConfig
 from .errors import MapSizeError, ScanError
 from .geometry import GridWindow, grown_window, window_for_cells
-from .layers import layer_names
+from .layers import layer_names, static_structure
 from .layers import resolve as resolve_layer
 from .mapfile import load_map, save_map
 from .memory import PEAK_BYTES_PER_CELL, cell_budget
@@ -165,11 +165,15 @@ class IMacMap:
         # the event record (config.record_events): chunks of (lattice i, lattice j, scan)
         # int32 rows, one per change of a cell between known states; kernel scratch beside it
         self._events: list[np.ndarray] = []
+        # beside it, per event the cell's observations counted with it (uint32; None: not
+        # known, a map file written before the record held them)
+        self._event_obs: list[np.ndarray] | None = []
         self._ev_cell = np.zeros(0, np.int64)
         self._ev_scan = np.zeros(0, np.int32)
         # beside it, the sensor's position (x, y in metres) of every scan (the occlusion test
         # of imac.objects: a wall cell hidden behind a passer-by did not change)
         self._origins: list[np.ndarray] = []
+        self._ev_obs = np.zeros(0, np.uint32)
         self._objects: Objects | None = None
         self._occl: tuple[float, np.ndarray, np.ndarray] | None = None
         #: the parameters of the object grouping (:class:`imac.objects.ObjectParams`) that
@@ -405,7 +409,9 @@ class IMacMap:
                 if self._ev_cell.size < need:
                     self._ev_cell = np.empty(need, np.int64)
                     self._ev_scan = np.empty(need, np.int32)
-                rec = kernel.EventRecord(self._ev_cell, self._ev_scan, np.zeros(2, np.int64))
+                    self._ev_obs = np.empty(need, np.uint32)
+                rec = kernel.EventRecord(self._ev_cell, self._ev_scan, np.zeros(2, np.int64),
+                                         self._ev_obs)
             _, lo, hi = kernel.integrate_prepared(
                 self._view, self._scratch, self._win,
                 kernel.Beams(poses[done:], offsets[done:], ex, ey, kind), self._params(),
@@ -422,6 +428,8 @@ class IMacMap:
                     (c % w.width + w.i0).astype(np.int32),
                     (c // w.width + w.j0).astype(np.int32),
                     self._ev_scan[:ne].astype(np.int32) + np.int32(self.n_scans + done)]))
+                if self._event_obs is not None:
+                    self._event_obs.append(self._ev_obs[:ne].copy())
             done += int(rec.state[1])
         self.n_scans += k
         self._objects = None
@@ -529,6 +537,8 @@ class IMacMap:
         out._set_state(self.state.moved_to(win))
         out._events = [self.events()]  # events lie in observed cells, inside the box
         out._origins = [o] if (o := self.scan_origins()) is not None else []
+        ev_obs = self.event_observations()
+        out._event_obs = None if ev_obs is None else [ev_obs]
         return out
 
     def _closed_bins(self) -> TimeBins | None:
@@ -708,6 +718,18 @@ class IMacMap:
                                      occ[1], occ[0])
         return ae, st.beta_entry, ax, st.beta_exit
 
+    def event_observations(self) -> npt.NDArray[np.uint32] | None:
+        """Per row of :meth:`events`, the cell's observations counted with that change's own
+        (uint32 ``(E,)``): the differences of one cell's successive values are the lengths,
+        in observations, of its stays in one state (:func:`imac.structure.longest_stays`).
+        None where not known (a map file written before the record held them)."""
+        if self._event_obs is None:
+            return None
+        if len(self._event_obs) != 1:
+            self._event_obs = [np.concatenate(self._event_obs) if self._event_obs
+                               else np.zeros(0, np.uint32)]
+        return self._event_obs[0]
+
     def grouped_objects(self) -> Objects:
         """The objects of the whole log (:func:`imac.objects.group_objects` with
         ``object_params``), computed when a layer or :meth:`objects` first asks after an
@@ -734,7 +756,7 @@ class IMacMap:
             le, lx = np.where(known, le, np.nan), np.where(known, lx, np.nan)
             self._objects = group_objects(cells, scans, (h, w), self.resolution, p,
                                           floor=floor, rates=(le, lx),
-                                          structure=self.layer("static_map") == 100)
+                                          structure=static_structure(self))
             self._objects_params = p
         return self._objects
 
@@ -820,6 +842,7 @@ class IMacMap:
 
         bins = self._closed_bins()
         events = self.events() if self.has_events else None
+        event_obs = self.event_observations() if self.has_events else None
         if is_store(path):
             if bins is not None:
                 raise ValueError(f"{os.fspath(path)}: a map with time bins is saved as .npz "
@@ -829,10 +852,10 @@ class IMacMap:
 
             save_store(path, self.state, self.config, self.n_scans, tile=tile or DEFAULT_TILE,
                        last_time=getattr(self, "last_time", None), events=events,
-                       scan_origins=self.scan_origins())
+                       scan_origins=self.scan_origins(), event_obs=event_obs)
             return
         save_map(path, self.state, self.config, self.n_scans, compress=compress, bins=bins,
-                 events=events, scan_origins=self.scan_origins())
+                 events=events, scan_origins=self.scan_origins(), event_obs=event_obs)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> IMacMap:
@@ -857,9 +880,11 @@ class IMacMap:
                 m._events = [ev]
                 org = store.scan_origins()
                 m._origins = [org] if org is not None else []
+                eo = store.event_observations(ev.shape[0])
+                m._event_obs = None if eo is None else [eo]
             return m
-        state, config, n_scans, bins, ev, org = load_map(path, with_bins=True,
-                                                         with_events=True, with_origins=True)
+        state, config, n_scans, bins, ev, eo, org = load_map(
+            path, with_bins=True, with_events=True, with_origins=True)
         if state.alpha_entry.dtype.name != config.count_dtype:
             config = config.replace(count_dtype=state.alpha_entry.dtype.name)
         m = cls(config)
@@ -871,6 +896,7 @@ class IMacMap:
         else:
             m._events = [ev]
             m._origins = [org] if org is not None else []
+            m._event_obs = None if eo is None else [eo]
         return m
 
     def __repr__(self) -> str:

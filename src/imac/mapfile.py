@@ -34,6 +34,9 @@ events              int32 ``[E, 3]``              (event record) ``(lattice i, l
 scan_origins        float64 ``[n_scans, 2]``      (event record, optional) the sensor's
                                                   ``(x, y)`` (m) of every scan: the
                                                   occlusion test of the objects
+event_observations  uint32 ``[E]``                (event record, optional) the cell's
+                                                  observations counted with the change's
+                                                  own (the stays' lengths)
 ==================  ===========================  ==========================================
 
 Version 2 added two optional key sets: the ``time_*`` keys (present when
@@ -45,7 +48,10 @@ and changed what the bins mean: a cell with events that one bin only observed ha
 (its whole-day counters are that bin's; ``time_seen`` says which), so an imac that reads
 version 2 only, and would take such a cell's history for one state's when it integrates on,
 refuses the file as newer; files of version 2 still load (every cell with an event of theirs
-has bins, no ``time_seen``: none marked). A checkpoint (:mod:`imac.checkpoint`) adds
+has bins, no ``time_seen``: none marked). Version 3 also added ``event_observations``
+beside ``events`` (files written before it still load: their stays are not known,
+``IMacMap.event_observations()`` is None).
+A checkpoint (:mod:`imac.checkpoint`) adds
 ``checkpoint_scans``, ``checkpoint_inputs`` and, with time bins, the open interval
 ``time_open``, ``time_last_bin``, ``time_obs0``, ``time_last0``, ``time_cells0``,
 ``time_cnt0``. A file holding any other member, or a grid without a cell (``0 x 0``), is
@@ -236,12 +242,14 @@ def fsync_dir(folder: str | os.PathLike[str]) -> None:
 def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, n_scans: int,
              *, compress: bool = True, extra: dict[str, Any] | None = None,
              bins: TimeBins | None = None, events: np.ndarray | None = None,
-             scan_origins: np.ndarray | None = None) -> None:
+             scan_origins: np.ndarray | None = None,
+             event_obs: np.ndarray | None = None) -> None:
     """Write a map file atomically (see the module docstring for its keys).
 
     The file is byte-for-byte deterministic: the same map gives the same bytes (zip members
     carry a fixed timestamp). ``events`` is the event record (``(E, 3)`` int32, optional),
     ``scan_origins`` the sensor's position of every scan beside it (``(n_scans, 2)``);
+    ``event_obs`` its observation counts (``(E,)`` uint32, optional, with ``events``);
     ``extra`` adds arrays under other keys (checkpoints use it);
     :func:`load_map` refuses keys other than the documented ones (module docstring).
     """
@@ -271,6 +279,9 @@ def save_map(path: str | os.PathLike[str], state: CellState, config: MapConfig, 
         if scan_origins is not None:
             payload["scan_origins"] = np.ascontiguousarray(scan_origins,
                                                            np.float64).reshape(-1, 2)
+        if event_obs is not None:
+            payload["event_observations"] = np.ascontiguousarray(event_obs,
+                                                                 np.uint32).reshape(-1)
     for key, value in (extra or {}).items():
         if key in payload:
             raise ValueError(f"extra key {key!r} clashes with a map key")
@@ -294,9 +305,10 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
              with_events: bool = False, with_origins: bool = False) -> Any:
     """Read and validate a map file; return ``(state, config, n_scans)``, then with
     ``with_bins`` the :class:`TimeBins` (None for a map without bins), then with
-    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one), then
-    with ``with_origins`` the sensor's position of every scan (``(n_scans, 2)`` float64; None
-    for a file without them).
+    ``with_events`` the event record (``(E, 3)`` int32; None for a file without one) and its
+    observation counts (``(E,)`` uint32; None for a file without them), then with
+    ``with_origins`` the sensor's position of every scan (``(n_scans, 2)`` float64; None for a
+    file without them).
 
     Raises:
         MapFileError: the file is missing, not a map, of another version, or inconsistent.
@@ -388,7 +400,13 @@ def load_map(path: str | os.PathLike[str], *, with_bins: bool = False,
         if ev is not None:
             _check_events(p, ev, window, n_scans)
             ev = np.ascontiguousarray(ev)
-        out += (ev,)
+        eo = data.get("event_observations") if ev is not None else None
+        if eo is not None:
+            if eo.dtype != np.uint32 or eo.shape != (ev.shape[0],):
+                raise MapFileError(f"{p}: event_observations must be uint32 [{ev.shape[0]}] "
+                                   f"(one per event), got {eo.dtype} {eo.shape}")
+            eo = np.ascontiguousarray(eo)
+        out += (ev, eo)
     if with_origins:
         org = data.get("scan_origins")
         if org is not None:
@@ -470,7 +488,8 @@ def _bins_of(p: Path, data: dict[str, np.ndarray], config: MapConfig, state: Cel
 
 
 _KNOWN_KEYS = (*_DTYPES, "log_odds_scale", "origin_cell", "resolution", "n_scans",
-               "format_version", "config", *_TIME_KEYS, "events", "scan_origins")
+               "format_version", "config", *_TIME_KEYS, "events", "scan_origins",
+               "event_observations")
 #: optional keys beyond the map's: what checkpoints add
 _OPTIONAL_KEYS = ("checkpoint_scans", "checkpoint_inputs", "time_open", "time_last_bin",
                   "time_obs0", "time_last0", "time_cells0", "time_cnt0", "time_seen")
