@@ -23,6 +23,13 @@ from .queries import flicker_occupied, static_occupancy
 
 __all__ = ["component_extent", "grow", "label8", "longest_stays", "wall_line_occupied"]
 
+#: a compact structure (shorter than ``length``) is an object seen away, dropped whole, when
+#: at least this share of its cells were seen away (the static box of
+#: tests/test_independent_scenes.py's moving room, grazed at its corners: 5 of about 40;
+#: training runs warehouse_busy:1 / demo:0 semi-static ghosts 1.93 / 0.00 % when one cell drops a body,
+#: 2.15 / 0.77 % at 0.25 and 0.5, 2.57 / 1.48 % without the test)
+AWAY_BODY_SHARE = 0.25
+
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
@@ -209,8 +216,14 @@ def wall_line_occupied(le: npt.ArrayLike, lx: npt.ArrayLike, occupied_observatio
     away = np.asarray(away, bool) & structure
     extent, labels = _components(structure, bridge_cells)
     # compact structures holding a cell seen away: objects that stood and left
-    gone = np.zeros(int(labels.max()) + 1, bool)
-    gone[labels[away & (extent * resolution < length)]] = True
+    # (a quarter of its cells at least: a static box or pillar that a moving robot grazes
+    # at a corner for a long stretch shows a few cells 'seen away', a body that left shows
+    # most of its faces so)
+    n_lab = int(labels.max()) + 1
+    size = np.bincount(labels[structure], minlength=n_lab)
+    n_away = np.bincount(labels[away & (extent * resolution < length)], minlength=n_lab)
+    gone = n_away >= AWAY_BODY_SHARE * np.maximum(size, 1)
+    gone &= n_away > 0
     gone[0] = False
     dropped = gone[labels] | away
     line = component_extent(structure & ~away, bridge_cells) * resolution
