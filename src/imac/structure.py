@@ -26,8 +26,8 @@ __all__ = ["component_extent", "grow", "label8", "longest_stays", "wall_line_occ
 #: a compact structure (shorter than ``length``) is an object seen away, dropped whole, when
 #: at least this share of its cells were seen away (the static box of
 #: tests/test_independent_scenes.py's moving room, grazed at its corners: 5 of about 40;
-#: training runs warehouse_busy:1 / demo:0 semi-static ghosts 1.93 / 0.00 % when one cell drops a body,
-#: 2.15 / 0.77 % at 0.25 and 0.5, 2.57 / 1.48 % without the test)
+#: training runs warehouse_busy:1 / demo:0 semi-static ghosts 1.93 / 0.00 % when one cell
+#: drops a body, 2.15 / 0.77 % at 0.25 and 0.5, 2.57 / 1.48 % without the test)
 AWAY_BODY_SHARE = 0.25
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
