@@ -32,20 +32,27 @@ def by_scan(tiny_sim):
     scan = 0
     for poses, offsets, angles, ranges, rmin, rmax in tiny_sim.batches(300):
         for k in range(poses.shape[0]):
-            before_s = _lattice(m, m.state.last_state + 2) if m.n_scans else {}
-            before_o = _lattice(m, m.state.observations) if m.n_scans else {}
+            if m.n_scans:
+                org0, obs0 = m.origin_cell, m.state.observations.copy()
+                last0 = m.state.last_state.copy()
             a, b = offsets[k], offsets[k + 1]
             m.integrate_arrays(poses[k:k + 1], np.array([0, b - a], np.int64), angles[a:b],
                                ranges[a:b], rmin[k:k + 1], rmax[k:k + 1])
-            after_s = _lattice(m, m.state.last_state + 2)
-            after_o = _lattice(m, m.state.observations)
-            for key, n in after_o.items():
-                if n != before_o.get(key, 0):
-                    s = after_s[key] - 2
-                    seq.setdefault(key, []).append(s)
-                    p = before_s.get(key, 1) - 2
-                    if p >= 0 and p != s:
-                        events.append((key[0], key[1], scan, n))
+            i0, j0 = m.origin_cell
+            ob = np.zeros(m.shape, np.int64)
+            lb = np.full(m.shape, -1, np.int64)
+            if scan:  # the window grows and never moves a cell: place the old one in it
+                r0, c0 = org0[1] - j0, org0[0] - i0
+                ob[r0:r0 + obs0.shape[0], c0:c0 + obs0.shape[1]] = obs0
+                lb[r0:r0 + obs0.shape[0], c0:c0 + obs0.shape[1]] = last0
+            after_o = m.state.observations.astype(np.int64)
+            after_s = m.state.last_state.astype(np.int64)
+            for rr, cc in zip(*np.nonzero(after_o != ob), strict=True):
+                key = (int(cc + i0), int(rr + j0))
+                st, p = int(after_s[rr, cc]), int(lb[rr, cc])
+                seq.setdefault(key, []).append(st)
+                if p >= 0 and p != st:
+                    events.append((key[0], key[1], scan, int(after_o[rr, cc])))
             scan += 1
     return m, np.array(events, np.int64), seq
 
@@ -153,6 +160,9 @@ def test_a_cell_seen_away_is_semi_static_in_the_classes(monkeypatch) -> None:
 
     # the box's face under 5 cm of range noise, away for 300 scans near the end
     m = _box_map(0.05, (1000, 1300))
+    # the seen-away rule alone: robust's structure fringe (noise_band, imac.objects.refine_noise)
+    # reads a dynamic cell a few centimetres off structure as that structure's noise
+    m.config = m.config.replace(noise_band=0.0)
     away = seen_away(m)
     assert away is not None and away.sum() >= 10
     # without the objects' refinement (no object found), Table I calls some of the box's
