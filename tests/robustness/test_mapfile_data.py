@@ -232,6 +232,7 @@ def test_unknown_members_are_refused(payload: dict[str, np.ndarray], tmp_path: P
 def test_the_documented_optional_keys_are_accepted(payload: dict[str, np.ndarray],
                                                    tmp_path: Path) -> None:
     ok = {**payload, "events": np.zeros((4, 3), np.int32),
+          "event_observations": np.zeros(4, np.uint32),
           "checkpoint_scans": np.int64(20), "checkpoint_inputs": np.array("{}")}
     assert IMacMap.load(write(tmp_path / "ok.npz", ok)).n_scans == 20
     bad = {**payload, "events": np.zeros((4, 2), np.float64)}
