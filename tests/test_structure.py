@@ -191,7 +191,7 @@ def test_a_compact_body_holding_a_cell_seen_away_is_not_static() -> None:
     eq11 = le == 0.5
     assert np.array_equal(wall_line_occupied(le, lx, occ, seen, 0.05, **KW), eq11)
     away = np.zeros(le.shape, bool)
-    away[20, 10] = True  # one cell of its face seen free long, and occupied long
+    away[10:30, 10] = True  # a face seen free long and occupied long (>= structure.AWAY_BODY_SHARE)
     got = wall_line_occupied(le, lx, occ, seen, 0.05, away=away, **KW)
     assert not got[10:30, 10:26].any()
     assert got[5:8, 40:43].all()  # the pillar was never seen away
