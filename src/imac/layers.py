@@ -234,36 +234,35 @@ def _classes(m: IMacMap, n: int) -> np.ndarray:
         never = ((objects.classes == ObjectClass.PALLET) & (stays[1] < m.config.semi_min_stay)
                  & (out != CellClass.UNKNOWN))
         out[never] = table[never]
-    if m.config.wall_length > 0:
+    cfg = m.config
+    # the static map's structure, computed once for the rules below that read it
+    sm = _static_map(m, n) == 100 if (cfg.wall_length > 0 or cfg.noise_band > 0) else None
+    if cfg.wall_length > 0:
         # a cell whose chain says "sensor noise" (fast in and out) that the static map's
         # wall-line rule keeps (a flickering face on structure at least wall_length across)
         # is a wall face under pose / range noise: static occupied. The neighbourhood decides
         # what one chain cannot (issue #20); without the wall-line rule the classes are the
         # objects' refinement alone.
-        out[(out == CellClass.SENSOR_NOISE) & (_static_map(m, n) == 100)] = \
-            CellClass.STATIC_OCCUPIED
-    cfg = m.config
+        out[(out == CellClass.SENSOR_NOISE) & sm] = CellClass.STATIC_OCCUPIED
     if cfg.noise_band > 0:
         # pose / range noise of structure (issue #20): the cells whose changes are the
         # structure's hits landing a few centimetres off are not dynamic or semi-static
-        sm = _static_map(m, n) == 100
         line = None
         if cfg.wall_length > 0:
             bridge = max(round(cfg.wall_bridge / cfg.resolution), 1)
             line = component_extent(sm, bridge) * cfg.resolution >= cfg.wall_length
         occ = queries.stationary_distribution(*m.rates())[..., 1]
-        out = refine_noise(out, m.grouped_objects(), sm,
+        out = refine_noise(out, objects, sm,
                            structure_fringe(sm, cfg.resolution, cfg.noise_band), occ,
                            cfg.noise_band_occupancy, line)
-    if cfg.wall_length > 0:
-        away = seen_away(m)
-        if away is not None:
-            # something stood there for a long stretch and was seen away for another: what
-            # the chain calls static occupied or sensor noise is semi-static (issue #20;
-            # after the fringe's refinement, which reads a cell a few centimetres off a
-            # wall as the wall: a bed against a wall that left is no wall)
-            out[away & ((out == CellClass.STATIC_OCCUPIED) | (out == CellClass.SENSOR_NOISE))] \
-                = CellClass.SEMI_STATIC
+    away = seen_away(m) if cfg.wall_length > 0 else None
+    if away is not None:
+        # something stood there for a long stretch and was seen away for another: what
+        # the chain calls static occupied or sensor noise is semi-static (issue #20; after
+        # the fringe's refinement, which reads a cell a few centimetres off a wall as the
+        # wall: a bed against a wall that left is no wall)
+        out[away & ((out == CellClass.STATIC_OCCUPIED) | (out == CellClass.SENSOR_NOISE))] \
+            = CellClass.SEMI_STATIC
     return out
 
 
